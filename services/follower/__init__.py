@@ -1,0 +1,1 @@
+"""Impedance followers: ``impedance`` (the link), ``core`` (formation, obstacle links), ``node`` (Zenoh)."""

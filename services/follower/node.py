@@ -1,0 +1,56 @@
+"""Zenoh wiring of a follower group: leader ticks in, one setpoint per drone per tick out."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from services.follower.core import FollowerGroup
+from shared import messages as m
+from shared.runtime import ServiceContext
+
+LINK_PERIOD_NS = 200_000_000
+WAIT_S = 0.05
+
+
+class FollowerNode:
+    """Every leader tick is processed in order (dt comes from the ticks' stamps)."""
+
+    def __init__(self, ctx: ServiceContext, drone_ids: list[str]) -> None:
+        assert ctx.scenario is not None
+        self.ctx = ctx
+        self.group = FollowerGroup(ctx.scenario, drone_ids)
+        self.obstacle_names = [o.name for o in ctx.scenario.obstacles]
+        ctx.subscribe_queued(ctx.keys.leader_state)
+        self.setpoint_out = {d: ctx.outlet(ctx.keys.setpoint(d)) for d in drone_ids}
+        self.link_out = {d: ctx.outlet(ctx.keys.link(d)) for d in drone_ids}
+        self._published_links = np.full(len(drone_ids), -2)
+        self._last_link_ns = 0
+
+    def _on_leader(self, leader: m.LeaderState) -> None:
+        out = self.group.update(leader.stamp_ns, np.array(leader.position), np.array(leader.velocity))
+        if out is None:
+            return
+        stamp = leader.stamp_ns
+        for i, drone_id in enumerate(self.group.ids):
+            self.setpoint_out[drone_id].publish(m.Setpoint, stamp, position=tuple(out.setpoint[i].tolist()),
+                                                velocity=tuple(out.velocity[i].tolist()), yaw=0.0)
+        due = stamp - self._last_link_ns >= LINK_PERIOD_NS
+        if due or not np.array_equal(out.link, self._published_links):
+            for i, drone_id in enumerate(self.group.ids):
+                obstacle = int(out.link[i])
+                self.link_out[drone_id].publish(
+                    m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
+                    target=self.obstacle_names[obstacle] if obstacle >= 0 else "",
+                    offset=tuple(out.offset[i].tolist()))
+            self._published_links = out.link.copy()
+            self._last_link_ns = stamp
+
+    def run(self) -> None:
+        while not self.ctx.stop.is_set():
+            if not self.ctx.mailbox.arrived.wait(WAIT_S):
+                continue
+            _, queued = self.ctx.mailbox.take()
+            for key, payload in queued:
+                leader = self.ctx.decode(m.LeaderState, payload, key)
+                if leader is not None:
+                    self._on_leader(leader)

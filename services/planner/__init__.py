@@ -1,0 +1,1 @@
+"""APF virtual leader: ``core`` plans (pure), ``node`` publishes it over Zenoh."""

@@ -1,0 +1,56 @@
+"""Zenoh wiring of the APF leader: commands in, leader state and path preview out."""
+
+from __future__ import annotations
+
+import time
+
+from services.planner.core import ApfLeader
+from shared import messages as m
+from shared.runtime import RateLoop, ServiceContext
+
+PATH_PERIOD_S = 1.0
+
+
+class PlannerNode:
+    """Steps the leader at ``planner.rate_hz``; dt is the difference of its own published stamps."""
+
+    def __init__(self, ctx: ServiceContext) -> None:
+        assert ctx.scenario is not None
+        self.ctx = ctx
+        self.leader = ApfLeader(ctx.scenario)
+        ctx.subscribe_queued(ctx.keys.cmd)
+        self.state_out = ctx.outlet(ctx.keys.leader_state)
+        self.path_out = ctx.outlet(ctx.keys.leader_path)
+
+    def _apply_commands(self) -> bool:
+        """Apply queued commands; True if the phase changed."""
+        before = self.leader.phase
+        _, queued = self.ctx.mailbox.take()
+        for key, payload in queued:
+            cmd = self.ctx.decode(m.Command, payload, key)
+            if cmd is not None:
+                self.leader.command(cmd.command)
+        if self.leader.phase != before:
+            self.ctx.log.info("phase %s -> %s", before, self.leader.phase)
+            return True
+        return False
+
+    def _publish_path(self, stamp_ns: int) -> None:
+        points = tuple(tuple(map(float, p)) for p in self.leader.preview())
+        self.path_out.publish(m.LeaderPath, stamp_ns, points=points)
+
+    def run(self) -> None:
+        loop = RateLoop(self.ctx.scenario.planner.rate_hz, self.ctx)
+        last_stamp = time.time_ns()
+        last_path = 0
+        while loop.sleep():
+            changed = self._apply_commands()
+            stamp = time.time_ns()
+            tick = self.leader.step(max(0, stamp - last_stamp) / 1e9)
+            last_stamp = stamp
+            self.state_out.publish(m.LeaderState, stamp, position=tuple(map(float, tick.position)),
+                                   velocity=tuple(map(float, tick.velocity)), phase=tick.phase,
+                                   progress=tick.progress)
+            if changed or stamp - last_path >= PATH_PERIOD_S * 1e9:
+                self._publish_path(stamp)
+                last_path = stamp

@@ -1,0 +1,70 @@
+"""Zenoh wiring of the radio bridge: setpoints and commands in; status and (sim) ground truth out."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from services.radio_bridge.sim_backend import SimDrones
+from shared import messages as m
+from shared.runtime import RateLoop, ServiceContext
+
+STATUS_PERIOD_S = 0.1
+FULL_BATTERY_V = 4.15
+BATTERY_DRAIN_V_PER_S = 0.0015
+
+
+class RadioNode:
+    """Runs the backend at ``rate_hz``; the simulator's dt is the loop's measured period."""
+
+    def __init__(self, ctx: ServiceContext, rate_hz: float = 100.0) -> None:
+        assert ctx.scenario is not None
+        self.ctx, self.rate_hz = ctx, rate_hz
+        sc = ctx.scenario
+        self.drones = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint")
+        ctx.subscribe_queued(ctx.keys.cmd)
+        self.truth_out = ctx.outlet(ctx.keys.sim_truth)
+        self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
+
+    def _apply_inputs(self) -> None:
+        latest, queued = self.ctx.mailbox.take()
+        for key, payload in queued:
+            cmd = self.ctx.decode(m.Command, payload, key)
+            if cmd is not None:
+                self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones) or "all")
+                self.drones.command(cmd.command, cmd.drones)
+        for key, payload in latest.items():
+            parsed = self.ctx.keys.drone_topic(key)
+            sp = self.ctx.decode(m.Setpoint, payload, key)
+            if sp is not None and parsed is not None:
+                self.drones.set_setpoint(parsed[0], np.array(sp.position), np.array(sp.velocity))
+
+    def _publish_status(self, stamp: int, elapsed_s: float) -> None:
+        battery = FULL_BATTERY_V - BATTERY_DRAIN_V_PER_S * elapsed_s
+        for i, drone_id in enumerate(self.drones.ids):
+            self.status_out[drone_id].publish(m.DroneStatus, stamp, state=self.drones.state(i), battery_v=battery,
+                                              link_quality=1.0, reason=self.drones.reason[i])
+
+    def run(self) -> None:
+        loop = RateLoop(self.rate_hz, self.ctx)
+        started = last = time.monotonic()
+        last_status = -1.0
+        previous_modes = self.drones.mode.copy()
+        while loop.sleep():
+            self._apply_inputs()
+            now = time.monotonic()
+            self.drones.step(now - last)
+            last = now
+            stamp = time.time_ns()
+            self.truth_out.publish(
+                m.SimTruth, stamp, ids=tuple(self.drones.ids),
+                positions=tuple(map(tuple, self.drones.position.tolist())),
+                velocities=tuple(map(tuple, self.drones.velocity.tolist())),
+            )
+            changed = not np.array_equal(previous_modes, self.drones.mode)
+            if changed or now - last_status >= STATUS_PERIOD_S:
+                self._publish_status(stamp, now - started)
+                last_status = now
+                previous_modes = self.drones.mode.copy()

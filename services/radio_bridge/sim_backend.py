@@ -1,0 +1,155 @@
+"""Simulated drones: the radio bridge's ``sim`` backend. Pure: time passed in, vectorised.
+
+Each drone tracks a reference with a second-order response (natural frequency ``omega``,
+damping ratio ``zeta``), its acceleration and speed capped, standing on the ground at z = 0.
+Onboard states follow the Crazyflie's: landed -> taking_off -> flying -> landing -> landed,
+and emergency (motors off: the drone falls and stays down). Take-off and landing move the
+height reference along a smooth (smoothstep) profile, so the commanded height never steps.
+A full quadrotor model replaces this in a later version behind the same interface.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.messages import DRONE_STATES
+
+LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = range(5)
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Tracking response [rad/s, -], limits [m/s, m/s^2], take-off/landing speeds [m/s]."""
+
+    omega: float = 6.0
+    zeta: float = 0.9
+    max_speed: float = 2.0
+    max_accel: float = 6.0
+    takeoff_speed: float = 0.5
+    land_speed: float = 0.4
+    substep_s: float = 0.002
+
+
+def smoothstep(u: np.ndarray) -> np.ndarray:
+    """0 -> 1 with zero slope at both ends, for ``u`` in [0, 1]."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+class SimDrones:
+    """N simulated drones; positions [m, world], velocities [m/s, world]."""
+
+    def __init__(self, ids: list[str], initial_positions: np.ndarray, altitude: float,
+                 params: SimParams | None = None) -> None:
+        self.ids = list(ids)
+        self.index = {d: i for i, d in enumerate(ids)}
+        self.params = params or SimParams()
+        self.altitude = altitude
+        n = len(ids)
+        self.position = np.array(initial_positions, dtype=float).reshape(n, 3)
+        self.position[:, 2] = np.maximum(self.position[:, 2], 0.0)
+        self.velocity = np.zeros((n, 3))
+        self.mode = np.full(n, LANDED)
+        self.reference = self.position.copy()
+        self.reference_velocity = np.zeros((n, 3))
+        self.reason = [""] * n
+        # vertical manoeuvre (take-off or landing): start height, end height, elapsed and duration [s]
+        self._z_from = np.zeros(n)
+        self._z_to = np.zeros(n)
+        self._elapsed = np.zeros(n)
+        self._duration = np.ones(n)
+
+    def state(self, i: int) -> str:
+        return DRONE_STATES[self.mode[i]]
+
+    def _select(self, drones: list[str] | tuple[str, ...]) -> np.ndarray:
+        if not drones:
+            return np.arange(len(self.ids))
+        return np.array([self.index[d] for d in drones if d in self.index], dtype=int)
+
+    def _start_vertical(self, idx: np.ndarray, target_z: float, speed: float) -> None:
+        self._z_from[idx] = self.reference[idx, 2]
+        self._z_to[idx] = target_z
+        self._elapsed[idx] = 0.0
+        self._duration[idx] = np.maximum(np.abs(target_z - self._z_from[idx]) / speed * 1.5, 0.1)
+        self.reference_velocity[idx] = 0.0
+
+    def command(self, name: str, drones: list[str] | tuple[str, ...] = ()) -> None:
+        """Apply takeoff, land or estop to the listed drones (all if empty)."""
+        idx = self._select(drones)
+        if name == "takeoff":
+            idx = idx[self.mode[idx] == LANDED]
+            self.reference[idx] = self.position[idx]
+            self.mode[idx] = TAKING_OFF
+            self._start_vertical(idx, self.altitude, self.params.takeoff_speed)
+            self._set_reason(idx, "")
+        elif name == "land":
+            idx = idx[(self.mode[idx] == TAKING_OFF) | (self.mode[idx] == FLYING)]
+            self.reference[idx] = self.position[idx]
+            self.mode[idx] = LANDING
+            self._start_vertical(idx, 0.0, self.params.land_speed)
+            self._set_reason(idx, "")
+        elif name == "estop":
+            self.mode[idx] = EMERGENCY
+            self._set_reason(idx, "emergency stop")
+
+    def _set_reason(self, idx: np.ndarray, reason: str) -> None:
+        for i in idx:
+            self.reason[int(i)] = reason
+
+    def set_setpoint(self, drone_id: str, position: np.ndarray, velocity: np.ndarray) -> bool:
+        """Track ``position``/``velocity`` if the drone is flying; False if it ignored it."""
+        i = self.index.get(drone_id)
+        if i is None or self.mode[i] != FLYING:
+            return False
+        self.reference[i] = position
+        self.reference_velocity[i] = velocity
+        return True
+
+    def step(self, dt: float) -> None:
+        """Advance the simulation by ``dt`` [s] in substeps of at most ``substep_s``."""
+        steps = max(1, int(np.ceil(dt / self.params.substep_s)))
+        h = dt / steps
+        for _ in range(steps):
+            self._substep(h)
+
+    def _substep(self, h: float) -> None:
+        p = self.params
+        vertical = (self.mode == TAKING_OFF) | (self.mode == LANDING)
+        if vertical.any():
+            self._elapsed[vertical] += h
+            u = self._elapsed[vertical] / self._duration[vertical]
+            self.reference[vertical, 2] = self._z_from[vertical] + (self._z_to[vertical] - self._z_from[vertical]) * smoothstep(u)
+
+        controlled = (self.mode == TAKING_OFF) | (self.mode == FLYING) | (self.mode == LANDING)
+        accel = p.omega**2 * (self.reference - self.position) + 2 * p.zeta * p.omega * (self.reference_velocity - self.velocity)
+        norm = np.linalg.norm(accel, axis=1, keepdims=True)
+        accel *= np.minimum(1.0, p.max_accel / np.maximum(norm, 1e-12))
+        falling = self.mode == EMERGENCY
+        accel[falling] = (0.0, 0.0, -GRAVITY)
+        still = ~(controlled | falling)
+        accel[still] = 0.0
+
+        self.velocity += accel * h
+        speed = np.linalg.norm(self.velocity, axis=1, keepdims=True)
+        cap = np.where(falling[:, None], np.inf, p.max_speed)
+        self.velocity *= np.minimum(1.0, cap / np.maximum(speed, 1e-12))
+        self.velocity[still] = 0.0
+        self.position += self.velocity * h
+
+        on_ground = self.position[:, 2] <= 0.0
+        self.position[on_ground, 2] = 0.0
+        self.velocity[on_ground & (self.velocity[:, 2] < 0), 2] = 0.0
+        self.velocity[on_ground & falling] = 0.0
+
+        done_up = (self.mode == TAKING_OFF) & (self._elapsed >= self._duration) \
+            & (np.abs(self.position[:, 2] - self.altitude) < 0.03)
+        self.mode[done_up] = FLYING
+        self.reference_velocity[done_up] = 0.0
+        done_down = (self.mode == LANDING) & (self._elapsed >= self._duration) & (self.position[:, 2] < 0.02)
+        self.position[done_down, 2] = 0.0
+        self.velocity[done_down] = 0.0
+        self.mode[done_down] = LANDED

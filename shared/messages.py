@@ -1,0 +1,306 @@
+"""Every message SwarmPath puts on the wire, defined once.
+
+Each type is a frozen dataclass whose fields carry their kind, unit, frame and bound
+in ``dataclasses.field`` metadata. From that one definition come:
+
+* ``encode(msg)``: a msgpack map ``{"v": SCHEMA_VERSION, "stamp_ns": ..., "seq": ..., <fields>}``;
+* ``decode(cls, payload)``: validation of untrusted bytes (wrong types, missing fields,
+  NaN/inf, absurd magnitudes, non-msgpack) raising :class:`DecodeError`, never anything else;
+* ``json_schema(cls)``: the JSON schema the recorder stores in MCAP for that type.
+
+Units are SI; the world frame is x forward, y left, z up. ``stamp_ns`` is the sender's clock
+(nanoseconds since the Unix epoch) at the moment the message content was valid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, TypeVar
+
+import msgpack
+
+SCHEMA_VERSION = 1
+
+MAX_STRING = 256
+MAX_LIST = 10_000
+MAX_INT = 2**63 - 1
+POSITION_LIMIT_M = 1_000.0
+VELOCITY_LIMIT_MPS = 100.0
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+class DecodeError(ValueError):
+    """A payload that is not a valid message of the expected type."""
+
+
+def _spec(kind: str, doc: str, limit: float | None = None, choices: tuple[str, ...] = ()) -> Any:
+    """Field metadata: ``kind`` drives validation, ``doc`` states meaning and unit."""
+    return field(metadata={"kind": kind, "doc": doc, "limit": limit, "choices": choices})
+
+
+@dataclass(frozen=True, slots=True)
+class Message:
+    """Header every message carries."""
+
+    stamp_ns: int = _spec("uint", "sender's clock when the content was valid [ns since Unix epoch]")
+    seq: int = _spec("uint", "per-publisher sequence number, starting at 0")
+
+    TYPE: ClassVar[str] = "Message"
+
+
+@dataclass(frozen=True, slots=True)
+class LeaderState(Message):
+    """The virtual leader, published by the planner at ``planner.rate_hz``."""
+
+    position: Vec3 = _spec("vec3", "leader position [m, world]", POSITION_LIMIT_M)
+    velocity: Vec3 = _spec("vec3", "leader velocity [m/s, world]", VELOCITY_LIMIT_MPS)
+    phase: str = _spec("enum", "mission phase of the leader", choices=("idle", "running", "paused", "reached"))
+    progress: float = _spec("float", "fraction of the start-goal distance covered [0..1]", 1.0)
+
+    TYPE: ClassVar[str] = "LeaderState"
+
+
+@dataclass(frozen=True, slots=True)
+class LeaderPath(Message):
+    """Preview of the path the leader's APF will follow from where it is now."""
+
+    points: tuple[Vec3, ...] = _spec("vec3_list", "path points [m, world], first = current position",
+                                     POSITION_LIMIT_M)
+
+    TYPE: ClassVar[str] = "LeaderPath"
+
+
+@dataclass(frozen=True, slots=True)
+class Pose(Message):
+    """A drone pose as motion capture measured it."""
+
+    position: Vec3 = _spec("vec3", "drone position [m, world]", POSITION_LIMIT_M)
+    orientation: Quat = _spec("quat", "attitude quaternion (x, y, z, w) [world from body]", 1.0 + 1e-6)
+
+    TYPE: ClassVar[str] = "Pose"
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint(Message):
+    """What a follower asks its drone to be at now."""
+
+    position: Vec3 = _spec("vec3", "desired position [m, world]", POSITION_LIMIT_M)
+    velocity: Vec3 = _spec("vec3", "desired velocity [m/s, world]", VELOCITY_LIMIT_MPS)
+    yaw: float = _spec("float", "desired yaw [rad, world, about z]", 4 * math.pi)
+
+    TYPE: ClassVar[str] = "Setpoint"
+
+
+DRONE_STATES = ("landed", "taking_off", "flying", "landing", "emergency")
+
+
+@dataclass(frozen=True, slots=True)
+class DroneStatus(Message):
+    """Onboard state of one drone, published by the radio bridge."""
+
+    state: str = _spec("enum", "flight state", choices=DRONE_STATES)
+    battery_v: float = _spec("float", "battery voltage [V]", 20.0)
+    link_quality: float = _spec("float", "radio link quality [0..1]", 1.0)
+    reason: str = _spec("str", "why the state last changed (empty if commanded normally)")
+
+    TYPE: ClassVar[str] = "DroneStatus"
+
+
+@dataclass(frozen=True, slots=True)
+class Link(Message):
+    """Which impedance link a drone's follower is using now."""
+
+    kind: str = _spec("enum", "link partner kind", choices=("leader", "obstacle"))
+    target: str = _spec("str", "obstacle name when kind is obstacle, else empty")
+    offset: Vec3 = _spec("vec3", "impedance offset from the formation slot [m, world]", POSITION_LIMIT_M)
+
+    TYPE: ClassVar[str] = "Link"
+
+
+@dataclass(frozen=True, slots=True)
+class ObstaclePose(Message):
+    """A (possibly moving) vertical pole."""
+
+    position: Vec3 = _spec("vec3", "pole axis position at ground [m, world]", POSITION_LIMIT_M)
+    radius: float = _spec("float", "pole radius [m]", 100.0)
+
+    TYPE: ClassVar[str] = "ObstaclePose"
+
+
+COMMANDS = ("takeoff", "start", "pause", "land", "estop")
+
+
+@dataclass(frozen=True, slots=True)
+class Command(Message):
+    """A mission command for all drones (empty ``drones``) or for the listed ones."""
+
+    command: str = _spec("enum", "mission command", choices=COMMANDS)
+    drones: tuple[str, ...] = _spec("str_list", "drone ids the command is for; empty means all")
+
+    TYPE: ClassVar[str] = "Command"
+
+
+@dataclass(frozen=True, slots=True)
+class SimTruth(Message):
+    """Ground truth of every simulated drone, one message per simulator step."""
+
+    ids: tuple[str, ...] = _spec("str_list", "drone ids, same order as positions and velocities")
+    positions: tuple[Vec3, ...] = _spec("vec3_list", "true positions [m, world]", POSITION_LIMIT_M)
+    velocities: tuple[Vec3, ...] = _spec("vec3_list", "true velocities [m/s, world]", VELOCITY_LIMIT_MPS)
+
+    TYPE: ClassVar[str] = "SimTruth"
+
+    def _check(self) -> None:
+        if not len(self.ids) == len(self.positions) == len(self.velocities):
+            raise DecodeError("ids, positions and velocities differ in length")
+
+
+@dataclass(frozen=True, slots=True)
+class ServiceStatus(Message):
+    """A service's counters, the answer of its status queryable."""
+
+    service: str = _spec("str", "service name")
+    instance: str = _spec("str", "instance name")
+    msgs_in: int = _spec("uint", "valid messages received")
+    msgs_out: int = _spec("uint", "messages published")
+    bad_inputs: int = _spec("uint", "malformed messages dropped")
+    loop_overruns: int = _spec("uint", "control loop iterations that missed their deadline")
+    uptime_s: float = _spec("float", "time since the service started [s]", 1e9)
+
+    TYPE: ClassVar[str] = "ServiceStatus"
+
+
+ALL_TYPES: tuple[type[Message], ...] = (
+    LeaderState, LeaderPath, Pose, Setpoint, DroneStatus, Link, ObstaclePose, Command, SimTruth, ServiceStatus,
+)
+
+M = TypeVar("M", bound=Message)
+
+
+def encode(msg: Message) -> bytes:
+    """Serialise ``msg`` to its msgpack wire form."""
+    body: dict[str, Any] = {"v": SCHEMA_VERSION}
+    for f in dataclasses.fields(msg):
+        body[f.name] = getattr(msg, f.name)
+    return msgpack.packb(body, use_bin_type=True)
+
+
+def decode(cls: type[M], payload: bytes) -> M:
+    """Parse and validate ``payload`` as a ``cls``; raise :class:`DecodeError` on anything wrong."""
+    try:
+        body = msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=False)
+    except Exception as exc:  # msgpack raises several unrelated types on garbage
+        raise DecodeError(f"not msgpack ({type(exc).__name__})") from None
+    if not isinstance(body, dict):
+        raise DecodeError(f"expected a map, got {type(body).__name__}")
+    version = body.get("v")
+    if version != SCHEMA_VERSION or isinstance(version, bool):
+        raise DecodeError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in body:
+            raise DecodeError(f"missing field {f.name!r}")
+        values[f.name] = _validate(f.name, body[f.name], f.metadata)
+    msg = cls(**values)
+    check = getattr(msg, "_check", None)
+    if check is not None:
+        check()
+    return msg
+
+
+def _number(name: str, value: Any, limit: float | None) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise DecodeError(f"{name}: expected a number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise DecodeError(f"{name}: not finite")
+    if limit is not None and abs(value) > limit:
+        raise DecodeError(f"{name}: magnitude {value:g} exceeds {limit:g}")
+    return value
+
+
+def _vector(name: str, value: Any, size: int, limit: float | None) -> tuple[float, ...]:
+    if not isinstance(value, (tuple, list)) or len(value) != size:
+        raise DecodeError(f"{name}: expected {size} numbers")
+    return tuple(_number(f"{name}[{i}]", x, limit) for i, x in enumerate(value))
+
+
+def _string(name: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise DecodeError(f"{name}: expected a string, got {type(value).__name__}")
+    if len(value) > MAX_STRING:
+        raise DecodeError(f"{name}: longer than {MAX_STRING} characters")
+    return value
+
+
+def _list(name: str, value: Any) -> tuple[Any, ...]:
+    if not isinstance(value, (tuple, list)):
+        raise DecodeError(f"{name}: expected a list, got {type(value).__name__}")
+    if len(value) > MAX_LIST:
+        raise DecodeError(f"{name}: more than {MAX_LIST} items")
+    return tuple(value)
+
+
+def _validate(name: str, value: Any, meta: Any) -> Any:
+    kind, limit = meta["kind"], meta["limit"]
+    if kind == "uint":
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_INT:
+            raise DecodeError(f"{name}: expected an integer in [0, 2^63)")
+        return value
+    if kind == "float":
+        return _number(name, value, limit)
+    if kind == "vec3":
+        return _vector(name, value, 3, limit)
+    if kind == "quat":
+        return _vector(name, value, 4, limit)
+    if kind == "str":
+        return _string(name, value)
+    if kind == "enum":
+        text = _string(name, value)
+        if text not in meta["choices"]:
+            raise DecodeError(f"{name}: {text!r} is not one of {', '.join(meta['choices'])}")
+        return text
+    if kind == "str_list":
+        return tuple(_string(f"{name}[{i}]", x) for i, x in enumerate(_list(name, value)))
+    if kind == "vec3_list":
+        return tuple(_vector(f"{name}[{i}]", x, 3, limit) for i, x in enumerate(_list(name, value)))
+    raise AssertionError(f"unknown field kind {kind}")
+
+
+_JSON_KINDS: dict[str, dict[str, Any]] = {
+    "uint": {"type": "integer", "minimum": 0},
+    "float": {"type": "number"},
+    "vec3": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+    "quat": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4},
+    "str": {"type": "string", "maxLength": MAX_STRING},
+    "enum": {"type": "string"},
+    "str_list": {"type": "array", "items": {"type": "string"}},
+    "vec3_list": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+}
+
+
+def json_schema(cls: type[Message]) -> dict[str, Any]:
+    """JSON schema of ``cls``'s wire map (what the MCAP recorder registers)."""
+    props: dict[str, Any] = {"v": {"const": SCHEMA_VERSION, "description": "schema version"}}
+    for f in dataclasses.fields(cls):
+        prop = dict(_JSON_KINDS[f.metadata["kind"]], description=f.metadata["doc"])
+        if f.metadata["choices"]:
+            prop["enum"] = list(f.metadata["choices"])
+        props[f.name] = prop
+    return {
+        "title": f"swarmpath.{cls.TYPE}",
+        "description": (cls.__doc__ or "").strip(),
+        "type": "object",
+        "properties": props,
+        "required": ["v", *[f.name for f in dataclasses.fields(cls)]],
+    }
+
+
+def json_schema_bytes(cls: type[Message]) -> bytes:
+    """``json_schema(cls)`` serialised, for MCAP."""
+    return json.dumps(json_schema(cls), sort_keys=True).encode()

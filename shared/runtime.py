@@ -1,0 +1,283 @@
+"""The service runtime every SwarmPath process uses.
+
+``run_service`` parses nothing itself: a service's ``__main__`` parses its flags with
+:func:`service_parser` and hands the result here. The runtime then
+
+1. opens the Zenoh session (``with zenoh.open(conf)``),
+2. lets the node declare its subscribers and publishers,
+3. serves ``{ns}/svc/{service}/{instance}/status`` with the counters,
+4. declares the liveliness token ``{ns}/alive/{service}/{instance}`` *last*: it is the ready signal,
+5. runs the node's loop until SIGINT or SIGTERM, then undeclares, closes and returns 0.
+
+Zenoh callbacks only copy the payload into a :class:`Mailbox` (keep-latest per key, or a
+bounded FIFO); decoding and all work happen on the service's own thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import logging
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol, TypeVar
+
+import zenoh
+
+from shared import messages as m
+from shared.keys import Keys
+from shared.scenario import Scenario, ScenarioError, load_scenario
+from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
+
+log = logging.getLogger("swarmpath.runtime")
+
+M = TypeVar("M", bound=m.Message)
+E = TypeVar("E")
+
+
+@dataclass
+class Counters:
+    """What a service reports on its status queryable. Incremented from one thread each."""
+
+    msgs_in: int = 0
+    msgs_out: int = 0
+    bad_inputs: int = 0
+    loop_overruns: int = 0
+    started: float = field(default_factory=time.monotonic)
+
+    def status(self, service: str, instance: str, seq: int) -> m.ServiceStatus:
+        return m.ServiceStatus(
+            stamp_ns=time.time_ns(), seq=seq, service=service, instance=instance, msgs_in=self.msgs_in,
+            msgs_out=self.msgs_out, bad_inputs=self.bad_inputs, loop_overruns=self.loop_overruns,
+            uptime_s=time.monotonic() - self.started,
+        )
+
+
+class RateLimitedLog:
+    """Logs at most one line per ``period_s`` per reason, with a count of what it held back."""
+
+    def __init__(self, logger: logging.Logger, period_s: float = 2.0) -> None:
+        self._log, self._period = logger, period_s
+        self._last: dict[str, float] = {}
+        self._held: collections.Counter[str] = collections.Counter()
+
+    def warning(self, reason: str, detail: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(reason, -1e9) < self._period:
+            self._held[reason] += 1
+            return
+        held = self._held.pop(reason, 0)
+        self._last[reason] = now
+        self._log.warning("%s: %s%s", reason, detail, f" (+{held} more since last report)" if held else "")
+
+
+class Mailbox:
+    """Hands Zenoh samples to the service thread. Safe to feed from Zenoh callbacks.
+
+    ``latest`` keys keep only their newest payload (poses); ``queued`` keys keep every
+    payload up to ``maxlen`` (leader ticks, commands), dropping the oldest and counting it.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._latest: dict[str, bytes] = {}
+        self._queue: collections.deque[tuple[str, bytes]] = collections.deque()
+        self._maxlen = 1000
+        self.overflow = 0
+        self.arrived = threading.Event()
+
+    def put_latest(self, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        with self._lock:
+            self._latest[str(sample.key_expr)] = payload
+        self.arrived.set()
+
+    def put_queued(self, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        with self._lock:
+            if len(self._queue) >= self._maxlen:
+                self._queue.popleft()
+                self.overflow += 1
+            self._queue.append((str(sample.key_expr), payload))
+        self.arrived.set()
+
+    def take(self) -> tuple[dict[str, bytes], list[tuple[str, bytes]]]:
+        """Everything that arrived since the last call: newest payload per latest-key, and the queue."""
+        with self._lock:
+            self.arrived.clear()
+            latest, self._latest = self._latest, {}
+            queued = list(self._queue)
+            self._queue.clear()
+        return latest, queued
+
+
+class Outlet:
+    """A declared publisher that encodes messages, numbers them and counts them."""
+
+    def __init__(self, publisher: zenoh.Publisher, counters: Counters) -> None:
+        self._pub, self._counters, self._seq = publisher, counters, 0
+
+    def publish(self, cls: type[M], stamp_ns: int, **fields: object) -> M:
+        msg = cls(stamp_ns=stamp_ns, seq=self._seq, **fields)
+        self._pub.put(m.encode(msg))
+        self._seq += 1
+        self._counters.msgs_out += 1
+        return msg
+
+
+class ServiceContext:
+    """What a node gets: the session, its keys, counters, a mailbox and the stop event."""
+
+    def __init__(self, name: str, instance: str, session: zenoh.Session, keys: Keys,
+                 scenario: Scenario | None, stop: threading.Event) -> None:
+        self.name, self.instance, self.session, self.keys = name, instance, session, keys
+        self.scenario = scenario
+        self.stop = stop
+        self.counters = Counters()
+        self.mailbox = Mailbox()
+        self.log = logging.getLogger(f"swarmpath.{name}")
+        self._bad_log = RateLimitedLog(self.log)
+        self._declared: list[object] = []
+
+    def track(self, entity: E) -> E:
+        """Remember a declared Zenoh entity so it is undeclared at shutdown."""
+        self._declared.append(entity)
+        return entity
+
+    def subscribe_latest(self, key_expr: str) -> None:
+        """Keep only the newest sample per key matching ``key_expr``."""
+        self.track(self.session.declare_subscriber(key_expr, self.mailbox.put_latest))
+
+    def subscribe_queued(self, key_expr: str) -> None:
+        """Keep every sample matching ``key_expr``, in order."""
+        self.track(self.session.declare_subscriber(key_expr, self.mailbox.put_queued))
+
+    def outlet(self, key: str) -> Outlet:
+        return Outlet(self.track(self.session.declare_publisher(key)), self.counters)
+
+    def decode(self, cls: type[M], payload: bytes, key: str) -> M | None:
+        """Decode a payload; a bad one is counted, logged (rate-limited) and dropped."""
+        try:
+            msg = m.decode(cls, payload)
+        except m.DecodeError as exc:
+            self.counters.bad_inputs += 1
+            self._bad_log.warning(f"dropped bad {cls.TYPE} on {key}", str(exc))
+            return None
+        self.counters.msgs_in += 1
+        return msg
+
+    def undeclare_all(self) -> None:
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()  # type: ignore[attr-defined]
+            except Exception:  # already gone with a closing session
+                pass
+        self._declared.clear()
+
+
+class Node(Protocol):
+    """A service's Zenoh wiring: built from a context (declares), then ``run()`` until stop."""
+
+    def run(self) -> None: ...
+
+
+def service_parser(description: str, scenario_required: bool = True) -> argparse.ArgumentParser:
+    """An argument parser with the flags every service shares."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--scenario", required=scenario_required, metavar="FILE.yaml",
+                        help="scenario file (arena, obstacles, drones, parameters)")
+    parser.add_argument("--instance", default="main", help="instance name for liveliness and status")
+    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    add_zenoh_args(parser)
+    return parser
+
+
+def setup_logging(level: str) -> None:
+    logging.basicConfig(level=level, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+
+def run_service(name: str, args: argparse.Namespace, make_node: Callable[[ServiceContext], Node]) -> int:
+    """Run a service to completion; returns the process exit code."""
+    setup_logging(args.log_level)
+    try:
+        scenario = load_scenario(args.scenario) if getattr(args, "scenario", None) else None
+        keys = Keys(args.namespace)
+        conf = config_from_args(args)
+    except (ScenarioError, ZenohConfigError, ValueError) as exc:
+        print(f"swarmpath-{name}: {exc}", file=sys.stderr)
+        return 2
+
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        log.info("%s: signal %d, stopping", name, signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    try:
+        session = zenoh.open(conf)
+    except Exception as exc:
+        print(f"swarmpath-{name}: cannot open Zenoh session ({exc})", file=sys.stderr)
+        return 1
+    with session:
+        ctx = ServiceContext(name, args.instance, session, keys, scenario, stop)
+        try:
+            node = make_node(ctx)
+        except ValueError as exc:
+            print(f"swarmpath-{name}: {exc}", file=sys.stderr)
+            return 2
+        status_thread = _serve_status(ctx)
+        token = session.liveliness().declare_token(keys.alive(name, ctx.instance))
+        ctx.log.info("ready: %s/%s on namespace %s", name, ctx.instance, keys.ns)
+        try:
+            node.run()
+        finally:
+            stop.set()
+            token.undeclare()
+            ctx.undeclare_all()
+            status_thread.join(timeout=0.5)
+    ctx.log.info("stopped")
+    return 0
+
+
+def _serve_status(ctx: ServiceContext) -> threading.Thread:
+    """Answer status queries on a thread of our own (never inside a Zenoh callback)."""
+    queryable = ctx.track(ctx.session.declare_queryable(ctx.keys.svc_status(ctx.name, ctx.instance)))
+
+    def serve() -> None:
+        seq = 0
+        for query in queryable:  # ends when the queryable is undeclared
+            status = ctx.counters.status(ctx.name, ctx.instance, seq)
+            query.reply(query.key_expr, m.encode(status))
+            seq += 1
+
+    thread = threading.Thread(target=serve, name=f"{ctx.name}-status", daemon=True)
+    thread.start()
+    return thread
+
+
+class RateLoop:
+    """A fixed-rate loop on the monotonic clock that counts overruns and wakes on stop."""
+
+    def __init__(self, rate_hz: float, ctx: ServiceContext) -> None:
+        self.period = 1.0 / rate_hz
+        self._ctx = ctx
+        self._next = time.monotonic()
+
+    def sleep(self) -> bool:
+        """Wait for the next tick; False once the service is stopping."""
+        self._next += self.period
+        delay = self._next - time.monotonic()
+        if delay < 0:
+            self._ctx.counters.loop_overruns += 1
+            if delay < -5 * self.period:  # far behind: resynchronise instead of bursting
+                self._next = time.monotonic()
+            return not self._ctx.stop.is_set()
+        return not self._ctx.stop.wait(delay)

@@ -1,0 +1,305 @@
+"""Scenario files: the arena, the obstacles, the swarm and the parameters of one mission.
+
+``load_scenario(path)`` reads and validates a YAML file and raises :class:`ScenarioError`
+with one line naming the file and the field for anything wrong. The format is documented in
+README.md; tests and outside checks write their own files in it, so keys keep their meaning.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from shared.keys import check_name
+
+DRONE_RADIUS_M = 0.06
+"""A Crazyflie with propellers, treated as a disc of this radius [m]."""
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be flown; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A vertical pole: centre (x, y) [m, world], physical radius, APF and impedance radii [m]."""
+
+    name: str
+    center: tuple[float, float]
+    radius: float
+    r_apf: float
+    r_imp: float
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """APF gains (dimensionless), leader speed [m/s], goal threshold [m], publish rate [Hz]."""
+
+    k_att: float = 1.0
+    k_rep: float = 0.8
+    speed: float = 0.4
+    goal_threshold: float = 0.2
+    rate_hz: float = 100.0
+
+
+@dataclass(frozen=True)
+class ImpedanceParams:
+    """Virtual link: mass [kg], damping [N s/m], stiffness [N/m] (the paper's values)."""
+
+    mass: float = 1.9
+    damping: float = 12.6
+    stiffness: float = 20.88
+
+
+@dataclass(frozen=True)
+class FollowerParams:
+    """Leader-link force gain [N s/m] (force = -gain * leader velocity) and setpoint speed cap [m/s]."""
+
+    trail_gain: float = 4.0
+    max_speed: float = 1.0
+
+
+@dataclass(frozen=True)
+class Arena:
+    """Geofence box: min and max corners (x, y, z) [m, world]."""
+
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Formation:
+    """Ring formation: radius [m] and rotation [deg]."""
+
+    radius: float = 0.6
+    rotation_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One mission, validated."""
+
+    name: str
+    drone_ids: tuple[str, ...]
+    altitude: float
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    formation: Formation
+    obstacles: tuple[Obstacle, ...]
+    arena: Arena
+    planner: PlannerParams = field(default_factory=PlannerParams)
+    impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
+    follower: FollowerParams = field(default_factory=FollowerParams)
+    source: str = ""
+
+    def slot_offsets(self) -> np.ndarray:
+        """Formation offsets from the leader, shape (N, 3) [m, world]: slot i at angle
+        a = 2*pi*i/N + rotation, offset (-R cos a, R sin a, 0)."""
+        n = len(self.drone_ids)
+        angles = 2 * np.pi * np.arange(n) / n + math.radians(self.formation.rotation_deg)
+        r = self.formation.radius
+        return np.stack([-r * np.cos(angles), r * np.sin(angles), np.zeros(n)], axis=1)
+
+    def start_slots(self) -> np.ndarray:
+        """Each drone's formation slot at the start, on the ground, shape (N, 3) [m, world]."""
+        return self.slot_offsets() + np.array([*self.start, 0.0])
+
+    def goal_slots(self) -> np.ndarray:
+        """Each drone's formation slot at the goal, at flight altitude, shape (N, 3) [m, world]."""
+        return self.slot_offsets() + np.array([*self.goal, self.altitude])
+
+    def obstacle_array(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Obstacle centres (M, 2) [m], radii, r_apf and r_imp (M,) [m]."""
+        if not self.obstacles:
+            empty = np.zeros(0)
+            return np.zeros((0, 2)), empty, empty, empty
+        return (
+            np.array([o.center for o in self.obstacles], dtype=float),
+            np.array([o.radius for o in self.obstacles]),
+            np.array([o.r_apf for o in self.obstacles]),
+            np.array([o.r_imp for o in self.obstacles]),
+        )
+
+
+_TOP_KEYS = {"name", "drones", "altitude", "start", "goal", "formation", "obstacles", "arena",
+             "planner", "impedance", "follower", "description"}
+_REQUIRED = ("name", "drones", "altitude", "start", "goal")
+
+
+class _Reader:
+    """Field-by-field checks that raise with the file name and the field path."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, path: str, problem: str) -> ScenarioError:
+        return ScenarioError(f"{self.source}: {path}: {problem}")
+
+    def number(self, path: str, value: Any, positive: bool = False, minimum: float | None = None) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.fail(path, f"expected a finite number, got {value!r}")
+        if positive and value <= 0:
+            raise self.fail(path, f"must be positive, got {value!r}")
+        if minimum is not None and value < minimum:
+            raise self.fail(path, f"must be at least {minimum}, got {value!r}")
+        return float(value)
+
+    def vector(self, path: str, value: Any, size: int) -> tuple[float, ...]:
+        if not isinstance(value, list) or len(value) != size:
+            raise self.fail(path, f"expected a list of {size} numbers, got {value!r}")
+        return tuple(self.number(f"{path}[{i}]", x) for i, x in enumerate(value))
+
+    def mapping(self, path: str, value: Any) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(path, f"expected a mapping, got {type(value).__name__}")
+        return value
+
+    def params(self, path: str, value: Any, cls: type, positive: bool = True) -> Any:
+        """A mapping of numeric parameters into dataclass ``cls``; unknown keys are errors."""
+        raw = self.mapping(path, value)
+        known = {f for f in cls.__dataclass_fields__}
+        for key in raw:
+            if key not in known:
+                raise self.fail(f"{path}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
+        return cls(**{k: self.number(f"{path}.{k}", v, positive=positive) for k, v in raw.items()})
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate the scenario file at ``path``."""
+    source = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read ({exc.strerror or exc})") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise ScenarioError(f"{source}: not valid YAML{where}") from None
+    return parse_scenario(raw, source)
+
+
+def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
+    """Validate an already-parsed scenario mapping."""
+    r = _Reader(source)
+    raw = r.mapping("(top level)", raw)
+    for key in raw:
+        if key not in _TOP_KEYS:
+            raise r.fail(str(key), f"unknown top-level key (known: {', '.join(sorted(_TOP_KEYS))})")
+    for key in _REQUIRED:
+        if key not in raw:
+            raise r.fail(key, "missing")
+
+    name = raw["name"]
+    if not isinstance(name, str) or not name:
+        raise r.fail("name", f"expected a non-empty string, got {name!r}")
+    drone_ids = _drone_ids(r, raw["drones"])
+    altitude = r.number("altitude", raw["altitude"], positive=True)
+    if altitude > 10:
+        raise r.fail("altitude", f"{altitude} m is above the 10 m ceiling")
+    start = r.vector("start", raw["start"], 2)
+    goal = r.vector("goal", raw["goal"], 2)
+
+    formation = r.params("formation", raw.get("formation", {}), Formation, positive=False)
+    if formation.radius <= 0:
+        raise r.fail("formation.radius", f"must be positive, got {formation.radius}")
+
+    obstacles = _obstacles(r, raw.get("obstacles", []) or [])
+    planner = r.params("planner", raw.get("planner", {}), PlannerParams)
+    impedance = r.params("impedance", raw.get("impedance", {}), ImpedanceParams)
+    follower = r.params("follower", raw.get("follower", {}), FollowerParams)
+
+    for label, point in (("start", start), ("goal", goal)):
+        for o in obstacles:
+            if math.dist(point, o.center) <= o.radius + DRONE_RADIUS_M:
+                raise r.fail(label, f"{list(point)} is inside obstacle {o.name!r}")
+    arena = _arena(r, raw.get("arena"), start, goal, obstacles, formation.radius, altitude)
+    return Scenario(name=name, drone_ids=drone_ids, altitude=altitude, start=start, goal=goal,
+                    formation=formation, obstacles=obstacles, arena=arena, planner=planner,
+                    impedance=impedance, follower=follower, source=source)
+
+
+def _drone_ids(r: _Reader, value: Any) -> tuple[str, ...]:
+    if isinstance(value, bool):
+        raise r.fail("drones", f"expected a count or a list of ids, got {value!r}")
+    if isinstance(value, int):
+        if not 1 <= value <= 500:
+            raise r.fail("drones", f"count must be 1..500, got {value}")
+        return tuple(f"cf{i + 1}" for i in range(value))
+    if isinstance(value, list) and value:
+        ids = []
+        for i, item in enumerate(value):
+            if not isinstance(item, str):
+                raise r.fail(f"drones[{i}]", f"expected an id string, got {item!r}")
+            try:
+                ids.append(check_name("drone id", item))
+            except ValueError as exc:
+                raise r.fail(f"drones[{i}]", str(exc)) from None
+        if len(set(ids)) != len(ids):
+            raise r.fail("drones", "ids are not unique")
+        return tuple(ids)
+    raise r.fail("drones", f"expected a count or a non-empty list of ids, got {value!r}")
+
+
+def _obstacles(r: _Reader, value: Any) -> tuple[Obstacle, ...]:
+    if not isinstance(value, list):
+        raise r.fail("obstacles", f"expected a list, got {type(value).__name__}")
+    result: list[Obstacle] = []
+    names: set[str] = set()
+    for i, item in enumerate(value):
+        path = f"obstacles[{i}]"
+        item = r.mapping(path, item)
+        for key in ("name", "center", "radius", "r_apf", "r_imp"):
+            if key not in item:
+                raise r.fail(f"{path}.{key}", "missing")
+        extra = set(item) - {"name", "center", "radius", "r_apf", "r_imp"}
+        if extra:
+            raise r.fail(f"{path}.{sorted(extra)[0]}", "unknown key")
+        name = item["name"]
+        try:
+            check_name("obstacle name", name if isinstance(name, str) else "")
+        except ValueError:
+            raise r.fail(f"{path}.name", f"expected a name of letters, digits, '_' or '-', got {name!r}") from None
+        if name in names:
+            raise r.fail(f"{path}.name", f"duplicate obstacle name {name!r}")
+        names.add(name)
+        radius = r.number(f"{path}.radius", item["radius"], positive=True)
+        r_apf = r.number(f"{path}.r_apf", item["r_apf"], positive=True)
+        r_imp = r.number(f"{path}.r_imp", item["r_imp"], positive=True)
+        if r_apf <= radius:
+            raise r.fail(f"{path}.r_apf", f"must exceed the radius {radius}")
+        if r_imp <= radius:
+            raise r.fail(f"{path}.r_imp", f"must exceed the radius {radius}")
+        result.append(Obstacle(name, r.vector(f"{path}.center", item["center"], 2), radius, r_apf, r_imp))
+    return tuple(result)
+
+
+def _arena(r: _Reader, value: Any, start: tuple[float, ...], goal: tuple[float, ...],
+           obstacles: tuple[Obstacle, ...], formation_radius: float, altitude: float) -> Arena:
+    if value is None:
+        xy = np.array([start, goal, *[o.center for o in obstacles]])
+        margin = formation_radius + 1.0
+        lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
+        return Arena((float(lo[0]), float(lo[1]), 0.0), (float(hi[0]), float(hi[1]), max(2.0, altitude + 1.0)))
+    raw = r.mapping("arena", value)
+    for key in raw:
+        if key not in ("min", "max"):
+            raise r.fail(f"arena.{key}", "unknown key (known: max, min)")
+    for key in ("min", "max"):
+        if key not in raw:
+            raise r.fail(f"arena.{key}", "missing")
+    lo, hi = r.vector("arena.min", raw["min"], 3), r.vector("arena.max", raw["max"], 3)
+    if any(a >= b for a, b in zip(lo, hi, strict=True)):
+        raise r.fail("arena", "min must be below max on every axis")
+    if not lo[2] <= altitude <= hi[2]:
+        raise r.fail("altitude", f"{altitude} m is outside the arena's z range")
+    for label, point in (("start", start), ("goal", goal)):
+        if not (lo[0] <= point[0] <= hi[0] and lo[1] <= point[1] <= hi[1]):
+            raise r.fail(label, f"{list(point)} is outside the arena")
+    return Arena(lo, hi)  # type: ignore[arg-type]

@@ -1,0 +1,66 @@
+"""The one place CLI flags become a Zenoh configuration.
+
+Default: peer mode, multicast scouting off, connected to a router at tcp/127.0.0.1:7447
+(start one with ``swarmpath router``). A ``--zenoh-config FILE.json5`` is loaded first and
+the flags given on the command line override it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import zenoh
+
+from shared.keys import DEFAULT_NAMESPACE
+
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+MODES = ("peer", "client", "router")
+
+
+class ZenohConfigError(ValueError):
+    """A Zenoh flag or config file that cannot be used."""
+
+
+def add_zenoh_args(parser: argparse.ArgumentParser) -> None:
+    """Add the Zenoh and namespace flags every SwarmPath process takes."""
+    group = parser.add_argument_group("zenoh")
+    group.add_argument("--connect", action="append", metavar="ENDPOINT",
+                       help=f"endpoint to connect to, repeatable (default {DEFAULT_ROUTER})")
+    group.add_argument("--listen", action="append", metavar="ENDPOINT", help="endpoint to listen on, repeatable")
+    group.add_argument("--mode", choices=MODES, help="Zenoh session mode (default peer)")
+    group.add_argument("--zenoh-config", metavar="FILE.json5", help="Zenoh configuration file loaded first")
+    group.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="key expression prefix (default %(default)s)")
+
+
+def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = None, mode: str | None = None,
+                 config_file: str | None = None) -> zenoh.Config:
+    """Build a Zenoh config; a file's settings apply unless a flag overrides them."""
+    if config_file:
+        if not Path(config_file).is_file():
+            raise ZenohConfigError(f"{config_file}: no such Zenoh config file")
+        try:
+            conf = zenoh.Config.from_file(config_file)
+        except Exception as exc:  # zenoh raises ZError with the parser's message
+            raise ZenohConfigError(f"{config_file}: invalid Zenoh config ({exc})") from None
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        if connect is None and mode != "router":
+            connect = [DEFAULT_ROUTER]
+    try:
+        if mode or not config_file:
+            conf.insert_json5("mode", json.dumps(mode or "peer"))
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(connect))
+        if listen:
+            conf.insert_json5("listen/endpoints", json.dumps(listen))
+    except Exception as exc:
+        raise ZenohConfigError(f"bad Zenoh endpoint ({exc})") from None
+    return conf
+
+
+def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    """The Zenoh config the parsed flags of :func:`add_zenoh_args` describe."""
+    return zenoh_config(args.connect, args.listen, args.mode, args.zenoh_config)
