@@ -122,10 +122,12 @@ class SimDrones:
         if vertical.any():
             self._elapsed[vertical] += h
             u = self._elapsed[vertical] / self._duration[vertical]
-            self.reference[vertical, 2] = self._z_from[vertical] + (self._z_to[vertical] - self._z_from[vertical]) * smoothstep(u)
+            z_from, z_to = self._z_from[vertical], self._z_to[vertical]
+            self.reference[vertical, 2] = z_from + (z_to - z_from) * smoothstep(u)
 
         controlled = (self.mode == TAKING_OFF) | (self.mode == FLYING) | (self.mode == LANDING)
-        accel = p.omega**2 * (self.reference - self.position) + 2 * p.zeta * p.omega * (self.reference_velocity - self.velocity)
+        accel = p.omega**2 * (self.reference - self.position) \
+            + 2 * p.zeta * p.omega * (self.reference_velocity - self.velocity)
         norm = np.linalg.norm(accel, axis=1, keepdims=True)
         accel *= np.minimum(1.0, p.max_accel / np.maximum(norm, 1e-12))
         falling = self.mode == EMERGENCY
