@@ -1,0 +1,1 @@
+"""The ``swarmpath`` umbrella command: router, run, and every service."""

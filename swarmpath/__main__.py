@@ -1,0 +1,7 @@
+"""``python -m swarmpath``."""
+
+import sys
+
+from swarmpath.cli import main
+
+sys.exit(main())

@@ -1,0 +1,102 @@
+"""Child processes of ``swarmpath run``: started, watched, and always stopped.
+
+Children get ``PR_SET_PDEATHSIG`` (SIGTERM) so that even a SIGKILLed ``run`` leaves none
+behind; ``stop_all`` sends SIGTERM, waits, then SIGKILLs stragglers.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+log = logging.getLogger("swarmpath.run")
+
+_PR_SET_PDEATHSIG = 1
+try:
+    _libc: ctypes.CDLL | None = ctypes.CDLL("libc.so.6", use_errno=True)
+except OSError:  # not Linux: rely on stop_all alone
+    _libc = None
+
+
+def _die_with_parent() -> None:
+    if _libc is not None:
+        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free on ``host`` right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Child:
+    """A started process and the name we report it by."""
+
+    name: str
+    proc: subprocess.Popen[str]
+    ready_prefix: str | None = None
+    ready: threading.Event = field(default_factory=threading.Event)
+
+
+class ProcessGroup:
+    """Processes started by one ``run``."""
+
+    def __init__(self) -> None:
+        self.children: list[Child] = []
+
+    def start(self, name: str, argv: list[str], ready_prefix: str | None = None) -> Child:
+        """Start ``argv``; its stderr is ours, its stdout goes to our stderr. If ``ready_prefix`` is
+        given, ``child.ready`` is set when the child prints a line starting with it."""
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=None, text=True,
+                                preexec_fn=_die_with_parent)
+        child = Child(name, proc, ready_prefix)
+        threading.Thread(target=self._forward, args=(child,), daemon=True).start()
+        self.children.append(child)
+        return child
+
+    @staticmethod
+    def _forward(child: Child) -> None:
+        assert child.proc.stdout is not None
+        for line in child.proc.stdout:
+            if child.ready_prefix and line.startswith(child.ready_prefix):
+                child.ready.set()
+            sys.stderr.write(line)
+
+    def wait_ready_line(self, child: Child, timeout_s: float) -> None:
+        """Wait for ``child``'s ready line; raise if it exits first or the time runs out."""
+        deadline = time.monotonic() + timeout_s
+        while not child.ready.wait(0.05):
+            if child.proc.poll() is not None:
+                raise RuntimeError(f"{child.name} exited with code {child.proc.returncode} before it was ready")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{child.name} did not become ready within {timeout_s:.0f} s")
+
+    def dead(self) -> list[tuple[str, int]]:
+        """Children that have exited, with their exit codes."""
+        return [(c.name, c.proc.returncode) for c in self.children if c.proc.poll() is not None]
+
+    def stop(self, names: set[str] | None = None, timeout_s: float = 3.0) -> dict[str, int]:
+        """SIGTERM the named children (all if None), wait, SIGKILL stragglers; their exit codes."""
+        chosen = [c for c in self.children if names is None or c.name in names]
+        for c in chosen:
+            if c.proc.poll() is None:
+                c.proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + timeout_s
+        codes: dict[str, int] = {}
+        for c in chosen:
+            try:
+                codes[c.name] = c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning("%s did not stop within %.0f s; killing it", c.name, timeout_s)
+                c.proc.kill()
+                codes[c.name] = c.proc.wait()
+        return codes

@@ -1,0 +1,40 @@
+"""``swarmpath router``: a Zenoh router in a Python process (no zenohd binary needed)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+import zenoh
+
+from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, zenoh_config
+
+READY_LINE = "swarmpath-router: ready"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="swarmpath router", description="Run a Zenoh router.")
+    parser.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help=f"endpoint to listen on, repeatable (default {DEFAULT_ROUTER})")
+    parser.add_argument("--connect", action="append", metavar="ENDPOINT", help="other routers to connect to")
+    parser.add_argument("--zenoh-config", metavar="FILE.json5", help="Zenoh configuration file loaded first")
+    args = parser.parse_args(argv)
+    try:
+        conf = zenoh_config(args.connect, args.listen or [DEFAULT_ROUTER], "router", args.zenoh_config)
+    except ZenohConfigError as exc:
+        print(f"swarmpath router: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        session = zenoh.open(conf)
+    except Exception as exc:
+        print(f"swarmpath router: cannot start ({exc})", file=sys.stderr)
+        return 1
+    with session:
+        print(f"{READY_LINE} on {', '.join(args.listen or [DEFAULT_ROUTER])}", flush=True)
+        stop.wait()
+    return 0

@@ -1,0 +1,309 @@
+"""``swarmpath run SCENARIO``: fly a mission with every service as its own process.
+
+Starts a private router (unless ``--connect``), the planner, the followers, the mocap and
+radio bridges and the dashboard (which records); waits for every liveliness token; takes off,
+starts, waits for the goal, lands; stops every process; prints a summary computed from the
+recording. Any process that dies or never becomes ready aborts the run, naming it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import zenoh
+
+from shared import messages as m
+from shared.keys import Keys
+from shared.runtime import Mailbox, setup_logging
+from shared.scenario import Scenario, ScenarioError, load_scenario
+from shared.zenoh_config import add_zenoh_args, zenoh_config
+from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.router import READY_LINE
+from swarmpath.summary import summarize_recording
+
+log = logging.getLogger("swarmpath.run")
+
+EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED = 0, 1, 2, 3
+READY_TIMEOUT_S = 30.0
+TAKEOFF_TIMEOUT_S = 30.0
+LAND_TIMEOUT_S = 30.0
+SETTLE_TOLERANCE_M = 0.05
+AUTO_GROUPING_ABOVE = 8
+AUTO_GROUP_SIZE = 10
+
+
+class RunError(RuntimeError):
+    """The run cannot go on; ``code`` is the exit status."""
+
+    def __init__(self, message: str, code: int) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def add_run_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO.yaml")
+    parser.add_argument("--record", metavar="FILE.mcap", help="recording path (default runs/<name>-<time>.mcap)")
+    parser.add_argument("--json", action="store_true", help="print only the summary as JSON on stdout")
+    parser.add_argument("--dashboard-port", type=int, help="dashboard HTTP port (default: a free one)")
+    parser.add_argument("--timeout", type=float, default=120.0, help="mission time limit [s] (default %(default)s)")
+    parser.add_argument("--drones-per-follower", type=int, default=0,
+                        help=f"drones per follower process (default: 1 up to {AUTO_GROUPING_ABOVE} drones, "
+                             f"else {AUTO_GROUP_SIZE})")
+    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    add_zenoh_args(parser)
+
+
+def follower_groups(drone_ids: tuple[str, ...], per_process: int) -> list[list[str]]:
+    """Split the drones into follower processes of ``per_process`` drones (0: automatic)."""
+    if per_process <= 0:
+        per_process = 1 if len(drone_ids) <= AUTO_GROUPING_ABOVE else AUTO_GROUP_SIZE
+    return [list(drone_ids[i:i + per_process]) for i in range(0, len(drone_ids), per_process)]
+
+
+class MissionWatch:
+    """The run's view of the bus: leader, drone status and poses (keep-latest), liveliness."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, scenario: Scenario) -> None:
+        self.keys, self.scenario = keys, scenario
+        self.mailbox = Mailbox()
+        self._alive_lock = threading.Lock()
+        self.alive: set[str] = set()
+        self._entities = [
+            session.declare_subscriber(keys.leader_state, self.mailbox.put_latest),
+            session.declare_subscriber(f"{keys.ns}/drone/*/status", self.mailbox.put_latest),
+            session.declare_subscriber(f"{keys.ns}/drone/*/pose", self.mailbox.put_latest),
+            session.liveliness().declare_subscriber(keys.alive_all, self._on_alive, history=True),
+        ]
+        self.leader: m.LeaderState | None = None
+        self.status: dict[str, m.DroneStatus] = {}
+        self.pose: dict[str, m.Pose] = {}
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        with self._alive_lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(str(sample.key_expr))
+            else:
+                self.alive.discard(str(sample.key_expr))
+        self.mailbox.arrived.set()
+
+    def refresh(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for news, then decode what arrived."""
+        self.mailbox.arrived.wait(timeout_s)
+        latest, _ = self.mailbox.take()
+        for key, payload in latest.items():
+            cls = self.keys.message_type(key)
+            try:
+                msg = m.decode(cls, payload) if cls else None
+            except m.DecodeError:
+                continue
+            parsed = self.keys.drone_topic(key)
+            if isinstance(msg, m.LeaderState):
+                self.leader = msg
+            elif isinstance(msg, m.DroneStatus) and parsed:
+                self.status[parsed[0]] = msg
+            elif isinstance(msg, m.Pose) and parsed:
+                self.pose[parsed[0]] = msg
+
+    def missing_tokens(self, expected: set[str]) -> set[str]:
+        with self._alive_lock:
+            return expected - self.alive
+
+    def all_in_state(self, state: str) -> bool:
+        return all(self.status.get(d) is not None and self.status[d].state == state for d in self.scenario.drone_ids)
+
+    def at_goal(self) -> bool:
+        if self.leader is None or self.leader.phase != "reached":
+            return False
+        slots = self.scenario.goal_slots()
+        for i, d in enumerate(self.scenario.drone_ids):
+            pose = self.pose.get(d)
+            if pose is None or math.dist(pose.position, slots[i]) > SETTLE_TOLERANCE_M:
+                return False
+        return True
+
+    def close(self) -> None:
+        for entity in reversed(self._entities):
+            entity.undeclare()
+
+
+class Mission:
+    """One ``run``: the processes, the watch, the steps."""
+
+    def __init__(self, args: argparse.Namespace, scenario: Scenario) -> None:
+        self.args, self.scenario = args, scenario
+        self.keys = Keys(args.namespace)
+        self.procs = ProcessGroup()
+        stamp = time.strftime("%Y%m%dT%H%M%S")
+        self.record = Path(args.record or f"runs/{scenario.name}-{stamp}.mcap")
+        self.expected: dict[str, str] = {}  # liveliness key -> process name
+
+    def _check_processes(self) -> None:
+        dead = self.procs.dead()
+        if dead:
+            name, code = dead[0]
+            raise RunError(f"{name} exited unexpectedly with code {code}", EXIT_PROCESS_FAILED)
+
+    def _wait(self, watch: MissionWatch, done: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            watch.refresh(0.05)
+            self._check_processes()
+            if done():
+                return
+            if time.monotonic() > deadline:
+                raise RunError(f"timed out after {timeout_s:.0f} s waiting for {what}", EXIT_MISSION_FAILED)
+
+    def start_processes(self) -> list[str]:
+        """Start the router (unless joining one) and every service; the endpoints to connect to."""
+        py = sys.executable
+        connect = self.args.connect
+        if not connect:
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            router = self.procs.start("router", [py, "-m", "swarmpath", "router", "--listen", endpoint],
+                                      ready_prefix=READY_LINE)
+            self.procs.wait_ready_line(router, READY_TIMEOUT_S)
+            connect = [endpoint]
+        common = [*(arg for e in connect for arg in ("--connect", e)), "--namespace", self.keys.ns,
+                  "--scenario", self.scenario.source, "--log-level", self.args.log_level]
+        if self.args.zenoh_config:
+            common += ["--zenoh-config", self.args.zenoh_config]
+        port = self.args.dashboard_port or free_port()
+        services: list[tuple[str, str, str, list[str]]] = [
+            ("planner", "main", "services.planner", []),
+            ("radio", "main", "services.radio_bridge", ["--backend", "sim"]),
+            ("mocap", "main", "services.mocap_bridge", ["--source", "sim"]),
+            ("dashboard", "main", "services.dashboard", ["--port", str(port), "--record", str(self.record)]),
+        ]
+        for group in follower_groups(self.scenario.drone_ids, self.args.drones_per_follower):
+            instance = group[0] if len(group) == 1 else f"{group[0]}_to_{group[-1]}"
+            services.append(("follower", instance, "services.follower",
+                             ["--drones", ",".join(group), "--instance", instance]))
+        for service, instance, module, extra in services:
+            name = service if instance == "main" else f"{service}/{instance}"
+            self.procs.start(name, [py, "-m", module, *common, *extra])
+            self.expected[self.keys.alive(service, instance)] = name
+        log.info("dashboard: http://127.0.0.1:%d (recording to %s)", port, self.record)
+        if not self.args.json:
+            print(f"dashboard: http://127.0.0.1:{port}", flush=True)
+        return connect
+
+    def fly(self, connect: list[str]) -> None:
+        """Wait for readiness, take off, start, reach the goal, land."""
+        with zenoh.open(zenoh_config(connect=connect, config_file=self.args.zenoh_config)) as session:
+            watch = MissionWatch(session, self.keys, self.scenario)
+            cmd = session.declare_publisher(self.keys.cmd)
+            seq = 0
+
+            def send(command: str) -> None:
+                nonlocal seq
+                cmd.put(m.encode(m.Command(stamp_ns=time.time_ns(), seq=seq, command=command, drones=())))
+                seq += 1
+                log.info("sent %s", command)
+
+            airborne = False
+            try:
+                try:
+                    self._wait(watch, lambda: not watch.missing_tokens(set(self.expected)), READY_TIMEOUT_S,
+                               "services to become ready")
+                except RunError as exc:
+                    missing = sorted(self.expected[k] for k in watch.missing_tokens(set(self.expected)))
+                    if missing:
+                        raise RunError(f"{exc}: not ready: {', '.join(missing)}", EXIT_PROCESS_FAILED) from None
+                    raise
+                log.info("all %d services ready", len(self.expected))
+                send("takeoff")
+                airborne = True
+                self._wait(watch, lambda: watch.all_in_state("flying"), TAKEOFF_TIMEOUT_S, "take-off")
+                send("start")
+                started = time.monotonic()
+                self._wait(watch, watch.at_goal, self.args.timeout, "the swarm to reach the goal")
+                log.info("goal reached after %.1f s", time.monotonic() - started)
+                send("land")
+                self._wait(watch, lambda: watch.all_in_state("landed"), LAND_TIMEOUT_S, "landing")
+            except BaseException:
+                if airborne:
+                    send("land")  # whatever went wrong, bring the drones down
+                raise
+            finally:
+                cmd.undeclare()
+                watch.close()
+
+    def stop(self) -> None:
+        """Stop the services, then the recorder, then the router."""
+        others = {c.name for c in self.procs.children} - {"dashboard", "router"}
+        self.procs.stop(others)
+        codes = self.procs.stop({"dashboard"})
+        self.procs.stop({"router"})
+        if codes.get("dashboard", 0) != 0:
+            log.warning("dashboard exited with %s; the recording may be incomplete", codes["dashboard"])
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``swarmpath run``; returns the exit code."""
+    setup_logging(args.log_level)
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"swarmpath run: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.timeout <= 0:
+        print("swarmpath run: --timeout must be positive", file=sys.stderr)
+        return EXIT_USAGE
+
+    def interrupted(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupted)
+    mission = Mission(args, scenario)
+    failure: RunError | None = None
+    try:
+        connect = mission.start_processes()
+        mission.fly(connect)
+    except RunError as exc:
+        failure = exc
+    except RuntimeError as exc:
+        failure = RunError(str(exc), EXIT_PROCESS_FAILED)
+    except KeyboardInterrupt:
+        failure = RunError("interrupted", 130)
+    finally:
+        mission.stop()
+    if failure is not None:
+        print(f"swarmpath run: {failure}", file=sys.stderr)
+        if failure.code != EXIT_MISSION_FAILED or not mission.record.exists():
+            return failure.code
+    summary = summarize_recording(mission.record, scenario, args.namespace)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_summary(summary))
+    if failure is not None:
+        return failure.code
+    return EXIT_OK if summary["reached_goal"] and summary["collisions"] == 0 else EXIT_MISSION_FAILED
+
+
+def format_summary(summary: dict) -> str:
+    """The summary as a few human-readable lines."""
+    outcome = "reached the goal" if summary["reached_goal"] else "did NOT reach the goal"
+    if summary["completion_time_s"] is not None:
+        outcome += f" in {summary['completion_time_s']:.1f} s"
+    lines = [f"scenario {summary['scenario']}: {outcome}, {summary['collisions']} collision(s)"]
+    for drone_id, d in summary["drones"].items():
+        clearance = d["min_obstacle_clearance_m"]
+        lines.append(f"  {drone_id}: path {d['path_length_m']:.2f} m, min clearance "
+                     + ("n/a" if clearance is None else f"{clearance:.3f} m"))
+    if summary["pairs"]:
+        lo = min(p["min_distance_m"] for p in summary["pairs"].values())
+        hi = max(p["max_distance_m"] for p in summary["pairs"].values())
+        lines.append(f"  pair distances: {lo:.2f} .. {hi:.2f} m")
+    lines.append(f"  recording: {summary['recording']}")
+    return "\n".join(lines)
+

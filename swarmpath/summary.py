@@ -1,0 +1,124 @@
+"""The mission summary, computed from a recording (drone positions from the recorded poses).
+
+Shape (read by outside checks; keep it)::
+
+    {"scenario", "method", "reached_goal", "completion_time_s",
+     "drones": {id: {"path_length_m", "min_obstacle_clearance_m"}},
+     "pairs": {"cf1-cf2": {"min_distance_m", "max_distance_m"}},
+     "collisions", "recording"}
+
+The mission window runs from the ``start`` command to the ``land`` command (or the end of the
+recording). Completion time runs from ``start`` until every drone is within
+``GOAL_TOLERANCE_M`` of its goal slot. Clearance is the least horizontal distance from a
+drone's centre to an obstacle's surface; a collision is a clearance under the drone radius or two
+drones closer than twice it.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shared import messages as m
+from shared.keys import Keys
+from shared.scenario import DRONE_RADIUS_M, Scenario
+from swarmpath.recording import read_records
+
+GOAL_TOLERANCE_M = 0.2
+
+
+@dataclass
+class Trajectories:
+    """Drone positions on common time stamps: times (T,) [s since start], positions (N, T, 3) [m, world]."""
+
+    ids: list[str]
+    times: np.ndarray
+    positions: np.ndarray
+
+
+def load_mission(path: str | Path, scenario: Scenario, namespace: str = "swarm") -> tuple[Trajectories, float | None]:
+    """Trajectories in the mission window and the start command's stamp [ns] (None if never started)."""
+    keys = Keys(namespace)
+    frames: dict[int, dict[str, tuple[float, ...]]] = defaultdict(dict)
+    start_ns: int | None = None
+    land_ns: int | None = None
+    for rec in read_records(path):
+        if rec.topic == keys.cmd:
+            try:
+                cmd = m.decode(m.Command, rec.data)
+            except m.DecodeError:
+                continue
+            if cmd.command == "start" and start_ns is None:
+                start_ns = cmd.stamp_ns
+            elif cmd.command in ("land", "estop") and start_ns is not None and land_ns is None:
+                land_ns = cmd.stamp_ns
+            continue
+        parsed = keys.drone_topic(rec.topic)
+        if parsed is None or parsed[1] != "pose":
+            continue
+        try:
+            pose = m.decode(m.Pose, rec.data)
+        except m.DecodeError:
+            continue
+        frames[pose.stamp_ns][parsed[0]] = pose.position
+    ids = list(scenario.drone_ids)
+    stamps = sorted(s for s, frame in frames.items() if all(d in frame for d in ids))
+    if start_ns is not None:
+        stamps = [s for s in stamps if s >= start_ns and (land_ns is None or s <= land_ns)]
+    positions = np.array([[frames[s][d] for s in stamps] for d in ids], dtype=float).reshape(len(ids), len(stamps), 3)
+    origin = start_ns if start_ns is not None else (stamps[0] if stamps else 0)
+    times = (np.array(stamps, dtype=np.int64) - origin) / 1e9
+    return Trajectories(ids, times, positions), start_ns
+
+
+def summarize(traj: Trajectories, scenario: Scenario, method: str = "swarmpath",
+              recording: str | None = None, started: bool = True) -> dict[str, Any]:
+    """The summary of ``traj`` (see the module docstring)."""
+    pos = traj.positions
+    n, t = pos.shape[0], pos.shape[1]
+    drones: dict[str, dict[str, float | None]] = {}
+    centers, radii, _, _ = scenario.obstacle_array()
+    collisions = 0
+    for i, drone_id in enumerate(traj.ids):
+        steps = np.linalg.norm(np.diff(pos[i], axis=0), axis=1) if t > 1 else np.zeros(0)
+        clearance = None
+        if len(centers) and t:
+            gaps = np.linalg.norm(pos[i, :, None, :2] - centers[None], axis=2) - radii[None]
+            clearance = float(gaps.min())
+            collisions += int(np.any(gaps.min(axis=1) < DRONE_RADIUS_M))
+        drones[drone_id] = {"path_length_m": round(float(steps.sum()), 4),
+                            "min_obstacle_clearance_m": None if clearance is None else round(clearance, 4)}
+    pairs: dict[str, dict[str, float]] = {}
+    for i in range(n):
+        for j in range(i + 1, n):
+            dist = np.linalg.norm(pos[i] - pos[j], axis=1) if t else np.zeros(1)
+            pairs[f"{traj.ids[i]}-{traj.ids[j]}"] = {"min_distance_m": round(float(dist.min()), 4),
+                                                     "max_distance_m": round(float(dist.max()), 4)}
+            collisions += int(np.any(dist < 2 * DRONE_RADIUS_M))
+    completion = None
+    if started and t:
+        error = np.linalg.norm(pos - scenario.goal_slots()[:, None, :], axis=2).max(axis=0)
+        arrived = np.flatnonzero(error <= GOAL_TOLERANCE_M)
+        if len(arrived):
+            completion = round(float(traj.times[arrived[0]]), 3)
+    return {
+        "scenario": scenario.name,
+        "method": method,
+        "reached_goal": completion is not None,
+        "completion_time_s": completion,
+        "drones": drones,
+        "pairs": pairs,
+        "collisions": collisions,
+        "recording": recording,
+    }
+
+
+def summarize_recording(path: str | Path, scenario: Scenario, namespace: str = "swarm",
+                        method: str = "swarmpath") -> dict[str, Any]:
+    """Load ``path`` and summarise it."""
+    traj, start_ns = load_mission(path, scenario, namespace)
+    return summarize(traj, scenario, method, str(path), started=start_ns is not None)
