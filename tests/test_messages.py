@@ -1,0 +1,81 @@
+"""The codec: round trips, and every kind of bad payload rejected with DecodeError."""
+
+from __future__ import annotations
+
+import math
+
+import msgpack
+import pytest
+
+from shared import messages as m
+
+
+def pose(**overrides: object) -> dict:
+    body = {"v": m.SCHEMA_VERSION, "stamp_ns": 1, "seq": 2, "position": [1.0, 2.0, 3.0],
+            "orientation": [0.0, 0.0, 0.0, 1.0]}
+    body.update(overrides)
+    return body
+
+
+def test_round_trip_every_type_keeps_fields() -> None:
+    msg = m.LeaderState(stamp_ns=123, seq=4, position=(1.0, -2.0, 1.0), velocity=(0.4, 0.0, 0.0),
+                        phase="running", progress=0.5)
+    assert m.decode(m.LeaderState, m.encode(msg)) == msg
+    truth = m.SimTruth(stamp_ns=1, seq=0, ids=("cf1", "cf2"), positions=((0.0, 0.0, 1.0), (1.0, 1.0, 1.0)),
+                       velocities=((0.0, 0.0, 0.0), (0.1, 0.0, 0.0)))
+    assert m.decode(m.SimTruth, m.encode(truth)) == truth
+    cmd = m.Command(stamp_ns=5, seq=1, command="land", drones=("cf3",))
+    assert m.decode(m.Command, m.encode(cmd)).drones == ("cf3",)
+
+
+def test_integers_decode_as_floats_for_float_fields() -> None:
+    decoded = m.decode(m.Pose, msgpack.packb(pose(position=[1, 2, 3])))
+    assert decoded.position == (1.0, 2.0, 3.0)
+    assert all(isinstance(x, float) for x in decoded.position)
+
+
+@pytest.mark.parametrize(("payload", "problem"), [
+    (b"\xc1\xc1\xc1", "not msgpack"),
+    (b"", "not msgpack"),
+    (msgpack.packb([1, 2, 3]), "expected a map"),
+    (msgpack.packb(pose(v=99)), "schema version"),
+    (msgpack.packb({k: v for k, v in pose().items() if k != "position"}), "missing field 'position'"),
+    (msgpack.packb(pose(position=[1.0, 2.0])), "expected 3 numbers"),
+    (msgpack.packb(pose(position=["a", 2.0, 3.0])), "expected a number"),
+    (msgpack.packb(pose(position=[True, 2.0, 3.0])), "expected a number"),
+    (msgpack.packb(pose(position=[math.nan, 0.0, 0.0])), "not finite"),
+    (msgpack.packb(pose(position=[math.inf, 0.0, 0.0])), "not finite"),
+    (msgpack.packb(pose(position=[1e9, 0.0, 0.0])), "exceeds"),
+    (msgpack.packb(pose(stamp_ns=-1)), "stamp_ns"),
+    (msgpack.packb(pose(seq=1.5)), "seq"),
+    (msgpack.packb(pose(orientation=[0, 0, 0, 5])), "exceeds"),
+])
+def test_bad_payloads_are_rejected(payload: bytes, problem: str) -> None:
+    with pytest.raises(m.DecodeError, match=problem):
+        m.decode(m.Pose, payload)
+
+
+def test_enum_and_string_fields_are_checked() -> None:
+    body = {"v": 1, "stamp_ns": 0, "seq": 0, "command": "selfdestruct", "drones": []}
+    with pytest.raises(m.DecodeError, match="not one of"):
+        m.decode(m.Command, msgpack.packb(body))
+    body["command"], body["drones"] = "land", [7]
+    with pytest.raises(m.DecodeError, match="expected a string"):
+        m.decode(m.Command, msgpack.packb(body))
+    body["drones"] = ["x" * 1000]
+    with pytest.raises(m.DecodeError, match="longer than"):
+        m.decode(m.Command, msgpack.packb(body))
+
+
+def test_sim_truth_lengths_must_agree() -> None:
+    body = {"v": 1, "stamp_ns": 0, "seq": 0, "ids": ["cf1", "cf2"], "positions": [[0, 0, 0]],
+            "velocities": [[0, 0, 0]]}
+    with pytest.raises(m.DecodeError, match="differ in length"):
+        m.decode(m.SimTruth, msgpack.packb(body))
+
+
+def test_json_schema_lists_every_field_with_its_unit() -> None:
+    schema = m.json_schema(m.Setpoint)
+    assert set(schema["required"]) == {"v", "stamp_ns", "seq", "position", "velocity", "yaw"}
+    assert "[m, world]" in schema["properties"]["position"]["description"]
+    assert m.json_schema(m.DroneStatus)["properties"]["state"]["enum"] == list(m.DRONE_STATES)
