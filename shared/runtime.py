@@ -249,13 +249,14 @@ def run_service(name: str, args: argparse.Namespace, make_node: Callable[[Servic
 
 def _serve_status(ctx: ServiceContext) -> threading.Thread:
     """Answer status queries on a thread of our own (never inside a Zenoh callback)."""
-    queryable = ctx.track(ctx.session.declare_queryable(ctx.keys.svc_status(ctx.name, ctx.instance)))
+    key = ctx.keys.svc_status(ctx.name, ctx.instance)
+    queryable = ctx.track(ctx.session.declare_queryable(key))
 
     def serve() -> None:
         seq = 0
         for query in queryable:  # ends when the queryable is undeclared
             status = ctx.counters.status(ctx.name, ctx.instance, seq)
-            query.reply(query.key_expr, m.encode(status))
+            query.reply(key, m.encode(status))
             seq += 1
 
     thread = threading.Thread(target=serve, name=f"{ctx.name}-status", daemon=True)

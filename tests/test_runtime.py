@@ -1,0 +1,67 @@
+"""The service runtime with real processes over a real router: readiness, status, bad input, shutdown."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import msgpack
+
+from shared import messages as m
+from swarmpath.processes import ProcessGroup
+from tests.zenoh_helpers import Liveliness, open_session, query_status, wait_until
+
+
+def test_planner_ready_status_bad_input_and_clean_shutdown(router: str, gate_path) -> None:
+    procs = ProcessGroup()
+    with open_session(router) as session:
+        live = Liveliness(session)
+        leader: list[m.LeaderState] = []
+        arrived = threading.Event()
+
+        def on_leader(sample) -> None:
+            leader.append(m.decode(m.LeaderState, sample.payload.to_bytes()))
+            arrived.set()
+
+        sub = session.declare_subscriber("swarm/leader/state", on_leader)
+        child = procs.start("planner", [sys.executable, "-m", "services.planner", "--connect", router,
+                                        "--scenario", str(gate_path)])
+        try:
+            assert live.wait("swarm/alive/planner/main"), "planner never declared its liveliness token"
+            assert wait_until(lambda: len(leader) > 5, poll=arrived)
+            assert leader[-1].phase == "idle"
+            seqs = [msg.seq for msg in leader]
+            assert seqs == sorted(seqs)
+
+            session.put("swarm/cmd", b"\xc1 definitely not msgpack")
+            session.put("swarm/cmd", msgpack.packb({"v": 1, "stamp_ns": 0, "seq": 0, "command": "fly!",
+                                                    "drones": []}))
+            assert wait_until(lambda: query_status(session, "swarm/svc/planner/main/status").bad_inputs == 2)
+            assert child.proc.poll() is None, "a bad message must not kill the service"
+
+            good = m.Command(stamp_ns=time.time_ns(), seq=1, command="start", drones=())
+            session.put("swarm/cmd", m.encode(good))
+            assert wait_until(lambda: leader[-1].phase == "running", poll=arrived)
+            status = query_status(session, "swarm/svc/planner/main/status")
+            assert status.msgs_in == 1 and status.msgs_out > 5 and status.uptime_s > 0
+
+            child.proc.terminate()
+            started = time.monotonic()
+            assert child.proc.wait(timeout=5) == 0
+            elapsed = time.monotonic() - started
+            assert elapsed < 2.0, f"took {elapsed:.2f} s to stop after SIGTERM (spec: 1 s)"
+            assert live.wait("swarm/alive/planner/main", present=False, timeout=5)
+        finally:
+            sub.undeclare()
+            procs.stop()
+
+
+def test_bad_flags_exit_2_with_one_line(gate_path) -> None:
+    import subprocess
+
+    result = subprocess.run([sys.executable, "-m", "services.follower", "--scenario", str(gate_path),
+                             "--zenoh-config", "/nonexistent.json5"], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1].endswith("/nonexistent.json5: no such Zenoh config file")
+    assert "Traceback" not in result.stderr
