@@ -44,7 +44,7 @@ def read_records(path: str | Path) -> Iterator[Record]:
         f.seek(0)
         count = 0
         try:
-            for _schema, channel, message in NonSeekingReader(f).iter_messages():
+            for _schema, channel, message in NonSeekingReader(f).iter_messages(log_time_order=False):
                 count += 1
                 yield Record(channel.topic, message.log_time, message.data)
         except Exception as exc:

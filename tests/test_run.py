@@ -1,0 +1,93 @@
+"""``swarmpath run`` end to end, as a user runs it: real processes, real Zenoh, a real MCAP file."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+from shared import messages as m
+from swarmpath.recording import read_records
+from tests.conftest import ROOT, SCENARIOS, run_cli
+
+
+def processes_mentioning(text: str) -> list[int]:
+    """PIDs of live processes whose command line contains ``text``."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if text in cmdline:
+            found.append(int(entry))
+    return found
+
+
+def test_run_gate_flies_to_the_goal_and_records_everything(tmp_path: Path) -> None:
+    scenario = tmp_path / "gate.yaml"
+    shutil.copy(SCENARIOS / "gate.yaml", scenario)
+    record = tmp_path / "gate.mcap"
+    result = run_cli("run", str(scenario), "--json", "--record", str(record), timeout=240)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads(result.stdout)  # stdout holds the JSON and nothing else
+
+    assert summary["scenario"] == "gate" and summary["method"] == "swarmpath"
+    assert summary["reached_goal"] is True
+    assert summary["collisions"] == 0
+    assert set(summary["drones"]) == {"cf1", "cf2", "cf3", "cf4"}
+    assert len(summary["pairs"]) == 6
+    assert 5.0 < summary["completion_time_s"] < 40.0
+    for drone in summary["drones"].values():
+        assert 5.0 < drone["path_length_m"] < 9.0  # start-goal distance is 5.83 m
+        assert drone["min_obstacle_clearance_m"] > 0.06
+    for pair in summary["pairs"].values():
+        assert 0.12 < pair["min_distance_m"] <= pair["max_distance_m"] < 1.5
+    assert Path(summary["recording"]) == record
+
+    topics = Counter(r.topic for r in read_records(record))
+    for drone_id in ("cf1", "cf2", "cf3", "cf4"):
+        assert topics[f"swarm/drone/{drone_id}/pose"] > 500
+        assert topics[f"swarm/drone/{drone_id}/setpoint"] > 500
+        assert topics[f"swarm/drone/{drone_id}/status"] > 10
+    assert topics["swarm/leader/state"] > 500 and topics["swarm/cmd"] >= 3
+    commands = [m.decode(m.Command, r.data).command for r in read_records(record) if r.topic == "swarm/cmd"]
+    assert commands[:3] == ["takeoff", "start", "land"]
+
+    assert processes_mentioning(str(scenario)) == [], "run left processes behind"
+
+
+def test_run_aborts_naming_a_process_that_dies(tmp_path: Path) -> None:
+    scenario = tmp_path / "gate.yaml"
+    shutil.copy(SCENARIOS / "gate.yaml", scenario)
+    proc = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(scenario), "--json",
+                             "--record", str(tmp_path / "r.mcap")], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr is not None
+        lines = []
+        for line in proc.stderr:  # wait for the run's own ready line
+            lines.append(line)
+            if "sent takeoff" in line:
+                break
+        victim = [pid for pid in processes_mentioning(str(scenario)) if pid in _followers_of("cf2")]
+        assert victim, "".join(lines)
+        os.kill(victim[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 3
+    assert "follower/cf2 exited unexpectedly" in err
+    assert processes_mentioning(str(scenario)) == [], "run must wait for every child it stopped"
+
+
+def _followers_of(drone_id: str) -> set[int]:
+    return set(processes_mentioning(f"--drones {drone_id} --instance {drone_id}"))
