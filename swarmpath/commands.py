@@ -1,0 +1,108 @@
+"""``swarmpath cmd`` (send a mission command) and ``swarmpath status`` (query every service)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import threading
+import time
+
+import zenoh
+
+from shared import messages as m
+from shared.keys import Keys, check_name
+from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
+
+STATUS_TIMEOUT_S = 2.0
+DISCOVERY_TIMEOUT_S = 3.0
+
+
+def wait_matching(entity: zenoh.Publisher | zenoh.Querier, timeout_s: float = DISCOVERY_TIMEOUT_S) -> bool:
+    """Wait until Zenoh knows a subscriber (or queryable) matching ``entity``; False on time-out."""
+    matched = threading.Event()
+    listener = entity.declare_matching_listener(lambda status: matched.set() if status.matching else None)
+    try:
+        return entity.matching_status.matching or matched.wait(timeout_s)
+    finally:
+        listener.undeclare()
+
+
+def add_cmd_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("command", choices=m.COMMANDS)
+    parser.add_argument("--drones", metavar="ID[,ID...]", default="", help="only these drones (default: all)")
+    add_zenoh_args(parser)
+
+
+def add_status_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    add_zenoh_args(parser)
+
+
+def _open(args: argparse.Namespace) -> zenoh.Session | None:
+    try:
+        Keys(args.namespace)
+        return zenoh.open(config_from_args(args))
+    except (ZenohConfigError, ValueError) as exc:
+        print(f"swarmpath: {exc}", file=sys.stderr)
+    except Exception as exc:
+        print(f"swarmpath: cannot open Zenoh session ({exc})", file=sys.stderr)
+    return None
+
+
+def send_command(args: argparse.Namespace) -> int:
+    drones = tuple(d.strip() for d in args.drones.split(",") if d.strip())
+    try:
+        for d in drones:
+            check_name("drone id", d)
+    except ValueError as exc:
+        print(f"swarmpath cmd: {exc}", file=sys.stderr)
+        return 2
+    session = _open(args)
+    if session is None:
+        return 2
+    with session:
+        publisher = session.declare_publisher(Keys(args.namespace).cmd)
+        if not wait_matching(publisher):
+            print(f"swarmpath cmd: no service listens on {Keys(args.namespace).cmd}; nothing sent", file=sys.stderr)
+            return 1
+        msg = m.Command(stamp_ns=time.time_ns(), seq=0, command=args.command, drones=drones)
+        publisher.put(m.encode(msg))
+        publisher.undeclare()
+    print(f"sent {args.command} to {', '.join(drones) or 'all drones'}")
+    return 0
+
+
+def show_status(args: argparse.Namespace) -> int:
+    session = _open(args)
+    if session is None:
+        return 2
+    keys = Keys(args.namespace)
+    statuses = []
+    with session:
+        querier = session.declare_querier(f"{keys.ns}/svc/**")
+        wait_matching(querier)
+        querier.undeclare()
+        alive = [keys.alive_parts(str(r.ok.key_expr)) for r in session.liveliness().get(keys.alive_all)
+                 if r.ok is not None]
+        for service, instance in filter(None, alive):  # ask each live service by its own key
+            for reply in session.get(keys.svc_status(service, instance), timeout=STATUS_TIMEOUT_S,
+                                     consolidation=zenoh.ConsolidationMode.NONE):
+                if reply.ok is None:
+                    continue
+                try:
+                    statuses.append(m.decode(m.ServiceStatus, reply.ok.payload.to_bytes()))
+                except m.DecodeError:
+                    continue
+    statuses.sort(key=lambda s: (s.service, s.instance))
+    if args.json:
+        print(json.dumps([dataclasses.asdict(s) for s in statuses]))
+    elif not statuses:
+        print("no service answered")
+    else:
+        print(f"{'service':<12}{'instance':<16}{'in':>9}{'out':>9}{'bad':>6}{'overruns':>10}{'uptime':>9}")
+        for s in statuses:
+            print(f"{s.service:<12}{s.instance:<16}{s.msgs_in:>9}{s.msgs_out:>9}{s.bad_inputs:>6}"
+                  f"{s.loop_overruns:>10}{s.uptime_s:>8.0f}s")
+    return 0
