@@ -61,6 +61,12 @@ def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = No
     return conf
 
 
-def config_from_args(args: argparse.Namespace) -> zenoh.Config:
-    """The Zenoh config the parsed flags of :func:`add_zenoh_args` describe."""
-    return zenoh_config(args.connect, args.listen, args.mode, args.zenoh_config)
+def config_from_args(args: argparse.Namespace, default_mode: str = "peer") -> zenoh.Config:
+    """The Zenoh config the parsed flags of :func:`add_zenoh_args` describe.
+
+    Services are peers (they also link to each other directly). Short-lived tools (``swarmpath
+    cmd``, ``status``, ``run``'s own session) pass ``default_mode="client"``: a client gets every
+    declaration through its router before ``zenoh.open`` returns, so its first put or query
+    reaches every service, while a new peer only sees the other peers once it has linked to them.
+    """
+    return zenoh_config(args.connect, args.listen, args.mode or default_mode, args.zenoh_config)

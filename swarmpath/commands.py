@@ -43,7 +43,7 @@ def add_status_args(parser: argparse.ArgumentParser) -> None:
 def _open(args: argparse.Namespace) -> zenoh.Session | None:
     try:
         Keys(args.namespace)
-        return zenoh.open(config_from_args(args))
+        return zenoh.open(config_from_args(args, default_mode="client"))
     except (ZenohConfigError, ValueError) as exc:
         print(f"swarmpath: {exc}", file=sys.stderr)
     except Exception as exc:
@@ -95,6 +95,7 @@ def show_status(args: argparse.Namespace) -> int:
                     statuses.append(m.decode(m.ServiceStatus, reply.ok.payload.to_bytes()))
                 except m.DecodeError:
                     continue
+                break  # one answer per service is all there is
     statuses.sort(key=lambda s: (s.service, s.instance))
     if args.json:
         print(json.dumps([dataclasses.asdict(s) for s in statuses]))

@@ -198,7 +198,7 @@ class Mission:
 
     def fly(self, connect: list[str]) -> None:
         """Wait for readiness, take off, start, reach the goal, land."""
-        with zenoh.open(zenoh_config(connect=connect, config_file=self.args.zenoh_config)) as session:
+        with zenoh.open(zenoh_config(connect=connect, mode="client", config_file=self.args.zenoh_config)) as session:
             watch = MissionWatch(session, self.keys, self.scenario)
             cmd = session.declare_publisher(self.keys.cmd)
             seq = 0
