@@ -36,5 +36,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     with session:
         print(f"{READY_LINE} on {', '.join(args.listen or [DEFAULT_ROUTER])}", flush=True)
-        stop.wait()
+        while not stop.wait(0.1):  # a timed wait, so the signal handler gets to run promptly
+            pass
     return 0

@@ -33,7 +33,8 @@ def router() -> Iterator[str]:
         procs.wait_ready_line(child, 20)
         yield endpoint
     finally:
-        procs.stop()
+        codes = procs.stop()
+    assert codes == {"router": 0}, f"router did not exit cleanly on SIGTERM: {codes}"
 
 
 def run_cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
