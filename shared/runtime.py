@@ -201,6 +201,20 @@ def setup_logging(level: str) -> None:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
 
 
+def stop_on_signals(name: str) -> threading.Event:
+    """An event set by SIGINT or SIGTERM. Wait on it with a timeout: a signal that lands on a Zenoh
+    thread only runs its Python handler once the main thread wakes."""
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        log.info("%s: signal %d, stopping", name, signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return stop
+
+
 def run_service(name: str, args: argparse.Namespace, make_node: Callable[[ServiceContext], Node]) -> int:
     """Run a service to completion; returns the process exit code."""
     setup_logging(args.log_level)
@@ -212,14 +226,7 @@ def run_service(name: str, args: argparse.Namespace, make_node: Callable[[Servic
         print(f"swarmpath-{name}: {exc}", file=sys.stderr)
         return 2
 
-    stop = threading.Event()
-
-    def on_signal(signum: int, _frame: object) -> None:
-        log.info("%s: signal %d, stopping", name, signum)
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals(name)
 
     try:
         session = zenoh.open(conf)

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 
 import zenoh
 
+from shared.runtime import stop_on_signals
 from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, zenoh_config
 
 READY_LINE = "swarmpath-router: ready"
@@ -26,9 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     except ZenohConfigError as exc:
         print(f"swarmpath router: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    stop = stop_on_signals("router")
     try:
         session = zenoh.open(conf)
     except Exception as exc:

@@ -14,7 +14,6 @@ import logging
 import math
 import signal
 import sys
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,6 +22,7 @@ import zenoh
 
 from shared import messages as m
 from shared.keys import Keys
+from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import add_zenoh_args, zenoh_config
@@ -75,25 +75,15 @@ class MissionWatch:
     def __init__(self, session: zenoh.Session, keys: Keys, scenario: Scenario) -> None:
         self.keys, self.scenario = keys, scenario
         self.mailbox = Mailbox()
-        self._alive_lock = threading.Lock()
-        self.alive: set[str] = set()
+        self.presence = Presence(session, keys.alive_all, on_change=self.mailbox.arrived.set)
         self._entities = [
             session.declare_subscriber(keys.leader_state, self.mailbox.put_latest),
             session.declare_subscriber(f"{keys.ns}/drone/*/status", self.mailbox.put_latest),
             session.declare_subscriber(f"{keys.ns}/drone/*/pose", self.mailbox.put_latest),
-            session.liveliness().declare_subscriber(keys.alive_all, self._on_alive, history=True),
         ]
         self.leader: m.LeaderState | None = None
         self.status: dict[str, m.DroneStatus] = {}
         self.pose: dict[str, m.Pose] = {}
-
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        with self._alive_lock:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.alive.add(str(sample.key_expr))
-            else:
-                self.alive.discard(str(sample.key_expr))
-        self.mailbox.arrived.set()
 
     def refresh(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for news, then decode what arrived."""
@@ -114,8 +104,7 @@ class MissionWatch:
                 self.pose[parsed[0]] = msg
 
     def missing_tokens(self, expected: set[str]) -> set[str]:
-        with self._alive_lock:
-            return expected - self.alive
+        return self.presence.missing(expected)
 
     def all_in_state(self, state: str) -> bool:
         return all(self.status.get(d) is not None and self.status[d].state == state for d in self.scenario.drone_ids)
@@ -133,6 +122,7 @@ class MissionWatch:
     def close(self) -> None:
         for entity in reversed(self._entities):
             entity.undeclare()
+        self.presence.close()
 
 
 class Mission:

@@ -51,7 +51,7 @@ def test_planner_ready_status_bad_input_and_clean_shutdown(router: str, gate_pat
             assert child.proc.wait(timeout=5) == 0
             elapsed = time.monotonic() - started
             assert elapsed < 2.0, f"took {elapsed:.2f} s to stop after SIGTERM (spec: 1 s)"
-            assert live.wait("swarm/alive/planner/main", present=False, timeout=5)
+            assert live.wait("swarm/alive/planner/main", present=False, timeout_s=5)
         finally:
             sub.undeclare()
             procs.stop()

@@ -8,6 +8,7 @@ import time
 import zenoh
 
 from shared import messages as m
+from shared.presence import Presence
 from shared.zenoh_config import zenoh_config
 
 
@@ -15,25 +16,9 @@ def open_session(endpoint: str) -> zenoh.Session:
     return zenoh.open(zenoh_config(connect=[endpoint]))
 
 
-class Liveliness:
-    """Tracks liveliness tokens under ``{ns}/alive/**``; waits on them without sleeping."""
-
-    def __init__(self, session: zenoh.Session, ns: str = "swarm") -> None:
-        self._cond = threading.Condition()
-        self.alive: set[str] = set()
-        self._sub = session.liveliness().declare_subscriber(f"{ns}/alive/**", self._on, history=True)
-
-    def _on(self, sample: zenoh.Sample) -> None:
-        with self._cond:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.alive.add(str(sample.key_expr))
-            else:
-                self.alive.discard(str(sample.key_expr))
-            self._cond.notify_all()
-
-    def wait(self, key: str, present: bool = True, timeout: float = 20.0) -> bool:
-        with self._cond:
-            return self._cond.wait_for(lambda: (key in self.alive) == present, timeout)
+def Liveliness(session: zenoh.Session, ns: str = "swarm") -> Presence:
+    """Presence of every token under ``{ns}/alive/**``."""
+    return Presence(session, f"{ns}/alive/**")
 
 
 def query_status(session: zenoh.Session, key: str, timeout: float = 5.0) -> m.ServiceStatus:
