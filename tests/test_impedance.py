@@ -16,7 +16,7 @@ def test_expm_matches_closed_form_rotation() -> None:
 
 
 def test_paper_parameters_are_critically_damped() -> None:
-    assert ImpedanceLink(1.9, 12.6, 20.88).damping_ratio() == pytest.approx(1.0, abs=0.01)
+    assert ImpedanceLink(1.9, 12.6, 20.88).damping_ratio()[0] == pytest.approx(1.0, abs=0.01)
 
 
 def test_step_response_matches_the_critically_damped_solution() -> None:
@@ -53,3 +53,13 @@ def test_never_grows_for_any_positive_parameters(m: float, d: float, k: float, d
 def test_rejects_non_positive_parameters() -> None:
     with pytest.raises(ValueError, match="positive"):
         ImpedanceLink(1.0, 0.0, 1.0)
+
+
+def test_each_link_in_a_batch_uses_its_own_parameters() -> None:
+    batch = ImpedanceLink(np.array([1.0, 2.0]), np.array([4.0, 3.0]), np.array([4.0, 9.0]))
+    x, v = np.ones((2, 3)), np.zeros((2, 3))
+    xb, vb = batch.step(x, v, np.zeros((2, 3)), 0.05)
+    for r, (m, d, k) in enumerate([(1.0, 4.0, 4.0), (2.0, 3.0, 9.0)]):
+        xs, vs = ImpedanceLink(m, d, k).step(x[r:r + 1], v[r:r + 1], np.zeros((1, 3)), 0.05)
+        np.testing.assert_array_equal(xb[r], xs[0])
+        np.testing.assert_array_equal(vb[r], vs[0])

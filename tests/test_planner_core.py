@@ -4,22 +4,42 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.planner.core import ApfLeader, apf_force
-from shared.scenario import load_scenario
+from services.planner.core import ApfBatch, ApfLeader
+from shared.obstacles import ObstacleField
+from shared.scenario import Obstacle, PlannerParams, load_scenario
 from tests.conftest import SCENARIOS
 
 
+def batch(start, goal, obstacles, k_att=1.0, k_rep=0.8) -> ApfBatch:
+    return ApfBatch(np.array([start]), np.array([goal]), ObstacleField.from_runs([tuple(obstacles)]),
+                    [PlannerParams(k_att=k_att, k_rep=k_rep)], np.array([1.0]))
+
+
 def test_attraction_only_outside_every_r_apf() -> None:
-    f = apf_force(np.array([0.0, 0.0]), np.array([3.0, 4.0]), np.array([[10.0, 10.0]]), np.array([0.3]), 1.0, 0.8)
-    np.testing.assert_allclose(f, [3.0, 4.0])
+    b = batch([0.0, 0.0], [3.0, 4.0], [Obstacle("p", (10.0, 10.0), 0.05, 0.3, 0.2)])
+    np.testing.assert_allclose(b.force(b.position), [[3.0, 4.0]])
 
 
 def test_repulsion_inside_r_apf_matches_the_paper() -> None:
-    goal = np.array([0.0, 0.0])
-    p = np.array([1.0, 0.0])
-    f = apf_force(p, goal, np.array([[1.2, 0.0]]), np.array([0.32]), 0.0, 0.8)
+    b = batch([1.0, 0.0], [0.0, 0.0], [Obstacle("p", (1.2, 0.0), 0.05, 0.32, 0.2)], k_att=1e-12)
     expected = 0.8 * (1 / 0.2 - 1 / 0.32)
-    np.testing.assert_allclose(f, [-expected, 0.0])
+    np.testing.assert_allclose(b.force(b.position), [[-expected, 0.0]], atol=1e-9)
+
+
+def test_runs_in_a_batch_are_independent() -> None:
+    sc = load_scenario(SCENARIOS / "gate.yaml")
+    other = load_scenario(SCENARIOS / "cluttered.yaml")
+    field = ObstacleField.from_runs([sc.obstacles, other.obstacles])
+    b = ApfBatch(np.array([sc.start, other.start]), np.array([sc.goal, other.goal]), field,
+                 [sc.planner, other.planner], np.array([1.0, 1.0]))
+    b.command("start", np.array([1]))
+    single = ApfLeader(other)
+    single.command("start")
+    for _ in range(300):
+        positions, _ = b.step(0.01)
+        tick = single.step(0.01)
+    np.testing.assert_allclose(positions[0, :2], sc.start)  # run 0 was never started
+    np.testing.assert_array_equal(positions[1], tick.position)
 
 
 def test_leader_waits_for_start_then_moves_at_speed_and_reaches_goal() -> None:

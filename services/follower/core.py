@@ -1,4 +1,7 @@
-"""Impedance followers for a group of drones. Pure: no Zenoh, time from leader stamps, deterministic.
+"""Impedance followers. Pure: no Zenoh, dt passed in (from leader stamps), deterministic.
+
+:class:`FollowerBatch` steps R runs of N drones at once; :class:`FollowerGroup` is the part of
+one run a follower process serves, fed by leader ticks and their stamps.
 
 Each drone's setpoint is ``leader + formation slot + x``, where the offset ``x`` obeys, per axis,
 ``m*ddx + d*(dx - de) + k*(x - e) = 0``, i.e. the link of the paper's eq. 1 with the external
@@ -7,15 +10,16 @@ force ``F = k*e + d*de`` pulling the offset toward an equilibrium ``e``:
 * **leader link** (the default): ``e = -(trail_gain / k) * v_leader``. The force is then the
   SwarmTouch-style ``F ~ -trail_gain * v_leader``: the drones trail the leader softly, by
   ``trail_gain / k`` seconds times its velocity (4.0 / 20.88 = 0.19 s, 7.7 cm at 0.4 m/s).
-* **obstacle link**: when the drone's nominal point (leader + slot) comes within an obstacle's
-  ``r_imp``, the drone breaks its leader link and links to that obstacle: ``e`` becomes the
-  deflection ``k_impF * r_imp`` pushing it out of the obstacle (eq. 2), with ``k_impF`` chosen
-  so that the equilibrium lies on the ``r_imp`` circle, on the side the drone is on. The ``d*de``
-  term lets the offset follow a moving equilibrium without lag. Once the nominal point is out
-  of every ``r_imp`` the drone reconnects to the leader.
+* **obstacle link**: when the drone's nominal point (leader + slot) comes within a pole's ``r_imp``,
+  the drone breaks its leader link and links to that pole: ``e`` becomes the deflection that puts
+  the drone on a circle of radius ``k_impF * r_imp`` round the pole (eq. 2), on the side it entered
+  from, with ``k_impF = 1 + deflection_lead_s * v_avg / r_imp`` growing with the drone's average
+  speed ``v_avg`` as the paper prescribes. The ``d*de`` term lets the offset follow the moving
+  equilibrium without lag. The drone reconnects once its nominal point is clear.
 
-``e`` is continuous across link changes and its rate is capped, and each setpoint differs from
-the previous one by at most ``max_speed * dt``: setpoints never jump.
+``e`` changes at a capped rate; drones of a group keep at least ``min_separation`` from each
+other (and from drones other processes serve, given their poses); each setpoint differs from the
+previous one by at most ``max_speed * dt``: setpoints never jump.
 """
 
 from __future__ import annotations
@@ -25,15 +29,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.follower.impedance import ImpedanceLink
-from shared.scenario import Scenario
+from shared.obstacles import ObstacleField
+from shared.scenario import FollowerParams, ImpedanceParams, Scenario
+
+SPEED_AVERAGE_TAU_S = 1.0
 
 
 @dataclass(frozen=True)
 class FollowerOutput:
-    """One step's result for every drone in the group (row i = drone i).
+    """One step for every drone (leading axes (R, N) in a batch, (N,) in a group).
 
-    setpoint, velocity: (N, 3) [m, m/s, world]; offset: impedance offset (N, 3) [m, world];
-    link: obstacle index per drone, -1 for the leader link.
+    setpoint, velocity: [m, m/s, world]; offset: impedance offset [m, world];
+    link: index of the linked obstacle, -1 for the leader link.
     """
 
     setpoint: np.ndarray
@@ -42,8 +49,138 @@ class FollowerOutput:
     link: np.ndarray
 
 
+def _cap_norm(vectors: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
+    """Scale each vector (last axis) down to Euclidean norm at most ``limit``."""
+    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return vectors * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+
+
+class FollowerBatch:
+    """R runs x N drones: slots (R, N, 3) [m], obstacles per run, parameters per run."""
+
+    def __init__(self, slots: np.ndarray, field: ObstacleField, impedance: list[ImpedanceParams],
+                 follower: list[FollowerParams], headings: np.ndarray) -> None:
+        self.slots = np.asarray(slots, dtype=float)
+        r, n, _ = self.slots.shape
+        self.field = field
+        self.link = ImpedanceLink(np.array([p.mass for p in impedance]), np.array([p.damping for p in impedance]),
+                                  np.array([p.stiffness for p in impedance]))
+        col = lambda name: np.array([getattr(p, name) for p in follower])[:, None]  # noqa: E731
+        self.trail_gain, self.max_speed = col("trail_gain"), col("max_speed")
+        self.min_separation, self.deflection_lead_s = col("min_separation"), col("deflection_lead_s")
+        self.heading = np.asarray(headings, dtype=float).reshape(r, 2)
+        self.x = np.zeros((r, n, 3))
+        self.v = np.zeros((r, n, 3))
+        self.equilibrium = np.zeros((r, n, 3))
+        self.setpoint: np.ndarray | None = None
+        self.avg_speed = np.zeros((r, n))
+        self.links = np.full((r, n), -1)
+        self.sides = np.ones((r, n))
+
+    def nominal(self, leader_position: np.ndarray) -> np.ndarray:
+        """Leader + slot (R, N, 3) [m, world], at the leader's height."""
+        nominal = leader_position[:, None, :] + self.slots
+        nominal[..., 2] = leader_position[:, None, 2]
+        return nominal
+
+    def start(self, leader_position: np.ndarray) -> FollowerOutput:
+        """First tick: every drone on its slot, at rest."""
+        self.setpoint = self.nominal(leader_position)
+        return FollowerOutput(self.setpoint.copy(), np.zeros_like(self.setpoint), self.x.copy(), self.links.copy())
+
+    def _deflection(self, nominal: np.ndarray) -> np.ndarray:
+        """Obstacle-link equilibria (R, N, 3) [m]; updates ``links`` and ``sides``.
+
+        Coordinates relative to a pole: ``a`` along the leader's heading, ``b`` across it. A drone
+        whose nominal point enters an ``r_imp`` circle links to that pole and keeps the side (sign of
+        ``b``) it entered on. Its equilibrium is the point at the same ``a`` on the deflection circle
+        (radius ``k_impF * r_imp``) on that side: it is deflected round the pole, never through it,
+        even when its nominal point crosses the pole's centre. It reconnects to the leader once its
+        nominal point is out of the deflection circle on its own side, or past the pole.
+        """
+        deflection = np.zeros_like(nominal)
+        if not self.field.centers.shape[1]:
+            return deflection
+        normal = np.stack([-self.heading[:, 1], self.heading[:, 0]], axis=-1)             # (R, 2)
+        rel = nominal[:, :, None, :2] - self.field.centers[:, None, :, :]                  # (R, N, M, 2)
+        dist = np.linalg.norm(rel, axis=-1)                                                # (R, N, M)
+        free = self.links < 0
+        depth = np.where(free[..., None], self.field.r_imp[:, None, :] - dist, -np.inf)
+        entering = free & (depth > 0).any(axis=-1)
+        if entering.any():
+            obstacle = depth.argmax(axis=-1)
+            b_enter = np.einsum("rnk,rk->rn", np.take_along_axis(rel, obstacle[..., None, None], 2)[:, :, 0], normal)
+            self.links = np.where(entering, obstacle, self.links)
+            self.sides = np.where(entering, np.where(b_enter >= 0, 1.0, -1.0), self.sides)
+        linked = self.links >= 0
+        if not linked.any():
+            return deflection
+        obstacle = np.maximum(self.links, 0)
+        w = np.take_along_axis(rel, obstacle[..., None, None], 2)[:, :, 0]                 # (R, N, 2)
+        r_imp = np.take_along_axis(self.field.r_imp, obstacle, 1)                          # (R, N)
+        radius = r_imp + self.deflection_lead_s * self.avg_speed                           # k_impF * r_imp
+        a = np.einsum("rnk,rk->rn", w, self.heading)
+        b = np.einsum("rnk,rk->rn", w, normal)
+        keep = linked & ((np.hypot(a, b) < radius) | ((np.abs(a) < radius) & (np.sign(b) != self.sides)))
+        self.links = np.where(keep, self.links, -1)
+        across = np.where(keep, self.sides * np.sqrt(np.maximum(radius**2 - a**2, 0.0)) - b, 0.0)
+        deflection[..., :2] = across[..., None] * normal[:, None, :]
+        return deflection
+
+    def _separate(self, desired: np.ndarray, others: np.ndarray | None) -> np.ndarray:
+        """Push drones apart to at least ``min_separation`` [m]: each pair half-way, others fully."""
+        sep = self.min_separation[..., None]                                               # (R, 1, 1)
+        n = desired.shape[1]
+        for _ in range(2):
+            if n > 1:
+                diff = desired[:, :, None, :] - desired[:, None, :, :]                     # (R, N, N, 3)
+                dist = np.linalg.norm(diff, axis=-1)
+                overlap = np.where(np.eye(n, dtype=bool), 0.0, np.clip(sep - dist, 0.0, None))
+                unit = diff / np.maximum(dist, 1e-9)[..., None]
+                desired = desired + 0.5 * (unit * overlap[..., None]).sum(axis=2)
+            if others is not None and others.shape[1]:
+                diff = desired[:, :, None, :] - others[:, None, :, :]
+                dist = np.linalg.norm(diff, axis=-1)
+                overlap = np.clip(sep - dist, 0.0, None)
+                unit = diff / np.maximum(dist, 1e-9)[..., None]
+                desired = desired + (unit * overlap[..., None]).sum(axis=2)
+        return desired
+
+    def step(self, dt: float, leader_position: np.ndarray, leader_velocity: np.ndarray,
+             others: np.ndarray | None = None) -> FollowerOutput:
+        """Advance by ``dt`` > 0 [s] given the leaders (R, 3) and other drones' positions (R, K, 3)."""
+        assert self.setpoint is not None, "call start() first"
+        nominal = self.nominal(leader_position)
+        speed = np.linalg.norm(leader_velocity[:, :2], axis=1)
+        moving = speed > 1e-6
+        self.heading[moving] = leader_velocity[moving, :2] / speed[moving, None]
+
+        deflection = self._deflection(nominal)
+        stiffness, damping = self.link.stiffness[:, None, None], self.link.damping[:, None, None]
+        trail = -(self.trail_gain[..., None] / stiffness) * leader_velocity[:, None, :]
+        equilibrium = np.where((self.links >= 0)[..., None], deflection, trail)
+        rate = _cap_norm((equilibrium - self.equilibrium) / dt, self.max_speed[..., None])
+        self.equilibrium = self.equilibrium + rate * dt
+        force = stiffness * self.equilibrium + damping * rate
+        self.x, self.v = self.link.step(self.x, self.v, force, dt)
+
+        desired = self._separate(nominal + self.x, others)
+        step = _cap_norm(desired - self.setpoint, self.max_speed[..., None] * dt)
+        self.setpoint = self.setpoint + step
+        velocity = step / dt
+        blend = 1.0 - np.exp(-dt / SPEED_AVERAGE_TAU_S)
+        self.avg_speed += blend * (np.linalg.norm(velocity, axis=-1) - self.avg_speed)
+        return FollowerOutput(self.setpoint.copy(), velocity, self.x.copy(), self.links.copy())
+
+
+def course_heading(scenario: Scenario) -> np.ndarray:
+    """Unit vector from start to goal (2,), the heading before the leader first moves."""
+    course = np.array(scenario.goal) - np.array(scenario.start)
+    return course / max(float(np.hypot(*course)), 1e-9)
+
+
 class FollowerGroup:
-    """Followers for ``drone_ids`` (a subset of the scenario's drones, any order)."""
+    """Followers for ``drone_ids`` (a subset of one scenario's drones, any order), fed leader ticks."""
 
     def __init__(self, scenario: Scenario, drone_ids: list[str]) -> None:
         index = {d: i for i, d in enumerate(scenario.drone_ids)}
@@ -51,100 +188,28 @@ class FollowerGroup:
         if unknown:
             raise ValueError(f"drones {', '.join(unknown)} are not in scenario {scenario.name!r}")
         self.ids = list(drone_ids)
-        self.slots = scenario.slot_offsets()[[index[d] for d in drone_ids]]
-        imp = scenario.impedance
-        self.link = ImpedanceLink(imp.mass, imp.damping, imp.stiffness)
-        self.trail_gain = scenario.follower.trail_gain
+        slots = scenario.slot_offsets()[[index[d] for d in drone_ids]]
+        self.batch = FollowerBatch(slots[None], ObstacleField.from_runs([scenario.obstacles]), [scenario.impedance],
+                                   [scenario.follower], course_heading(scenario)[None])
         self.max_speed = scenario.follower.max_speed
-        self.centers, _, _, self.r_imp = scenario.obstacle_array()
-        self.altitude = scenario.altitude
-        n = len(drone_ids)
-        self.x = np.zeros((n, 3))
-        self.v = np.zeros((n, 3))
-        self.equilibrium = np.zeros((n, 3))
-        self.setpoint: np.ndarray | None = None
-        self.links = np.full(n, -1)
-        self.sides = np.ones(n)
-        course = np.array(scenario.goal) - np.array(scenario.start)
-        self.heading = course / max(float(np.hypot(*course)), 1e-9)
         self.last_stamp_ns: int | None = None
 
-    def _deflection(self, nominal: np.ndarray, heading: np.ndarray) -> np.ndarray:
-        """Obstacle-link equilibria (N, 3) [m]; updates ``self.links`` and ``self.sides``.
+    @property
+    def field(self) -> ObstacleField:
+        return self.batch.field
 
-        Coordinates relative to an obstacle: ``a`` along the leader's heading, ``b`` across it.
-        A drone whose nominal point enters an ``r_imp`` circle links to that obstacle and keeps
-        the side (sign of ``b``) it entered on. Its equilibrium is the circle's point at the same
-        ``a`` on that side: the drone is deflected around the pole, never through it, even when
-        its nominal point crosses the pole's centre. It reconnects to the leader once its nominal
-        point is out of the circle on its own side, or past the pole (``|a| >= r_imp``).
-        """
-        n = len(nominal)
-        deflection = np.zeros((n, 3))
-        if not len(self.centers):
-            return deflection
-        normal = np.array([-heading[1], heading[0]])
-        rel = nominal[:, None, :2] - self.centers[None, :, :]                  # (N, M, 2)
-        dist = np.linalg.norm(rel, axis=2)
-        free = self.links < 0
-        depth = np.where(free[:, None], self.r_imp[None, :] - dist, -np.inf)
-        entering = free & (depth > 0).any(axis=1)
-        if entering.any():
-            obstacle = depth[entering].argmax(axis=1)
-            self.links[entering] = obstacle
-            b = rel[entering, obstacle] @ normal
-            self.sides[entering] = np.where(b >= 0, 1.0, -1.0)
-        linked = np.flatnonzero(self.links >= 0)
-        if not len(linked):
-            return deflection
-        obstacle = self.links[linked]
-        r = self.r_imp[obstacle]
-        w = rel[linked, obstacle]
-        a, b = w @ heading, w @ normal
-        side = self.sides[linked]
-        inside = np.hypot(a, b) < r
-        crossing = (np.abs(a) < r) & (np.sign(b) != side)
-        keep = inside | crossing
-        self.links[linked[~keep]] = -1
-        linked, obstacle, r, a, b, side = (v[keep] for v in (linked, obstacle, r, a, b, side))
-        across = side * np.sqrt(np.maximum(r**2 - a**2, 0.0)) - b
-        deflection[linked, :2] = across[:, None] * normal[None, :]
-        return deflection
-
-    def update(self, stamp_ns: int, leader_position: np.ndarray, leader_velocity: np.ndarray) -> FollowerOutput | None:
-        """Advance to the leader tick stamped ``stamp_ns``; None for a stale or repeated stamp."""
-        nominal = leader_position[None, :] + self.slots
-        nominal[:, 2] = leader_position[2]
+    def update(self, stamp_ns: int, leader_position: np.ndarray, leader_velocity: np.ndarray,
+               others: np.ndarray | None = None) -> FollowerOutput | None:
+        """Advance to the leader tick stamped ``stamp_ns``; None for a stale or repeated stamp.
+        ``others``: positions (K, 3) [m, world] of drones this group must keep clear of."""
+        leader_position, leader_velocity = leader_position[None], leader_velocity[None]
         if self.last_stamp_ns is None:
             self.last_stamp_ns = stamp_ns
-            self.setpoint = nominal.copy()
-            return FollowerOutput(self.setpoint.copy(), np.zeros_like(nominal), self.x.copy(), self.links.copy())
-        dt = (stamp_ns - self.last_stamp_ns) / 1e9
-        if dt <= 0:
-            return None
-        self.last_stamp_ns = stamp_ns
-
-        speed = float(np.hypot(*leader_velocity[:2]))
-        if speed > 1e-6:
-            self.heading = leader_velocity[:2] / speed
-        deflection = self._deflection(nominal, self.heading)
-        trail = -(self.trail_gain / self.link.stiffness) * leader_velocity[None, :]
-        equilibrium = np.where((self.links >= 0)[:, None], deflection, trail)
-        rate = (equilibrium - self.equilibrium) / dt
-        rate = _cap_norm(rate, self.max_speed)
-        self.equilibrium = self.equilibrium + rate * dt
-        force = self.link.stiffness * self.equilibrium + self.link.damping * rate
-        self.x, self.v = self.link.step(self.x, self.v, force, dt)
-
-        desired = nominal + self.x
-        assert self.setpoint is not None
-        step = _cap_norm(desired - self.setpoint, self.max_speed * dt)
-        previous = self.setpoint
-        self.setpoint = previous + step
-        return FollowerOutput(self.setpoint.copy(), step / dt, self.x.copy(), self.links.copy())
-
-
-def _cap_norm(vectors: np.ndarray, limit: float) -> np.ndarray:
-    """Scale each row of ``vectors`` down to Euclidean norm at most ``limit``."""
-    norm = np.linalg.norm(vectors, axis=1, keepdims=True)
-    return vectors * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+            out = self.batch.start(leader_position)
+        else:
+            dt = (stamp_ns - self.last_stamp_ns) / 1e9
+            if dt <= 0:
+                return None
+            self.last_stamp_ns = stamp_ns
+            out = self.batch.step(dt, leader_position, leader_velocity, None if others is None else others[None])
+        return FollowerOutput(out.setpoint[0], out.velocity[0], out.offset[0], out.link[0])

@@ -30,37 +30,42 @@ def expm(a: np.ndarray) -> np.ndarray:
 
 
 class ImpedanceLink:
-    """Exact-discretised mass-spring-damper, applied per axis to arrays of any shape.
+    """Exact-discretised mass-spring-damper, per axis, for R links with their own parameters.
 
-    mass [kg], damping [N s/m], stiffness [N/m]; all must be positive.
+    mass [kg], damping [N s/m], stiffness [N/m]: scalars or arrays of shape (R,), all positive.
+    States and forces have shape (R, ...): the parameters of link r apply to row r.
     """
 
-    def __init__(self, mass: float, damping: float, stiffness: float) -> None:
-        if min(mass, damping, stiffness) <= 0:
+    def __init__(self, mass: float | np.ndarray, damping: float | np.ndarray, stiffness: float | np.ndarray) -> None:
+        self.mass, self.damping, self.stiffness = (np.atleast_1d(np.asarray(v, dtype=float))
+                                                   for v in (mass, damping, stiffness))
+        if min(self.mass.min(), self.damping.min(), self.stiffness.min()) <= 0:
             raise ValueError("impedance mass, damping and stiffness must all be positive")
-        self.mass, self.damping, self.stiffness = mass, damping, stiffness
         self._dt = -1.0
-        self._phi = np.eye(2)
-        self._gamma = np.zeros(2)
+        self._phi = np.zeros((len(self.mass), 2, 2))
+        self._gamma = np.zeros((len(self.mass), 2))
 
     def _coefficients(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         if dt != self._dt:
-            aug = np.zeros((3, 3))
-            aug[0, 1] = 1.0
-            aug[1, 0] = -self.stiffness / self.mass
-            aug[1, 1] = -self.damping / self.mass
-            aug[1, 2] = 1.0 / self.mass
-            e = expm(aug * dt)
-            self._phi, self._gamma, self._dt = e[:2, :2], e[:2, 2], dt
+            for r, (m, d, k) in enumerate(zip(self.mass, self.damping, self.stiffness, strict=True)):
+                aug = np.zeros((3, 3))
+                aug[0, 1] = 1.0
+                aug[1, 0] = -k / m
+                aug[1, 1] = -d / m
+                aug[1, 2] = 1.0 / m
+                e = expm(aug * dt)
+                self._phi[r], self._gamma[r] = e[:2, :2], e[:2, 2]
+            self._dt = dt
         return self._phi, self._gamma
 
     def step(self, x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """State after ``dt`` [s] under constant ``force`` [N]: offset x [m], rate v [m/s]."""
+        """State after ``dt`` [s] under constant ``force`` [N]: offset x [m], rate v [m/s], shape (R, ...)."""
         phi, gamma = self._coefficients(dt)
-        x_new = phi[0, 0] * x + phi[0, 1] * v + gamma[0] * force
-        v_new = phi[1, 0] * x + phi[1, 1] * v + gamma[1] * force
-        return x_new, v_new
+        shape = (len(phi),) + (1,) * (x.ndim - 1)
+        p00, p01, p10, p11 = (phi[:, i, j].reshape(shape) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+        g0, g1 = gamma[:, 0].reshape(shape), gamma[:, 1].reshape(shape)
+        return p00 * x + p01 * v + g0 * force, p10 * x + p11 * v + g1 * force
 
-    def damping_ratio(self) -> float:
-        """zeta = d / (2 sqrt(k m)); 1 is critical damping."""
+    def damping_ratio(self) -> np.ndarray:
+        """zeta = d / (2 sqrt(k m)) per link; 1 is critical damping."""
         return self.damping / (2.0 * np.sqrt(self.stiffness * self.mass))

@@ -21,13 +21,19 @@ class FollowerNode:
         self.group = FollowerGroup(ctx.scenario, drone_ids)
         self.obstacle_names = [o.name for o in ctx.scenario.obstacles]
         ctx.subscribe_queued(ctx.keys.leader_state)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose")
+        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose")
+        self.others = [d for d in ctx.scenario.drone_ids if d not in drone_ids]
+        self.other_positions: dict[str, tuple[float, float, float]] = {}
         self.setpoint_out = {d: ctx.outlet(ctx.keys.setpoint(d)) for d in drone_ids}
         self.link_out = {d: ctx.outlet(ctx.keys.link(d)) for d in drone_ids}
         self._published_links = np.full(len(drone_ids), -2)
         self._last_link_ns = 0
 
     def _on_leader(self, leader: m.LeaderState) -> None:
-        out = self.group.update(leader.stamp_ns, np.array(leader.position), np.array(leader.velocity))
+        others = np.array([self.other_positions[d] for d in self.others if d in self.other_positions])
+        out = self.group.update(leader.stamp_ns, np.array(leader.position), np.array(leader.velocity),
+                                others.reshape(-1, 3))
         if out is None:
             return
         stamp = leader.stamp_ns
@@ -45,11 +51,26 @@ class FollowerNode:
             self._published_links = out.link.copy()
             self._last_link_ns = stamp
 
+    def _on_latest(self, latest: dict[str, bytes]) -> None:
+        """Poses of the drones other processes serve (to keep clear of) and of moving poles."""
+        for key, payload in latest.items():
+            parsed = self.ctx.keys.drone_topic(key)
+            if parsed is not None:
+                if parsed[0] in self.others:
+                    pose = self.ctx.decode(m.Pose, payload, key)
+                    if pose is not None:
+                        self.other_positions[parsed[0]] = pose.position
+            else:
+                obstacle = self.ctx.decode(m.ObstaclePose, payload, key)
+                if obstacle is not None:
+                    self.group.field.move(0, key.split("/")[-2], obstacle.position[:2])
+
     def run(self) -> None:
         while not self.ctx.stop.is_set():
             if not self.ctx.mailbox.arrived.wait(WAIT_S):
                 continue
-            _, queued = self.ctx.mailbox.take()
+            latest, queued = self.ctx.mailbox.take()
+            self._on_latest(latest)
             for key, payload in queued:
                 leader = self.ctx.decode(m.LeaderState, payload, key)
                 if leader is not None:

@@ -1,10 +1,17 @@
-"""Artificial Potential Field virtual leader. Pure: no Zenoh, time passed in, deterministic.
+"""Artificial Potential Field virtual leaders. Pure: no Zenoh, time passed in, deterministic.
 
-The leader moves in the horizontal plane at flight altitude. Forces (the paper's eq. 3-4):
-attraction ``k_att * (goal - p)``; repulsion from each obstacle within ``r_apf`` of its centre,
-of magnitude ``k_rep * (1/d_o - 1/r_apf)`` pointing away from it. The leader moves at ``speed``
-along the unit total force. Within ``goal_threshold`` of the goal it counts as arrived and glides
-straight onto the goal point, so the formation ends on its goal slots.
+:class:`ApfBatch` steps R independent leaders at once (NumPy over runs); :class:`ApfLeader` is
+one of them with the interface the planner node uses. Per leader, in the horizontal plane at
+flight altitude (the paper's eq. 3-4): attraction ``k_att * (goal - p)``; repulsion from each pole
+within ``r_apf`` of its centre, of magnitude ``k_rep * (1/d_o - 1/r_apf)``, pointing away from it.
+The leader moves at ``speed`` along the unit total force. Within ``goal_threshold`` of the goal it
+counts as arrived and glides straight onto the goal point, so the formation ends on its goal slots.
+
+**Local-minimum escape** (beyond the paper, which reports "oscillatory motion caused by APF local
+minima"): every ``STALL_WINDOW_S`` the leader checks how much closer to the goal it got. Less than
+``STALL_PROGRESS`` of what its speed allows means it is stuck (stalled or oscillating); it then adds,
+for ``ESCAPE_S``, a tangential field around every pole within ``r_apf`` (as strong as the
+attraction, turning the side that leads toward the goal), which walks it around the blockage.
 """
 
 from __future__ import annotations
@@ -13,28 +20,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.obstacles import ObstacleField
 from shared.scenario import PlannerParams, Scenario
 
 PHASES = ("idle", "running", "paused", "reached")
-
-
-def apf_force(p: np.ndarray, goal: np.ndarray, centers: np.ndarray, r_apf: np.ndarray,
-              k_att: float, k_rep: float) -> np.ndarray:
-    """Total APF force at horizontal position ``p`` (2,) [m, world]; returns (2,)."""
-    force = k_att * (goal - p)
-    if len(centers):
-        away = p - centers
-        dist = np.maximum(np.hypot(away[:, 0], away[:, 1]), 1e-6)
-        inside = dist <= r_apf
-        if inside.any():
-            mag = k_rep * (1.0 / dist[inside] - 1.0 / r_apf[inside])
-            force = force + (away[inside] / dist[inside, None] * mag[:, None]).sum(axis=0)
-    return force
+IDLE, RUNNING, PAUSED, REACHED = range(4)
+STALL_WINDOW_S = 1.0
+STALL_PROGRESS = 0.25
+ESCAPE_S = 3.0
 
 
 @dataclass(frozen=True)
 class LeaderTick:
-    """Leader after one step: position, velocity [m, m/s, world], phase, progress [0..1]."""
+    """One leader after a step: position, velocity (3,) [m, m/s, world], phase, progress [0..1]."""
 
     position: np.ndarray
     velocity: np.ndarray
@@ -42,68 +40,162 @@ class LeaderTick:
     progress: float
 
 
-class ApfLeader:
-    """The virtual leader's state machine: idle -> running <-> paused -> reached."""
+class ApfBatch:
+    """R APF leaders: start/goal (R, 2) [m], their obstacles, per-leader parameters and altitude [m]."""
 
-    def __init__(self, scenario: Scenario) -> None:
-        self.params: PlannerParams = scenario.planner
-        self.altitude = scenario.altitude
-        self.goal = np.array(scenario.goal, dtype=float)
-        self.position = np.array(scenario.start, dtype=float)
-        centers, _, r_apf, _ = scenario.obstacle_array()
-        self.centers, self.r_apf = centers, r_apf
-        self.total_distance = float(np.linalg.norm(self.goal - self.position))
-        self.phase = "idle"
+    def __init__(self, starts: np.ndarray, goals: np.ndarray, field: ObstacleField,
+                 params: list[PlannerParams], altitude: np.ndarray, escape: bool = True) -> None:
+        self.position = np.array(starts, dtype=float).reshape(-1, 2)
+        self.goal = np.array(goals, dtype=float).reshape(-1, 2)
+        r = len(self.position)
+        self.field = field
+        self.k_att = np.array([p.k_att for p in params])
+        self.k_rep = np.array([p.k_rep for p in params])
+        self.speed = np.array([p.speed for p in params])
+        self.threshold = np.array([p.goal_threshold for p in params])
+        self.altitude = np.broadcast_to(np.asarray(altitude, dtype=float), (r,)).copy()
+        self.total_distance = np.linalg.norm(self.goal - self.position, axis=1)
+        self.phase = np.full(r, IDLE)
+        self.escape = escape
+        self.escape_left_s = np.zeros(r)
+        self.escape_sign = np.ones(r)
+        self.escapes = np.zeros(r, dtype=int)
+        self._window_s = np.zeros(r)
+        self._window_distance = self.total_distance.copy()
+
+    def __len__(self) -> int:
+        return len(self.position)
+
+    def command(self, name: str, runs: np.ndarray | None = None) -> None:
+        """Apply ``start`` or ``pause`` to the given runs (all if None); others do not concern leaders."""
+        idx = np.arange(len(self)) if runs is None else np.asarray(runs)
+        if name == "start":
+            idx = idx[(self.phase[idx] == IDLE) | (self.phase[idx] == PAUSED)]
+            self.phase[idx] = RUNNING
+        elif name == "pause":
+            idx = idx[self.phase[idx] == RUNNING]
+            self.phase[idx] = PAUSED
+
+    def _repulsion(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Repulsion (R, 2), unit vectors away from each pole (R, M, 2) and which poles act (R, M)."""
+        away = p[:, None, :] - self.field.centers
+        dist = np.maximum(np.linalg.norm(away, axis=2), 1e-6)
+        unit = away / dist[..., None]
+        inside = dist <= self.field.r_apf
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mag = np.where(inside, self.k_rep[:, None] * (1.0 / dist - 1.0 / np.maximum(self.field.r_apf, 1e-9)), 0.0)
+        return (unit * mag[..., None]).sum(axis=1), unit, inside
+
+    def force(self, p: np.ndarray) -> np.ndarray:
+        """The plain APF force at ``p`` (R, 2): attraction plus repulsion (no escape field)."""
+        return self.k_att[:, None] * (self.goal - p) + self._repulsion(p)[0]
+
+    def direction(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit direction to move from ``p`` (R, 2) and the distance left to the goal (R,) [m]."""
+        to_goal = self.goal - p
+        d_goal = np.linalg.norm(to_goal, axis=1)
+        attraction = self.k_att[:, None] * to_goal
+        repulsion, unit, inside = self._repulsion(p)
+        force = attraction + repulsion
+        escaping = (self.escape_left_s > 0)[:, None, None] & inside[..., None]
+        if escaping.any():
+            tangent = np.stack([-unit[..., 1], unit[..., 0]], axis=-1) * self.escape_sign[:, None, None]
+            strength = np.linalg.norm(attraction, axis=1)[:, None, None]
+            force = force + np.where(escaping, tangent * strength, 0.0).sum(axis=1)
+        near = d_goal <= self.threshold
+        force = np.where(near[:, None], to_goal, force)
+        norm = np.linalg.norm(force, axis=1, keepdims=True)
+        return np.where(norm > 1e-12, force / np.maximum(norm, 1e-12), 0.0), d_goal
+
+    def _watch_for_stall(self, dt: float, running: np.ndarray, d_goal: np.ndarray) -> None:
+        self.escape_left_s = np.maximum(self.escape_left_s - dt, 0.0)
+        self._window_s[running] += dt
+        due = running & (self._window_s >= STALL_WINDOW_S)
+        if not due.any():
+            return
+        progress = self._window_distance - d_goal
+        stuck = due & (progress < STALL_PROGRESS * self.speed * self._window_s) & (self.escape_left_s <= 0)
+        if stuck.any():
+            # turn the way that leads round the nearest pole toward the goal
+            away = self.position[:, None, :] - self.field.centers
+            nearest = np.linalg.norm(away, axis=2).argmin(axis=1) if self.field.centers.shape[1] else None
+            if nearest is not None:
+                a = away[np.arange(len(self)), nearest]
+                g = self.goal - self.position
+                cross = a[:, 0] * g[:, 1] - a[:, 1] * g[:, 0]
+                sign = np.where(cross >= 0, 1.0, -1.0)
+                self.escape_sign = np.where(stuck, sign, self.escape_sign)
+            self.escape_left_s[stuck] = ESCAPE_S
+            self.escapes[stuck] += 1
+        self._window_distance = np.where(due, d_goal, self._window_distance)
+        self._window_s[due] = 0.0
+
+    def step(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance running leaders by ``dt`` [s]; positions and velocities (R, 3) [m, m/s, world]."""
+        velocity = np.zeros_like(self.position)
+        running = self.phase == RUNNING
+        if dt > 0 and running.any():
+            direction, d_goal = self.direction(self.position)
+            near = d_goal <= self.threshold
+            advance = np.where(near, np.minimum(self.speed * dt, d_goal), self.speed * dt)
+            move = np.where(running[:, None], direction * advance[:, None], 0.0)
+            self.position = self.position + move
+            velocity = move / dt
+            remaining = np.linalg.norm(self.goal - self.position, axis=1)
+            arrived = running & (remaining < 1e-9)
+            self.position[arrived] = self.goal[arrived]
+            self.phase[arrived] = REACHED
+            if self.escape:
+                self._watch_for_stall(dt, running & ~arrived, remaining)
+        return self.positions3(), np.column_stack([velocity, np.zeros(len(self))])
+
+    def positions3(self) -> np.ndarray:
+        return np.column_stack([self.position, self.altitude])
+
+    def progress(self) -> np.ndarray:
+        remaining = np.linalg.norm(self.goal - self.position, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(self.total_distance > 0, 1 - remaining / self.total_distance, 1.0)
+        return np.clip(frac, 0.0, 1.0)
+
+
+class ApfLeader:
+    """One virtual leader for one scenario (what the planner node runs)."""
+
+    def __init__(self, scenario: Scenario, escape: bool = True) -> None:
+        self.scenario = scenario
+        self.batch = ApfBatch(np.array([scenario.start]), np.array([scenario.goal]),
+                              ObstacleField.from_runs([scenario.obstacles]), [scenario.planner],
+                              np.array([scenario.altitude]), escape)
+
+    @property
+    def phase(self) -> str:
+        return PHASES[self.batch.phase[0]]
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.batch.position[0]
 
     def command(self, name: str) -> None:
-        """Apply a mission command (start, pause); others do not concern the leader."""
-        if name == "start" and self.phase in ("idle", "paused"):
-            self.phase = "running"
-        elif name == "pause" and self.phase == "running":
-            self.phase = "paused"
+        self.batch.command(name)
 
-    def _direction(self, p: np.ndarray) -> tuple[np.ndarray, float]:
-        """Unit direction to move from ``p`` and the distance left to the goal [m]."""
-        to_goal = self.goal - p
-        d_goal = float(np.hypot(*to_goal))
-        if d_goal <= self.params.goal_threshold:
-            return (to_goal / d_goal if d_goal > 0 else to_goal), d_goal
-        force = apf_force(p, self.goal, self.centers, self.r_apf, self.params.k_att, self.params.k_rep)
-        norm = float(np.hypot(*force))
-        return (force / norm if norm > 1e-12 else np.zeros(2)), d_goal
+    def move_obstacle(self, name: str, center: tuple[float, float]) -> bool:
+        """Follow a moving pole; False if the scenario has no pole of that name."""
+        return self.batch.field.move(0, name, center)
 
     def step(self, dt: float) -> LeaderTick:
-        """Advance by ``dt`` [s] (ignored unless running) and return the new state."""
-        velocity = np.zeros(2)
-        if self.phase == "running" and dt > 0:
-            direction, d_goal = self._direction(self.position)
-            advance = min(self.params.speed * dt, d_goal) if d_goal <= self.params.goal_threshold \
-                else self.params.speed * dt
-            new_position = self.position + direction * advance
-            velocity = (new_position - self.position) / dt
-            self.position = new_position
-            if np.hypot(*(self.goal - self.position)) < 1e-9:
-                self.position = self.goal.copy()
-                self.phase = "reached"
-        return self.tick(velocity)
-
-    def tick(self, velocity_xy: np.ndarray | None = None) -> LeaderTick:
-        """The current state as a :class:`LeaderTick` (3-D, at flight altitude)."""
-        v = np.zeros(2) if velocity_xy is None else velocity_xy
-        remaining = float(np.hypot(*(self.goal - self.position)))
-        progress = 1.0 if self.total_distance == 0 else max(0.0, min(1.0, 1 - remaining / self.total_distance))
-        return LeaderTick(np.array([*self.position, self.altitude]), np.array([*v, 0.0]), self.phase, progress)
+        """Advance by ``dt`` [s] (a no-op unless running) and return the new state."""
+        positions, velocities = self.batch.step(dt)
+        return LeaderTick(positions[0], velocities[0], self.phase, float(self.batch.progress()[0]))
 
     def preview(self, step_m: float = 0.05, max_points: int = 400) -> np.ndarray:
         """The path the field would take from the current position, (K, 3) [m, world]."""
-        p = self.position.copy()
-        points = [p.copy()]
-        for _ in range(max_points - 1):
-            direction, d_goal = self._direction(p)
-            if d_goal < 1e-9 or not direction.any():
-                break
-            p = p + direction * min(step_m, d_goal) if d_goal <= self.params.goal_threshold \
-                else p + direction * step_m
-            points.append(p.copy())
-        path = np.array(points)
-        return np.column_stack([path, np.full(len(path), self.altitude)])
+        sc = self.scenario
+        probe = ApfBatch(self.batch.position.copy(), self.batch.goal, self.batch.field, [sc.planner],
+                         self.batch.altitude, self.batch.escape)
+        probe.command("start")
+        dt = step_m / sc.planner.speed
+        points = [probe.positions3()[0]]
+        while len(points) < max_points and probe.phase[0] == RUNNING:
+            points.append(probe.step(dt)[0][0])
+        return np.array(points)

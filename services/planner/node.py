@@ -19,13 +19,18 @@ class PlannerNode:
         self.ctx = ctx
         self.leader = ApfLeader(ctx.scenario)
         ctx.subscribe_queued(ctx.keys.cmd)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose")
         self.state_out = ctx.outlet(ctx.keys.leader_state)
         self.path_out = ctx.outlet(ctx.keys.leader_path)
 
-    def _apply_commands(self) -> bool:
-        """Apply queued commands; True if the phase changed."""
+    def _apply_inputs(self) -> bool:
+        """Move poles that reported a pose and apply queued commands; True if the phase changed."""
         before = self.leader.phase
-        _, queued = self.ctx.mailbox.take()
+        latest, queued = self.ctx.mailbox.take()
+        for key, payload in latest.items():
+            pose = self.ctx.decode(m.ObstaclePose, payload, key)
+            if pose is not None:
+                self.leader.move_obstacle(key.split("/")[-2], pose.position[:2])
         for key, payload in queued:
             cmd = self.ctx.decode(m.Command, payload, key)
             if cmd is not None:
@@ -44,7 +49,7 @@ class PlannerNode:
         last_stamp = time.time_ns()
         last_path = 0
         while loop.sleep():
-            changed = self._apply_commands()
+            changed = self._apply_inputs()
             stamp = time.time_ns()
             tick = self.leader.step(max(0, stamp - last_stamp) / 1e9)
             last_stamp = stamp
