@@ -12,10 +12,10 @@ from fastapi.testclient import TestClient
 from mcap.reader import make_reader
 
 from services.dashboard.app import create_app
-from services.dashboard.recorder import McapRecorder
 from services.dashboard.state import SwarmState
 from shared import messages as m
 from shared.keys import Keys
+from shared.mcap_writer import McapRecorder
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.recording import read_records
 from tests.zenoh_helpers import Liveliness, open_session

@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import FastAPI
 
 from services.dashboard.api import health, swarm
-from services.dashboard.recorder import McapRecorder
 from services.dashboard.state import SwarmState
+from shared.mcap_writer import McapRecorder
 
 
 def create_app(state: SwarmState, recorder: McapRecorder | None = None) -> FastAPI:

@@ -10,9 +10,9 @@ import uvicorn
 import zenoh
 
 from services.dashboard.app import create_app
-from services.dashboard.recorder import McapRecorder
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
+from shared.mcap_writer import McapRecorder
 from shared.runtime import ServiceContext
 
 MAX_BACKLOG = 500_000

@@ -12,8 +12,8 @@ force ``F = k*e + d*de`` pulling the offset toward an equilibrium ``e``:
   ``trail_gain / k`` seconds times its velocity (4.0 / 20.88 = 0.19 s, 7.7 cm at 0.4 m/s).
 * **obstacle link**: when the drone's nominal point (leader + slot) comes within a pole's ``r_imp``,
   the drone breaks its leader link and links to that pole: ``e`` becomes the deflection that puts
-  the drone on a circle of radius ``k_impF * r_imp`` round the pole (eq. 2), on the side it entered
-  from, with ``k_impF = 1 + deflection_lead_s * v_avg / r_imp`` growing with the drone's average
+  the drone on a circle of radius ``k_impF * r_imp`` round the pole (eq. 2), on the leader's side of
+  the pole (so the swarm closes up rather than spreads), with ``k_impF = 1 + deflection_lead_s * v_avg / r_imp`` growing with the drone's average
   speed ``v_avg`` as the paper prescribes. The ``d*de`` term lets the offset follow the moving
   equilibrium without lag. The drone reconnects once its nominal point is clear.
 
@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.follower.impedance import ImpedanceLink
+from shared.numeric import cap_norm, row_norm
 from shared.obstacles import ObstacleField
 from shared.scenario import FollowerParams, ImpedanceParams, Scenario
 
@@ -47,12 +48,6 @@ class FollowerOutput:
     velocity: np.ndarray
     offset: np.ndarray
     link: np.ndarray
-
-
-def _cap_norm(vectors: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
-    """Scale each vector (last axis) down to Euclidean norm at most ``limit``."""
-    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
-    return vectors * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
 
 
 class FollowerBatch:
@@ -103,15 +98,18 @@ class FollowerBatch:
             return deflection
         normal = np.stack([-self.heading[:, 1], self.heading[:, 0]], axis=-1)             # (R, 2)
         rel = nominal[:, :, None, :2] - self.field.centers[:, None, :, :]                  # (R, N, M, 2)
-        dist = np.linalg.norm(rel, axis=-1)                                                # (R, N, M)
+        dist = row_norm(rel)                                                # (R, N, M)
         free = self.links < 0
         depth = np.where(free[..., None], self.field.r_imp[:, None, :] - dist, -np.inf)
         entering = free & (depth > 0).any(axis=-1)
         if entering.any():
             obstacle = depth.argmax(axis=-1)
-            b_enter = np.einsum("rnk,rk->rn", np.take_along_axis(rel, obstacle[..., None, None], 2)[:, :, 0], normal)
+            # pass on the leader's side of the pole: the swarm closes up instead of spreading out
+            leader = nominal[..., :2] - self.slots[..., :2]
+            from_pole = leader - np.take_along_axis(self.field.centers, obstacle[..., None], 1)
+            b_leader = np.einsum("rnk,rk->rn", from_pole, normal)
             self.links = np.where(entering, obstacle, self.links)
-            self.sides = np.where(entering, np.where(b_enter >= 0, 1.0, -1.0), self.sides)
+            self.sides = np.where(entering, np.where(b_leader >= 0, 1.0, -1.0), self.sides)
         linked = self.links >= 0
         if not linked.any():
             return deflection
@@ -131,16 +129,21 @@ class FollowerBatch:
         """Push drones apart to at least ``min_separation`` [m]: each pair half-way, others fully."""
         sep = self.min_separation[..., None]                                               # (R, 1, 1)
         n = desired.shape[1]
+        off_diagonal = ~np.eye(n, dtype=bool)
         for _ in range(2):
             if n > 1:
                 diff = desired[:, :, None, :] - desired[:, None, :, :]                     # (R, N, N, 3)
-                dist = np.linalg.norm(diff, axis=-1)
-                overlap = np.where(np.eye(n, dtype=bool), 0.0, np.clip(sep - dist, 0.0, None))
-                unit = diff / np.maximum(dist, 1e-9)[..., None]
-                desired = desired + 0.5 * (unit * overlap[..., None]).sum(axis=2)
+                dist = row_norm(diff)
+                overlap = np.where(off_diagonal, np.clip(sep - dist, 0.0, None), 0.0)
+                if not overlap.any():
+                    if others is None or not others.shape[1]:
+                        break
+                else:
+                    unit = diff / np.maximum(dist, 1e-9)[..., None]
+                    desired = desired + 0.5 * (unit * overlap[..., None]).sum(axis=2)
             if others is not None and others.shape[1]:
                 diff = desired[:, :, None, :] - others[:, None, :, :]
-                dist = np.linalg.norm(diff, axis=-1)
+                dist = row_norm(diff)
                 overlap = np.clip(sep - dist, 0.0, None)
                 unit = diff / np.maximum(dist, 1e-9)[..., None]
                 desired = desired + (unit * overlap[..., None]).sum(axis=2)
@@ -151,7 +154,7 @@ class FollowerBatch:
         """Advance by ``dt`` > 0 [s] given the leaders (R, 3) and other drones' positions (R, K, 3)."""
         assert self.setpoint is not None, "call start() first"
         nominal = self.nominal(leader_position)
-        speed = np.linalg.norm(leader_velocity[:, :2], axis=1)
+        speed = row_norm(leader_velocity[:, :2])
         moving = speed > 1e-6
         self.heading[moving] = leader_velocity[moving, :2] / speed[moving, None]
 
@@ -159,17 +162,17 @@ class FollowerBatch:
         stiffness, damping = self.link.stiffness[:, None, None], self.link.damping[:, None, None]
         trail = -(self.trail_gain[..., None] / stiffness) * leader_velocity[:, None, :]
         equilibrium = np.where((self.links >= 0)[..., None], deflection, trail)
-        rate = _cap_norm((equilibrium - self.equilibrium) / dt, self.max_speed[..., None])
+        rate = cap_norm((equilibrium - self.equilibrium) / dt, self.max_speed[..., None])
         self.equilibrium = self.equilibrium + rate * dt
         force = stiffness * self.equilibrium + damping * rate
         self.x, self.v = self.link.step(self.x, self.v, force, dt)
 
         desired = self._separate(nominal + self.x, others)
-        step = _cap_norm(desired - self.setpoint, self.max_speed[..., None] * dt)
+        step = cap_norm(desired - self.setpoint, self.max_speed[..., None] * dt)
         self.setpoint = self.setpoint + step
         velocity = step / dt
         blend = 1.0 - np.exp(-dt / SPEED_AVERAGE_TAU_S)
-        self.avg_speed += blend * (np.linalg.norm(velocity, axis=-1) - self.avg_speed)
+        self.avg_speed += blend * (row_norm(velocity) - self.avg_speed)
         return FollowerOutput(self.setpoint.copy(), velocity, self.x.copy(), self.links.copy())
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.numeric import row_norm
 from shared.obstacles import ObstacleField
 from shared.scenario import PlannerParams, Scenario
 
@@ -54,7 +55,7 @@ class ApfBatch:
         self.speed = np.array([p.speed for p in params])
         self.threshold = np.array([p.goal_threshold for p in params])
         self.altitude = np.broadcast_to(np.asarray(altitude, dtype=float), (r,)).copy()
-        self.total_distance = np.linalg.norm(self.goal - self.position, axis=1)
+        self.total_distance = row_norm(self.goal - self.position)
         self.phase = np.full(r, IDLE)
         self.escape = escape
         self.escape_left_s = np.zeros(r)
@@ -79,7 +80,7 @@ class ApfBatch:
     def _repulsion(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Repulsion (R, 2), unit vectors away from each pole (R, M, 2) and which poles act (R, M)."""
         away = p[:, None, :] - self.field.centers
-        dist = np.maximum(np.linalg.norm(away, axis=2), 1e-6)
+        dist = np.maximum(row_norm(away), 1e-6)
         unit = away / dist[..., None]
         inside = dist <= self.field.r_apf
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -93,18 +94,18 @@ class ApfBatch:
     def direction(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Unit direction to move from ``p`` (R, 2) and the distance left to the goal (R,) [m]."""
         to_goal = self.goal - p
-        d_goal = np.linalg.norm(to_goal, axis=1)
+        d_goal = row_norm(to_goal)
         attraction = self.k_att[:, None] * to_goal
         repulsion, unit, inside = self._repulsion(p)
         force = attraction + repulsion
         escaping = (self.escape_left_s > 0)[:, None, None] & inside[..., None]
         if escaping.any():
             tangent = np.stack([-unit[..., 1], unit[..., 0]], axis=-1) * self.escape_sign[:, None, None]
-            strength = np.linalg.norm(attraction, axis=1)[:, None, None]
+            strength = row_norm(attraction)[:, None, None]
             force = force + np.where(escaping, tangent * strength, 0.0).sum(axis=1)
         near = d_goal <= self.threshold
         force = np.where(near[:, None], to_goal, force)
-        norm = np.linalg.norm(force, axis=1, keepdims=True)
+        norm = row_norm(force)[:, None]
         return np.where(norm > 1e-12, force / np.maximum(norm, 1e-12), 0.0), d_goal
 
     def _watch_for_stall(self, dt: float, running: np.ndarray, d_goal: np.ndarray) -> None:
@@ -118,7 +119,7 @@ class ApfBatch:
         if stuck.any():
             # turn the way that leads round the nearest pole toward the goal
             away = self.position[:, None, :] - self.field.centers
-            nearest = np.linalg.norm(away, axis=2).argmin(axis=1) if self.field.centers.shape[1] else None
+            nearest = row_norm(away).argmin(axis=1) if self.field.centers.shape[1] else None
             if nearest is not None:
                 a = away[np.arange(len(self)), nearest]
                 g = self.goal - self.position
@@ -141,7 +142,7 @@ class ApfBatch:
             move = np.where(running[:, None], direction * advance[:, None], 0.0)
             self.position = self.position + move
             velocity = move / dt
-            remaining = np.linalg.norm(self.goal - self.position, axis=1)
+            remaining = row_norm(self.goal - self.position)
             arrived = running & (remaining < 1e-9)
             self.position[arrived] = self.goal[arrived]
             self.phase[arrived] = REACHED
@@ -153,7 +154,7 @@ class ApfBatch:
         return np.column_stack([self.position, self.altitude])
 
     def progress(self) -> np.ndarray:
-        remaining = np.linalg.norm(self.goal - self.position, axis=1)
+        remaining = row_norm(self.goal - self.position)
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(self.total_distance > 0, 1 - remaining / self.total_distance, 1.0)
         return np.clip(frac, 0.0, 1.0)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.messages import DRONE_STATES
+from shared.numeric import cap_norm
 
 LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = range(5)
 GRAVITY = 9.81
@@ -30,7 +31,7 @@ class SimParams:
     max_accel: float = 6.0
     takeoff_speed: float = 0.5
     land_speed: float = 0.4
-    substep_s: float = 0.002
+    substep_s: float = 0.005
 
 
 def smoothstep(u: np.ndarray) -> np.ndarray:
@@ -42,13 +43,14 @@ def smoothstep(u: np.ndarray) -> np.ndarray:
 class SimDrones:
     """N simulated drones; positions [m, world], velocities [m/s, world]."""
 
-    def __init__(self, ids: list[str], initial_positions: np.ndarray, altitude: float,
+    def __init__(self, ids: list[str], initial_positions: np.ndarray, altitude: float | np.ndarray,
                  params: SimParams | None = None) -> None:
+        """``altitude``: take-off height [m], one for all or one per drone."""
         self.ids = list(ids)
         self.index = {d: i for i, d in enumerate(ids)}
         self.params = params or SimParams()
-        self.altitude = altitude
         n = len(ids)
+        self.altitude = np.broadcast_to(np.asarray(altitude, dtype=float), (n,)).copy()
         self.position = np.array(initial_positions, dtype=float).reshape(n, 3)
         self.position[:, 2] = np.maximum(self.position[:, 2], 0.0)
         self.velocity = np.zeros((n, 3))
@@ -70,7 +72,7 @@ class SimDrones:
             return np.arange(len(self.ids))
         return np.array([self.index[d] for d in drones if d in self.index], dtype=int)
 
-    def _start_vertical(self, idx: np.ndarray, target_z: float, speed: float) -> None:
+    def _start_vertical(self, idx: np.ndarray, target_z: np.ndarray | float, speed: float) -> None:
         self._z_from[idx] = self.reference[idx, 2]
         self._z_to[idx] = target_z
         self._elapsed[idx] = 0.0
@@ -84,7 +86,7 @@ class SimDrones:
             idx = idx[self.mode[idx] == LANDED]
             self.reference[idx] = self.position[idx]
             self.mode[idx] = TAKING_OFF
-            self._start_vertical(idx, self.altitude, self.params.takeoff_speed)
+            self._start_vertical(idx, self.altitude[idx], self.params.takeoff_speed)
             self._set_reason(idx, "")
         elif name == "land":
             idx = idx[(self.mode[idx] == TAKING_OFF) | (self.mode[idx] == FLYING)]
@@ -109,44 +111,51 @@ class SimDrones:
         self.reference_velocity[i] = velocity
         return True
 
+    def set_setpoints(self, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """Setpoints for every drone at once (N, 3) [m, m/s, world]; only flying drones take theirs."""
+        flying = self.mode == FLYING
+        self.reference[flying] = positions[flying]
+        self.reference_velocity[flying] = velocities[flying]
+
     def step(self, dt: float) -> None:
-        """Advance the simulation by ``dt`` [s] in substeps of at most ``substep_s``."""
+        """Advance the simulation by ``dt`` [s] in substeps of at most ``substep_s``.
+
+        Flight states change at the end of a step (take-off and landing complete there)."""
         steps = max(1, int(np.ceil(dt / self.params.substep_s)))
         h = dt / steps
-        for _ in range(steps):
-            self._substep(h)
-
-    def _substep(self, h: float) -> None:
         p = self.params
         vertical = (self.mode == TAKING_OFF) | (self.mode == LANDING)
-        if vertical.any():
-            self._elapsed[vertical] += h
-            u = self._elapsed[vertical] / self._duration[vertical]
-            z_from, z_to = self._z_from[vertical], self._z_to[vertical]
-            self.reference[vertical, 2] = z_from + (z_to - z_from) * smoothstep(u)
-
-        controlled = (self.mode == TAKING_OFF) | (self.mode == FLYING) | (self.mode == LANDING)
-        accel = p.omega**2 * (self.reference - self.position) \
-            + 2 * p.zeta * p.omega * (self.reference_velocity - self.velocity)
-        norm = np.linalg.norm(accel, axis=1, keepdims=True)
-        accel *= np.minimum(1.0, p.max_accel / np.maximum(norm, 1e-12))
         falling = self.mode == EMERGENCY
-        accel[falling] = (0.0, 0.0, -GRAVITY)
-        still = ~(controlled | falling)
-        accel[still] = 0.0
+        still = self.mode == LANDED
+        any_vertical, any_falling, any_still = vertical.any(), falling.any(), still.any()
+        speed_cap = np.where(falling, np.inf, p.max_speed)[:, None] if any_falling else p.max_speed
+        kp, kd = p.omega**2, 2 * p.zeta * p.omega
+        for _ in range(steps):
+            if any_vertical:
+                self._elapsed[vertical] += h
+                u = self._elapsed[vertical] / self._duration[vertical]
+                z_from, z_to = self._z_from[vertical], self._z_to[vertical]
+                self.reference[vertical, 2] = z_from + (z_to - z_from) * smoothstep(u)
+            accel = cap_norm(kp * (self.reference - self.position) + kd * (self.reference_velocity - self.velocity),
+                             p.max_accel)
+            if any_falling:
+                accel[falling] = (0.0, 0.0, -GRAVITY)
+            self.velocity = cap_norm(self.velocity + accel * h, speed_cap)
+            if any_still:
+                self.velocity[still] = 0.0
+            self.position += self.velocity * h
+            below = self.position[:, 2] < 0.0
+            if below.any():
+                self.position[below, 2] = 0.0
+                self.velocity[below & (self.velocity[:, 2] < 0), 2] = 0.0
+                self.velocity[below & falling] = 0.0
+        if any_falling:
+            grounded = falling & (self.position[:, 2] <= 0.0)
+            self.velocity[grounded] = 0.0
+        if any_vertical:
+            self._finish_vertical()
 
-        self.velocity += accel * h
-        speed = np.linalg.norm(self.velocity, axis=1, keepdims=True)
-        cap = np.where(falling[:, None], np.inf, p.max_speed)
-        self.velocity *= np.minimum(1.0, cap / np.maximum(speed, 1e-12))
-        self.velocity[still] = 0.0
-        self.position += self.velocity * h
-
-        on_ground = self.position[:, 2] <= 0.0
-        self.position[on_ground, 2] = 0.0
-        self.velocity[on_ground & (self.velocity[:, 2] < 0), 2] = 0.0
-        self.velocity[on_ground & falling] = 0.0
-
+    def _finish_vertical(self) -> None:
         done_up = (self.mode == TAKING_OFF) & (self._elapsed >= self._duration) \
             & (np.abs(self.position[:, 2] - self.altitude) < 0.03)
         self.mode[done_up] = FLYING
