@@ -28,7 +28,8 @@ from shared.scenario import Scenario
 from swarmpath.summary import Trajectories, summarize
 
 METHODS = ("swarmpath", "apf")
-TICK_S = 0.01
+TICK_NS = 10_000_000
+TICK_S = TICK_NS / 1e9
 SETTLE_TOLERANCE_M = 0.05
 DEFAULT_TIME_LIMIT_S = 120.0
 TAKEOFF, MISSION, LANDING, DONE = range(4)
@@ -165,7 +166,7 @@ class OfflineBatch:
         self.run_phase[(self.run_phase == LANDING) & landed] = DONE
 
         lp, lv, phase, progress = self._leader_view(self.planner.positions3(), self._leader_velocity)
-        return TickFrame(int(round(self.t * 1e9)), sent, lp, lv, phase, progress, setpoint, sp_velocity, offset,
+        return TickFrame(self.ticks * TICK_NS, sent, lp, lv, phase, progress, setpoint, sp_velocity, offset,
                          link, pos.copy(), self.sim.velocity.reshape(self.r, self.n, 3).copy(),
                          self.sim.mode.reshape(self.r, self.n).copy())
 

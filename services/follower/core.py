@@ -13,8 +13,9 @@ force ``F = k*e + d*de`` pulling the offset toward an equilibrium ``e``:
 * **obstacle link**: when the drone's nominal point (leader + slot) comes within a pole's ``r_imp``,
   the drone breaks its leader link and links to that pole: ``e`` becomes the deflection that puts
   the drone on a circle of radius ``k_impF * r_imp`` round the pole (eq. 2), on the leader's side of
-  the pole (so the swarm closes up rather than spreads), with ``k_impF = 1 + deflection_lead_s * v_avg / r_imp`` growing with the drone's average
-  speed ``v_avg`` as the paper prescribes. The ``d*de`` term lets the offset follow the moving
+  the pole (so the swarm closes up rather than spreads), with
+  ``k_impF = 1 + deflection_lead_s * v_avg / r_imp`` growing with the drone's average speed ``v_avg``
+  as the paper prescribes. The ``d*de`` term lets the offset follow the moving
   equilibrium without lag. The drone reconnects once its nominal point is clear.
 
 ``e`` changes at a capped rate; drones of a group keep at least ``min_separation`` from each
