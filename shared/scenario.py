@@ -59,11 +59,12 @@ class ImpedanceParams:
 @dataclass(frozen=True)
 class FollowerParams:
     """Leader-link force gain [N s/m] (force = -gain * leader velocity), setpoint speed cap [m/s],
-    least drone-drone distance [m], and how far the obstacle deflection grows with speed [s]."""
+    least and greatest drone-drone distance [m], how far the obstacle deflection grows with speed [s]."""
 
     trail_gain: float = 4.0
     max_speed: float = 1.0
     min_separation: float = 0.25
+    max_spread: float = 1.45
     deflection_lead_s: float = 0.25
 
 

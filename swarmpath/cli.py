@@ -1,15 +1,19 @@
 """``swarmpath``: the umbrella command.
 
-    swarmpath run SCENARIO [--record F] [--json] ...   fly a mission, every service its own process
-    swarmpath router [--listen ENDPOINT]               a Zenoh router
+    swarmpath run SCENARIO [--record F] [--json] ...    fly a mission, every service its own process
+    swarmpath experiment SCENARIO [--method apf] ...    one deterministic offline run (virtual clock)
+    swarmpath sweep SCENARIO --set impedance.damping=12.5,12.6 ...   a parameter grid, offline
+    swarmpath forest --seed N --obstacles K [--out F]   a random pole-forest scenario
+    swarmpath router [--listen ENDPOINT]                a Zenoh router
     swarmpath cmd takeoff|start|pause|land|estop        send a mission command
-    swarmpath status                                   every service's counters
-    swarmpath planner|follower|mocap|radio|dashboard   run one service (same flags as swarmpath-<name>)
+    swarmpath status                                    every service's counters
+    swarmpath planner|follower|mocap|radio|dashboard    run one service (same flags as swarmpath-<name>)
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 SERVICES = {
@@ -20,31 +24,36 @@ SERVICES = {
     "dashboard": "services.dashboard.__main__",
 }
 
+# subcommand: (module, function adding its arguments, function running it, help)
+COMMANDS = {
+    "run": ("swarmpath.run", "add_run_args", "run", "fly a scenario with every service as a process"),
+    "experiment": ("swarmpath.experiment", "add_experiment_args", "experiment", "one deterministic offline run"),
+    "sweep": ("swarmpath.sweep", "add_sweep_args", "sweep", "run a parameter grid offline"),
+    "forest": ("swarmpath.forest", "add_forest_args", "forest", "write a random pole-forest scenario"),
+    "cmd": ("swarmpath.commands", "add_cmd_args", "send_command", "send a mission command"),
+    "status": ("swarmpath.commands", "add_status_args", "show_status", "show every service's counters"),
+}
+
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in SERVICES:
-        import importlib
-
         return importlib.import_module(SERVICES[argv[0]]).main(argv[1:])
     if argv and argv[0] == "router":
-        from swarmpath import router
-
-        return router.main(argv[1:])
-
-    from swarmpath import commands, run
-
-    parser = argparse.ArgumentParser(prog="swarmpath", description="SwarmPath: APF leader + impedance swarm")
+        return importlib.import_module("swarmpath.router").main(argv[1:])
+    if argv and argv[0] in COMMANDS:  # import only what the command needs: start-up time counts
+        module_name, add_args, run, help_text = COMMANDS[argv[0]]
+        module = importlib.import_module(module_name)
+        parser = argparse.ArgumentParser(prog=f"swarmpath {argv[0]}", description=help_text)
+        getattr(module, add_args)(parser)
+        return getattr(module, run)(parser.parse_args(argv[1:]))
+    parser = argparse.ArgumentParser(prog="swarmpath", description="SwarmPath: APF leader + impedance swarm",
+                                     epilog="run 'swarmpath COMMAND -h' for a command's flags")
     sub = parser.add_subparsers(dest="subcommand", required=True, metavar="COMMAND")
-    run.add_run_args(sub.add_parser("run", help="fly a scenario with every service as a process"))
+    for name, (*_, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text)
     sub.add_parser("router", help="run a Zenoh router")
-    commands.add_cmd_args(sub.add_parser("cmd", help="send a mission command"))
-    commands.add_status_args(sub.add_parser("status", help="show every service's counters"))
     for name in SERVICES:
         sub.add_parser(name, help=f"run the {name} service")
-    args = parser.parse_args(argv)
-    if args.subcommand == "cmd":
-        return commands.send_command(args)
-    if args.subcommand == "status":
-        return commands.show_status(args)
-    return run.run(args)
+    parser.parse_args(argv)
+    return 2

@@ -98,6 +98,7 @@ class OfflineBatch:
         self.run_phase = np.full(r, TAKEOFF)
         self.start_s = np.full(r, np.nan)
         self.land_s = np.full(r, np.nan)
+        self.done_s = np.full(r, np.nan)
         self.t = 0.0
         self.ticks = 0
 
@@ -137,8 +138,8 @@ class OfflineBatch:
         elif name == "start":
             self.planner.command("start", runs if self.method == "swarmpath" else drone_idx)
 
-    def step(self) -> TickFrame:
-        """One tick of every run."""
+    def step(self, frame: bool = True) -> TickFrame | None:
+        """One tick of every run; what it produced if ``frame`` (for recorders)."""
         sent: list[tuple[int, str]] = []
         if self.ticks == 0:
             self._command(np.arange(self.r), "takeoff", sent)
@@ -163,8 +164,14 @@ class OfflineBatch:
         self.run_phase[finishing] = LANDING
         self.land_s[finishing] = self.t
         landed = (self.sim.mode.reshape(self.r, self.n) == LANDED).all(axis=1)
-        self.run_phase[(self.run_phase == LANDING) & landed] = DONE
+        finished = (self.run_phase == LANDING) & landed
+        self.run_phase[finished] = DONE
+        self.done_s[finished] = self.t
 
+        self.position_now = pos
+        self.leader_now = self.planner.positions3() if self.method == "swarmpath" else pos.mean(axis=1)
+        if not frame:
+            return None
         lp, lv, phase, progress = self._leader_view(self.planner.positions3(), self._leader_velocity)
         return TickFrame(self.ticks * TICK_NS, sent, lp, lv, phase, progress, setpoint, sp_velocity, offset,
                          link, pos.copy(), self.sim.velocity.reshape(self.r, self.n, 3).copy(),
@@ -182,11 +189,11 @@ class OfflineBatch:
         leaders: list[np.ndarray] = []
         hard_stop = self.time_limit_s + 120.0
         while not self.done and self.t < hard_stop:
-            frame = self.step()
+            frame = self.step(frame=on_tick is not None)
             times.append(self.t)
-            positions.append(frame.position)
-            leaders.append(frame.leader_position)
-            if on_tick:
+            positions.append(self.position_now.copy())
+            leaders.append(self.leader_now)
+            if on_tick and frame is not None:
                 on_tick(frame)
             if on_progress and self.ticks % 100 == 0:
                 on_progress(self._fraction_done())

@@ -28,7 +28,7 @@ from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import add_zenoh_args, zenoh_config
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.router import READY_LINE
-from swarmpath.summary import summarize_recording
+from swarmpath.summary import format_summary, summarize_recording
 
 log = logging.getLogger("swarmpath.run")
 
@@ -278,22 +278,3 @@ def run(args: argparse.Namespace) -> int:
     if failure is not None:
         return failure.code
     return EXIT_OK if summary["reached_goal"] and summary["collisions"] == 0 else EXIT_MISSION_FAILED
-
-
-def format_summary(summary: dict) -> str:
-    """The summary as a few human-readable lines."""
-    outcome = "reached the goal" if summary["reached_goal"] else "did NOT reach the goal"
-    if summary["completion_time_s"] is not None:
-        outcome += f" in {summary['completion_time_s']:.1f} s"
-    lines = [f"scenario {summary['scenario']}: {outcome}, {summary['collisions']} collision(s)"]
-    for drone_id, d in summary["drones"].items():
-        clearance = d["min_obstacle_clearance_m"]
-        lines.append(f"  {drone_id}: path {d['path_length_m']:.2f} m, min clearance "
-                     + ("n/a" if clearance is None else f"{clearance:.3f} m"))
-    if summary["pairs"]:
-        lo = min(p["min_distance_m"] for p in summary["pairs"].values())
-        hi = max(p["max_distance_m"] for p in summary["pairs"].values())
-        lines.append(f"  pair distances: {lo:.2f} .. {hi:.2f} m")
-    lines.append(f"  recording: {summary['recording']}")
-    return "\n".join(lines)
-

@@ -122,3 +122,22 @@ def summarize_recording(path: str | Path, scenario: Scenario, namespace: str = "
     """Load ``path`` and summarise it."""
     traj, start_ns = load_mission(path, scenario, namespace)
     return summarize(traj, scenario, method, str(path), started=start_ns is not None)
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The summary as a few human-readable lines."""
+    outcome = "reached the goal" if summary["reached_goal"] else "did NOT reach the goal"
+    if summary["completion_time_s"] is not None:
+        outcome += f" in {summary['completion_time_s']:.1f} s"
+    lines = [f"scenario {summary['scenario']}: {outcome}, {summary['collisions']} collision(s)"]
+    for drone_id, d in summary["drones"].items():
+        clearance = d["min_obstacle_clearance_m"]
+        lines.append(f"  {drone_id}: path {d['path_length_m']:.2f} m, min clearance "
+                     + ("n/a" if clearance is None else f"{clearance:.3f} m"))
+    if summary["pairs"]:
+        lo = min(p["min_distance_m"] for p in summary["pairs"].values())
+        hi = max(p["max_distance_m"] for p in summary["pairs"].values())
+        lines.append(f"  pair distances: {lo:.2f} .. {hi:.2f} m")
+    lines.append(f"  recording: {summary['recording']}")
+    return "\n".join(lines)
+

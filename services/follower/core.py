@@ -12,15 +12,15 @@ force ``F = k*e + d*de`` pulling the offset toward an equilibrium ``e``:
   ``trail_gain / k`` seconds times its velocity (4.0 / 20.88 = 0.19 s, 7.7 cm at 0.4 m/s).
 * **obstacle link**: when the drone's nominal point (leader + slot) comes within a pole's ``r_imp``,
   the drone breaks its leader link and links to that pole: ``e`` becomes the deflection that puts
-  the drone on a circle of radius ``k_impF * r_imp`` round the pole (eq. 2), on the leader's side of
-  the pole (so the swarm closes up rather than spreads), with
+  the drone on a circle of radius ``k_impF * r_imp`` round the pole (eq. 2), on the side it is on, or on
+  the leader's side if it heads straight at the pole (so the swarm closes up rather than spreads), with
   ``k_impF = 1 + deflection_lead_s * v_avg / r_imp`` growing with the drone's average speed ``v_avg``
   as the paper prescribes. The ``d*de`` term lets the offset follow the moving
   equilibrium without lag. The drone reconnects once its nominal point is clear.
 
-``e`` changes at a capped rate; drones of a group keep at least ``min_separation`` from each
-other (and from drones other processes serve, given their poses); each setpoint differs from the
-previous one by at most ``max_speed * dt``: setpoints never jump.
+``e`` changes at a capped rate; drones of a group keep between ``min_separation`` and
+``max_spread`` from each other (and from drones other processes serve, given their poses); each
+setpoint differs from the previous one by at most ``max_speed * dt``: setpoints never jump.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from shared.obstacles import ObstacleField
 from shared.scenario import FollowerParams, ImpedanceParams, Scenario
 
 SPEED_AVERAGE_TAU_S = 1.0
+SIDE_KEEP_FRACTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,8 @@ class FollowerBatch:
                                   np.array([p.stiffness for p in impedance]))
         col = lambda name: np.array([getattr(p, name) for p in follower])[:, None]  # noqa: E731
         self.trail_gain, self.max_speed = col("trail_gain"), col("max_speed")
-        self.min_separation, self.deflection_lead_s = col("min_separation"), col("deflection_lead_s")
+        self.min_separation, self.max_spread = col("min_separation"), col("max_spread")
+        self.deflection_lead_s = col("deflection_lead_s")
         self.heading = np.asarray(headings, dtype=float).reshape(r, 2)
         self.x = np.zeros((r, n, 3))
         self.v = np.zeros((r, n, 3))
@@ -105,12 +107,15 @@ class FollowerBatch:
         entering = free & (depth > 0).any(axis=-1)
         if entering.any():
             obstacle = depth.argmax(axis=-1)
-            # pass on the leader's side of the pole: the swarm closes up instead of spreading out
-            leader = nominal[..., :2] - self.slots[..., :2]
-            from_pole = leader - np.take_along_axis(self.field.centers, obstacle[..., None], 1)
-            b_leader = np.einsum("rnk,rk->rn", from_pole, normal)
+            center = np.take_along_axis(self.field.centers, obstacle[..., None], 1)          # (R, N, 2)
+            r_enter = np.take_along_axis(self.field.r_imp, obstacle, 1)
+            b_drone = np.einsum("rnk,rk->rn", self.setpoint[..., :2] - center, normal)
+            b_leader = np.einsum("rnk,rk->rn", nominal[..., :2] - self.slots[..., :2] - center, normal)
+            # a drone well to one side keeps it; one heading at the pole passes on the leader's side,
+            # so the swarm closes up instead of spreading out
+            side = np.where(np.abs(b_drone) >= SIDE_KEEP_FRACTION * r_enter, b_drone, b_leader)
             self.links = np.where(entering, obstacle, self.links)
-            self.sides = np.where(entering, np.where(b_leader >= 0, 1.0, -1.0), self.sides)
+            self.sides = np.where(entering, np.where(side >= 0, 1.0, -1.0), self.sides)
         linked = self.links >= 0
         if not linked.any():
             return deflection
@@ -126,28 +131,28 @@ class FollowerBatch:
         deflection[..., :2] = across[..., None] * normal[:, None, :]
         return deflection
 
-    def _separate(self, desired: np.ndarray, others: np.ndarray | None) -> np.ndarray:
-        """Push drones apart to at least ``min_separation`` [m]: each pair half-way, others fully."""
-        sep = self.min_separation[..., None]                                               # (R, 1, 1)
+    def _keep_spacing(self, desired: np.ndarray, others: np.ndarray | None) -> np.ndarray:
+        """Keep every pair of drones between ``min_separation`` and ``max_spread`` [m] apart: a pair in
+        the group moves half-way each, a drone another process serves is not moved (ours moves fully)."""
+        lo, hi = self.min_separation[..., None], self.max_spread[..., None]                 # (R, 1, 1)
         n = desired.shape[1]
         off_diagonal = ~np.eye(n, dtype=bool)
         for _ in range(2):
-            if n > 1:
-                diff = desired[:, :, None, :] - desired[:, None, :, :]                     # (R, N, N, 3)
+            moved = False
+            for partner, share, mask in ((desired, 0.5, off_diagonal), (others, 1.0, None)):
+                if partner is None or partner.shape[1] == 0 or (mask is not None and n < 2):
+                    continue
+                diff = desired[:, :, None, :] - partner[:, None, :, :]                     # (R, N, K, 3)
                 dist = row_norm(diff)
-                overlap = np.where(off_diagonal, np.clip(sep - dist, 0.0, None), 0.0)
-                if not overlap.any():
-                    if others is None or not others.shape[1]:
-                        break
-                else:
+                error = np.clip(lo - dist, 0.0, None) - np.clip(dist - hi, 0.0, None)      # + push, - pull
+                if mask is not None:
+                    error = np.where(mask, error, 0.0)
+                if error.any():
                     unit = diff / np.maximum(dist, 1e-9)[..., None]
-                    desired = desired + 0.5 * (unit * overlap[..., None]).sum(axis=2)
-            if others is not None and others.shape[1]:
-                diff = desired[:, :, None, :] - others[:, None, :, :]
-                dist = row_norm(diff)
-                overlap = np.clip(sep - dist, 0.0, None)
-                unit = diff / np.maximum(dist, 1e-9)[..., None]
-                desired = desired + (unit * overlap[..., None]).sum(axis=2)
+                    desired = desired + share * (unit * error[..., None]).sum(axis=2)
+                    moved = True
+            if not moved:
+                break
         return desired
 
     def step(self, dt: float, leader_position: np.ndarray, leader_velocity: np.ndarray,
@@ -168,7 +173,7 @@ class FollowerBatch:
         force = stiffness * self.equilibrium + damping * rate
         self.x, self.v = self.link.step(self.x, self.v, force, dt)
 
-        desired = self._separate(nominal + self.x, others)
+        desired = self._keep_spacing(nominal + self.x, others)
         step = cap_norm(desired - self.setpoint, self.max_speed[..., None] * dt)
         self.setpoint = self.setpoint + step
         velocity = step / dt

@@ -150,6 +150,21 @@ class ApfBatch:
                 self._watch_for_stall(dt, running & ~arrived, remaining)
         return self.positions3(), np.column_stack([velocity, np.zeros(len(self))])
 
+    def preview(self, run: int, step_m: float = 0.05, max_points: int = 400) -> np.ndarray:
+        """The path leader ``run``'s field would take from where it is now, (K, 3) [m, world]."""
+        one = slice(run, run + 1)
+        field = ObstacleField(self.field.centers[one], self.field.radius[one], self.field.r_apf[one],
+                              self.field.r_imp[one], self.field.names[one])
+        params = PlannerParams(k_att=float(self.k_att[run]), k_rep=float(self.k_rep[run]),
+                               speed=float(self.speed[run]), goal_threshold=float(self.threshold[run]))
+        probe = ApfBatch(self.position[one].copy(), self.goal[one], field, [params], self.altitude[one], self.escape)
+        probe.command("start")
+        dt = step_m / params.speed
+        points = [probe.positions3()[0]]
+        while len(points) < max_points and probe.phase[0] == RUNNING:
+            points.append(probe.step(dt)[0][0])
+        return np.array(points)
+
     def positions3(self) -> np.ndarray:
         return np.column_stack([self.position, self.altitude])
 
@@ -191,12 +206,4 @@ class ApfLeader:
 
     def preview(self, step_m: float = 0.05, max_points: int = 400) -> np.ndarray:
         """The path the field would take from the current position, (K, 3) [m, world]."""
-        sc = self.scenario
-        probe = ApfBatch(self.batch.position.copy(), self.batch.goal, self.batch.field, [sc.planner],
-                         self.batch.altitude, self.batch.escape)
-        probe.command("start")
-        dt = step_m / sc.planner.speed
-        points = [probe.positions3()[0]]
-        while len(points) < max_points and probe.phase[0] == RUNNING:
-            points.append(probe.step(dt)[0][0])
-        return np.array(points)
+        return self.batch.preview(0, step_m, max_points)

@@ -1,0 +1,58 @@
+"""``swarmpath experiment SCENARIO``: one deterministic offline run (no Zenoh, virtual clock)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from shared.scenario import ScenarioError, load_scenario
+from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
+from swarmpath.offline_record import FrameRecorder
+from swarmpath.summary import format_summary
+
+EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+def add_experiment_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO.yaml")
+    parser.add_argument("--method", choices=METHODS, default="swarmpath",
+                        help="swarmpath (leader + impedance links) or apf (each drone its own APF)")
+    parser.add_argument("--record", metavar="FILE.mcap", help="record the run (same topics as swarmpath run)")
+    parser.add_argument("--json", action="store_true", help="print only the summary as JSON on stdout")
+    parser.add_argument("--plot", metavar="FILE.png", help="draw the trajectories top-down")
+    parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT_S,
+                        help="mission time limit [s, simulated] (default %(default)s)")
+
+
+def experiment(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"swarmpath experiment: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.time_limit <= 0:
+        print("swarmpath experiment: --time-limit must be positive", file=sys.stderr)
+        return EXIT_USAGE
+    for flag, value in (("--record", args.record), ("--plot", args.plot)):
+        if value and not Path(value).parent.is_dir():
+            print(f"swarmpath experiment: {flag} {value}: no such directory", file=sys.stderr)
+            return EXIT_USAGE
+    batch = OfflineBatch([scenario], args.method, args.time_limit)
+    recorder = FrameRecorder(Path(args.record), batch) if args.record else None
+    try:
+        result = batch.run(on_tick=recorder.record if recorder else None)[0]
+    finally:
+        if recorder:
+            recorder.close()
+    summary = result.summary
+    summary["recording"] = args.record
+    if args.plot:
+        from swarmpath.plot import plot_trajectories
+
+        plot_trajectories(args.plot, scenario, result.trajectories.positions,
+                          result.leader_path if args.method == "swarmpath" else None,
+                          f"{scenario.name}: {args.method}")
+    print(json.dumps(summary) if args.json else format_summary(summary))
+    return EXIT_OK if summary["reached_goal"] and summary["collisions"] == 0 else EXIT_MISSION_FAILED

@@ -1,0 +1,74 @@
+"""Recording an offline run with the same topics and messages as a live run, on the virtual clock."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from services.planner.core import PHASES
+from shared import messages as m
+from shared.keys import Keys
+from shared.mcap_writer import McapRecorder
+from swarmpath.offline import OfflineBatch, TickFrame
+
+PATH_EVERY_TICKS = 100      # 1 Hz, as the planner node
+STATUS_EVERY_TICKS = 10     # 10 Hz, as the radio bridge
+LINK_EVERY_TICKS = 20       # 5 Hz, as the follower node
+IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
+
+
+class FrameRecorder:
+    """Writes run ``run`` of ``batch`` tick by tick (pass ``record`` as the batch's ``on_tick``)."""
+
+    def __init__(self, path: Path, batch: OfflineBatch, run: int = 0, namespace: str = "swarm") -> None:
+        self.batch, self.run = batch, run
+        self.keys = Keys(namespace)
+        self.ids = list(batch.scenarios[run].drone_ids)
+        self.obstacle_names = [o.name for o in batch.scenarios[run].obstacles]
+        self.recorder = McapRecorder(path, self.keys, flush_period_s=1e9)
+        self._seq: dict[str, int] = {}
+        self._ticks = 0
+        self._links = np.full(len(self.ids), -2)
+        self._modes = np.full(len(self.ids), -1)
+
+    def _put(self, key: str, cls: type[m.Message], stamp: int, **fields: object) -> None:
+        seq = self._seq.get(key, 0)
+        self._seq[key] = seq + 1
+        self.recorder.write(key, m.encode(cls(stamp_ns=stamp, seq=seq, **fields)), stamp)
+
+    def record(self, frame: TickFrame) -> None:
+        r, k, stamp = self.run, self.keys, frame.stamp_ns
+        for run, command in frame.commands:
+            if run == r:
+                self._put(k.cmd, m.Command, stamp, command=command, drones=())
+        if self.batch.method == "swarmpath":
+            self._put(k.leader_state, m.LeaderState, stamp, position=tuple(frame.leader_position[r].tolist()),
+                      velocity=tuple(frame.leader_velocity[r].tolist()), phase=PHASES[frame.leader_phase[r]],
+                      progress=float(frame.leader_progress[r]))
+            if self._ticks % PATH_EVERY_TICKS == 0:
+                points = tuple(map(tuple, self.batch.planner.preview(r).tolist()))
+                self._put(k.leader_path, m.LeaderPath, stamp, points=points)
+        links_changed = not np.array_equal(frame.link[r], self._links)
+        modes_changed = not np.array_equal(frame.mode[r], self._modes)
+        for i, drone in enumerate(self.ids):
+            self._put(k.setpoint(drone), m.Setpoint, stamp, position=tuple(frame.setpoint[r, i].tolist()),
+                      velocity=tuple(frame.setpoint_velocity[r, i].tolist()), yaw=0.0)
+            self._put(k.pose(drone), m.Pose, stamp, position=tuple(frame.position[r, i].tolist()),
+                      orientation=IDENTITY_QUATERNION)
+            if links_changed or self._ticks % LINK_EVERY_TICKS == 0:
+                obstacle = int(frame.link[r, i])
+                self._put(k.link(drone), m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
+                          target=self.obstacle_names[obstacle] if obstacle >= 0 else "",
+                          offset=tuple(frame.offset[r, i].tolist()))
+            if modes_changed or self._ticks % STATUS_EVERY_TICKS == 0:
+                self._put(k.status(drone), m.DroneStatus, stamp, state=m.DRONE_STATES[frame.mode[r, i]],
+                          battery_v=4.15, link_quality=1.0, reason="")
+        self._put(k.sim_truth, m.SimTruth, stamp, ids=tuple(self.ids),
+                  positions=tuple(map(tuple, frame.position[r].tolist())),
+                  velocities=tuple(map(tuple, frame.velocity[r].tolist())))
+        self._links, self._modes = frame.link[r].copy(), frame.mode[r].copy()
+        self._ticks += 1
+
+    def close(self) -> None:
+        self.recorder.close()
