@@ -3,8 +3,9 @@
 No Zenoh and no wall clock: the same input gives the same output, to the bit. Many runs (a
 sweep, a set of forests) step together as one batch, vectorised over runs and drones.
 
-Each run: ``takeoff`` at t = 0; ``start`` once all its drones fly; ``land`` once the goal is reached
-and the drones have settled on their goal slots (or at the time limit); done once all have landed.
+Each run: ``takeoff`` at t = 0; ``start`` once all its drones have hovered for ``HOVER_S``; ``land``
+once the goal is reached and the drones have settled on their goal slots (or at the time limit);
+done once all have landed.
 
 Methods:
 
@@ -31,6 +32,7 @@ METHODS = ("swarmpath", "apf")
 TICK_NS = 10_000_000
 TICK_S = TICK_NS / 1e9
 SETTLE_TOLERANCE_M = 0.05
+HOVER_S = 1.0
 DEFAULT_TIME_LIMIT_S = 120.0
 TAKEOFF, MISSION, LANDING, DONE = range(4)
 
@@ -99,6 +101,7 @@ class OfflineBatch:
         self.start_s = np.full(r, np.nan)
         self.land_s = np.full(r, np.nan)
         self.done_s = np.full(r, np.nan)
+        self.hover_since = np.full(r, np.nan)
         self.t = 0.0
         self.ticks = 0
 
@@ -143,11 +146,12 @@ class OfflineBatch:
         sent: list[tuple[int, str]] = []
         if self.ticks == 0:
             self._command(np.arange(self.r), "takeoff", sent)
-        mode = self.sim.mode.reshape(self.r, self.n)
-        ready = np.flatnonzero((self.run_phase == TAKEOFF) & (mode == FLYING).all(axis=1))
+        flying = (self.sim.mode.reshape(self.r, self.n) == FLYING).all(axis=1)
+        self.hover_since = np.where(flying & np.isnan(self.hover_since), self.t, self.hover_since)
+        ready = np.flatnonzero((self.run_phase == TAKEOFF) & (self.t - self.hover_since >= HOVER_S - 1e-9))
         self._command(ready, "start", sent)
         self.run_phase[ready] = MISSION
-        self.start_s[ready] = self.t
+        self.start_s[ready] = (self.ticks + 1) * TICK_S  # the stamp this tick is recorded with
 
         setpoint, sp_velocity, offset, link = self._planned()
         self.sim.set_setpoints(setpoint.reshape(-1, 3), sp_velocity.reshape(-1, 3))

@@ -26,6 +26,7 @@ from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import add_zenoh_args, zenoh_config
+from swarmpath.offline import HOVER_S
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.router import READY_LINE
 from swarmpath.summary import format_summary, summarize_recording
@@ -213,6 +214,8 @@ class Mission:
                 send("takeoff")
                 airborne = True
                 self._wait(watch, lambda: watch.all_in_state("flying"), TAKEOFF_TIMEOUT_S, "take-off")
+                hover_until = time.monotonic() + HOVER_S  # a mission step, as in swarmpath experiment
+                self._wait(watch, lambda: time.monotonic() >= hover_until, HOVER_S + 5, "hover")
                 send("start")
                 started = time.monotonic()
                 self._wait(watch, watch.at_goal, self.args.timeout, "the swarm to reach the goal")

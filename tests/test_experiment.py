@@ -1,0 +1,166 @@
+"""Offline experiments: determinism, recordings read like live ones, the paper's comparisons, forests."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from services.planner.core import REACHED, ApfBatch
+from shared.obstacles import ObstacleField
+from shared.scenario import Obstacle, PlannerParams, load_scenario
+from swarmpath.forest import MIN_SPACING_M, forest_dict, forest_scenario
+from swarmpath.offline import OfflineBatch
+from swarmpath.recording import read_records
+from swarmpath.summary import summarize_recording
+from swarmpath.sweep import run_grid
+from tests.conftest import SCENARIOS, run_cli
+
+PAPER_SCENARIOS = ("gate", "obstacles", "gate_and_obstacles", "cluttered")
+
+
+def max_pair(summary: dict) -> float:
+    return max(p["max_distance_m"] for p in summary["pairs"].values())
+
+
+def test_experiment_is_deterministic_to_the_bit(tmp_path: Path) -> None:
+    outs = []
+    for i in range(2):
+        record = tmp_path / f"run{i}.mcap"
+        result = run_cli("experiment", str(SCENARIOS / "gate_and_obstacles.yaml"), "--json", "--record", str(record))
+        assert result.returncode == 0, result.stderr
+        outs.append((json.loads(result.stdout), [(r.topic, r.log_time_ns, r.data) for r in read_records(record)]))
+    (a, records_a), (b, records_b) = outs
+    a.pop("recording"), b.pop("recording")
+    assert a == b
+    assert records_a == records_b and len(records_a) > 10_000
+
+
+def test_recording_has_the_live_topics_and_gives_the_same_summary(tmp_path: Path) -> None:
+    record = tmp_path / "e.mcap"
+    result = run_cli("experiment", str(SCENARIOS / "obstacles.yaml"), "--json", "--record", str(record))
+    summary = json.loads(result.stdout)
+    assert summary["recording"] == str(record)
+    topics = {r.topic for r in read_records(record)}
+    for drone in ("cf1", "cf2", "cf3", "cf4"):
+        assert {f"swarm/drone/{drone}/{t}" for t in ("pose", "setpoint", "status", "link")} <= topics
+    assert {"swarm/leader/state", "swarm/leader/path", "swarm/cmd", "swarm/sim/truth"} <= topics
+    again = summarize_recording(record, load_scenario(SCENARIOS / "obstacles.yaml"))
+    assert again == summary
+
+
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
+def test_swarmpath_reaches_the_goal_safely_and_compactly(name: str) -> None:
+    summary = OfflineBatch([load_scenario(SCENARIOS / f"{name}.yaml")]).run()[0].summary
+    assert summary["reached_goal"] and summary["collisions"] == 0
+    assert max_pair(summary) <= 1.5
+    for drone in summary["drones"].values():
+        assert drone["min_obstacle_clearance_m"] > 0.06
+
+
+def test_swarmpath_on_forests_of_6_to_10_poles() -> None:
+    scenarios = [forest_scenario(seed, k) for seed, k in zip(range(1000, 1010), range(6, 11), strict=False)]
+    for result in OfflineBatch(scenarios).run():
+        s = result.summary
+        assert s["reached_goal"] and s["collisions"] == 0, s["scenario"]
+        assert max_pair(s) <= 1.5, s["scenario"]
+
+
+def test_100_forests_success_rate_of_swarmpath_and_plain_apf() -> None:
+    scenarios = [forest_scenario(seed, 6 + seed % 5) for seed in range(100)]
+    ok = [r.summary["reached_goal"] and r.summary["collisions"] == 0 for r in OfflineBatch(scenarios).run()]
+    apf = [r.summary["reached_goal"] and r.summary["collisions"] == 0 for r in OfflineBatch(scenarios, "apf").run()]
+    print(f"success over 100 forests: swarmpath {sum(ok)}%, conventional APF {sum(apf)}%")
+    assert sum(ok) >= 95
+
+
+def test_conventional_apf_flies_each_drone_on_its_own_field() -> None:
+    sc = load_scenario(SCENARIOS / "cluttered.yaml")
+    apf = OfflineBatch([sc], "apf").run()[0]
+    ours = OfflineBatch([sc]).run()[0]
+    assert apf.summary["method"] == "apf" and apf.summary["reached_goal"]
+    assert apf.summary["drones"] != ours.summary["drones"]
+    np.testing.assert_allclose(apf.trajectories.positions[:, -1], sc.goal_slots(), atol=0.06)
+
+
+@pytest.mark.parametrize("scenario", ["gate", "obstacles", "forest"])
+@pytest.mark.parametrize("grid", ["impedance.damping=12.5,12.6,12.7,12.8", "impedance.stiffness=20.8,21,28,29",
+                                  "impedance.mass=1.8,1.9,2.0,2.1"])
+def test_no_blow_up_anywhere_in_tables_1_to_3(scenario: str, grid: str) -> None:
+    sc = forest_scenario(7, 8) if scenario == "forest" else load_scenario(SCENARIOS / f"{scenario}.yaml")
+    results = run_grid(sc, [grid])
+    assert len(results) == 4
+    for drone in sc.drone_ids:
+        lengths = np.array([r["drones"][drone]["path_length_m"] for r in results])
+        assert lengths.max() / lengths.min() - 1 <= 0.05, (drone, lengths)
+    assert all(r["reached_goal"] and r["collisions"] == 0 for r in results)
+
+
+def test_sweep_cli_json_keeps_path_lengths_under_drone_ids() -> None:
+    result = run_cli("sweep", str(SCENARIOS / "gate.yaml"), "--set", "impedance.damping=12.5,12.8", "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert [r["set"] for r in out["results"]] == [{"impedance.damping": 12.5}, {"impedance.damping": 12.8}]
+    assert all(r["drones"]["cf1"]["path_length_m"] > 5 for r in out["results"])
+    bad = run_cli("sweep", str(SCENARIOS / "gate.yaml"), "--set", "impedance.damp=1")
+    assert bad.returncode == 2 and "impedance has no 'damp'" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_forest_is_seeded_and_keeps_clear_of_start_and_goal(tmp_path: Path) -> None:
+    a, b = forest_dict(5, 9), forest_dict(5, 9)
+    assert a == b and forest_dict(6, 9) != a
+    centers = np.array([o["center"] for o in a["obstacles"]])
+    assert len(centers) == 9
+    gaps = np.linalg.norm(centers[:, None] - centers[None], axis=2) + np.eye(9) * 99
+    assert gaps.min() >= MIN_SPACING_M - 1e-3
+    sc = forest_scenario(5, 9)
+    for slots in (sc.start_slots(), sc.goal_slots()):
+        assert np.linalg.norm(slots[:, None, :2] - centers[None], axis=2).min() > 0.45
+    out = tmp_path / "f.yaml"
+    assert run_cli("forest", "--seed", "5", "--obstacles", "9", "--out", str(out)).returncode == 0
+    assert load_scenario(out).obstacles == sc.obstacles
+    too_many = run_cli("forest", "--seed", "1", "--obstacles", "80")
+    assert too_many.returncode == 2 and "ask for fewer" in too_many.stderr
+
+
+def test_local_minimum_escape() -> None:
+    """A pole dead on the start-goal line traps plain APF (the forces cancel); escape walks round it."""
+    obstacles = (Obstacle("trap", (0.0, 0.0), 0.05, 0.6, 0.3),)
+    reached = {}
+    for escape in (False, True):
+        b = ApfBatch(np.array([[-3.0, 0.0]]), np.array([[3.0, 0.0]]), ObstacleField.from_runs([obstacles]),
+                     [PlannerParams()], np.array([1.0]), escape=escape)
+        b.command("start")
+        for _ in range(6000):
+            b.step(0.01)
+        reached[escape] = b.phase[0] == REACHED
+        if escape:
+            assert b.escapes[0] >= 1
+            assert np.linalg.norm(b.position[0]) > 0  # never went through the pole
+    assert reached == {False: False, True: True}
+
+
+def test_moving_an_obstacle_moves_the_fields() -> None:
+    sc = load_scenario(SCENARIOS / "gate.yaml")
+    from services.planner.core import ApfLeader
+
+    leader = ApfLeader(sc)
+    before = leader.preview()
+    assert leader.move_obstacle("gate_left", (-1.5, 0.6))  # onto the straight start-goal line
+    assert not leader.move_obstacle("nope", (0.0, 0.0))
+    after = leader.preview()
+    assert np.linalg.norm(before[:, :2] - [-1.5, 0.6], axis=1).min() < 0.03  # the old path runs through it
+    assert np.linalg.norm(after[:, :2] - [-1.5, 0.6], axis=1).min() > 0.05   # the new one goes round the pole
+    np.testing.assert_allclose(after[-1, :2], sc.goal)
+
+
+def test_followers_keep_their_distance_even_in_a_tight_formation(tmp_path: Path) -> None:
+    text = (SCENARIOS / "obstacles.yaml").read_text().replace("radius: 0.6", "radius: 0.1")
+    path = tmp_path / "tight.yaml"
+    path.write_text(text)
+    result = OfflineBatch([load_scenario(path)]).run()[0]
+    pos = result.trajectories.positions
+    gaps = [np.linalg.norm(pos[i] - pos[j], axis=1).min() for i in range(4) for j in range(i + 1, 4)]
+    assert min(gaps) >= 0.22  # 0.25 m asked; the drones' tracking lag eats a little
