@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from services.radio_bridge.safety import HOLD, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
 from services.radio_bridge.sim_backend import SimDrones
 from shared import messages as m
 from shared.runtime import RateLoop, ServiceContext
@@ -23,12 +24,14 @@ class RadioNode:
         self.ctx, self.rate_hz = ctx, rate_hz
         sc = ctx.scenario
         self.drones = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude)
+        self.safety = SafetyMonitor(len(sc.drone_ids), SafetyLimits(arena=sc.arena))
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint")
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose")
         ctx.subscribe_queued(ctx.keys.cmd)
         self.truth_out = ctx.outlet(ctx.keys.sim_truth)
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
 
-    def _apply_inputs(self) -> None:
+    def _apply_inputs(self, now_s: float) -> None:
         latest, queued = self.ctx.mailbox.take()
         for key, payload in queued:
             cmd = self.ctx.decode(m.Command, payload, key)
@@ -37,9 +40,39 @@ class RadioNode:
                 self.drones.command(cmd.command, cmd.drones)
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
-            sp = self.ctx.decode(m.Setpoint, payload, key)
-            if sp is not None and parsed is not None:
-                self.drones.set_setpoint(parsed[0], np.array(sp.position), np.array(sp.velocity))
+            if parsed is None or parsed[0] not in self.drones.index:
+                continue
+            drone_id, topic = parsed
+            i = self.drones.index[drone_id]
+            if topic == "pose":
+                if self.ctx.decode(m.Pose, payload, key) is not None:
+                    self.safety.pose_seen(i, now_s)
+            elif topic == "setpoint":
+                sp = self.ctx.decode(m.Setpoint, payload, key)
+                if sp is None:
+                    continue
+                position, event = self.safety.filter_setpoint(i, np.array(sp.position), now_s)
+                if event is not None:
+                    self._report(event)
+                if position is not None:
+                    self.drones.set_setpoint(drone_id, position, np.array(sp.velocity))
+
+    def _report(self, event: SafetyEvent) -> None:
+        drone_id = self.drones.ids[event.drone]
+        if self.drones.reason[event.drone] != event.reason:
+            self.ctx.log.warning("%s: %s", drone_id, event.reason)
+        if event.action == HOLD:
+            self.drones.hold(drone_id, event.reason)
+        elif event.action == LAND:
+            self.drones.command("land", [drone_id], event.reason)
+        else:
+            self.drones.reason[event.drone] = event.reason
+
+    def _watch(self, now_s: float) -> None:
+        for i, up in enumerate(self.drones.airborne()):
+            self.safety.airborne(i, now_s, bool(up))
+        for event in self.safety.check(now_s):
+            self._report(event)
 
     def _publish_status(self, stamp: int, elapsed_s: float) -> None:
         battery = FULL_BATTERY_V - BATTERY_DRAIN_V_PER_S * elapsed_s
@@ -51,10 +84,11 @@ class RadioNode:
         loop = RateLoop(self.rate_hz, self.ctx)
         started = last = time.monotonic()
         last_status = -1.0
-        previous_modes = self.drones.mode.copy()
+        previous = (self.drones.mode.copy(), list(self.drones.reason))
         while loop.sleep():
-            self._apply_inputs()
             now = time.monotonic()
+            self._apply_inputs(now)
+            self._watch(now)
             self.drones.step(now - last)
             last = now
             stamp = time.time_ns()
@@ -63,8 +97,8 @@ class RadioNode:
                 positions=tuple(map(tuple, self.drones.position.tolist())),
                 velocities=tuple(map(tuple, self.drones.velocity.tolist())),
             )
-            changed = not np.array_equal(previous_modes, self.drones.mode)
+            changed = not np.array_equal(previous[0], self.drones.mode) or previous[1] != self.drones.reason
             if changed or now - last_status >= STATUS_PERIOD_S:
                 self._publish_status(stamp, now - started)
                 last_status = now
-                previous_modes = self.drones.mode.copy()
+                previous = (self.drones.mode.copy(), list(self.drones.reason))

@@ -79,24 +79,36 @@ class SimDrones:
         self._duration[idx] = np.maximum(np.abs(target_z - self._z_from[idx]) / speed * 1.5, 0.1)
         self.reference_velocity[idx] = 0.0
 
-    def command(self, name: str, drones: list[str] | tuple[str, ...] = ()) -> None:
-        """Apply takeoff, land or estop to the listed drones (all if empty)."""
+    def command(self, name: str, drones: list[str] | tuple[str, ...] = (), reason: str = "") -> None:
+        """Apply takeoff, land or estop to the listed drones (all if empty); ``reason`` goes in their status."""
         idx = self._select(drones)
         if name == "takeoff":
             idx = idx[self.mode[idx] == LANDED]
             self.reference[idx] = self.position[idx]
             self.mode[idx] = TAKING_OFF
             self._start_vertical(idx, self.altitude[idx], self.params.takeoff_speed)
-            self._set_reason(idx, "")
+            self._set_reason(idx, reason)
         elif name == "land":
             idx = idx[(self.mode[idx] == TAKING_OFF) | (self.mode[idx] == FLYING)]
             self.reference[idx] = self.position[idx]
             self.mode[idx] = LANDING
             self._start_vertical(idx, 0.0, self.params.land_speed)
-            self._set_reason(idx, "")
+            self._set_reason(idx, reason)
         elif name == "estop":
             self.mode[idx] = EMERGENCY
-            self._set_reason(idx, "emergency stop")
+            self._set_reason(idx, reason or "emergency stop")
+
+    def hold(self, drone_id: str, reason: str = "") -> None:
+        """Hold drone ``drone_id`` where it is now (zero velocity reference)."""
+        i = self.index[drone_id]
+        if self.mode[i] == FLYING:
+            self.reference[i] = self.position[i]
+            self.reference_velocity[i] = 0.0
+            self.reason[i] = reason
+
+    def airborne(self) -> np.ndarray:
+        """Which drones are in the air under control (taking off, flying or landing)."""
+        return (self.mode == TAKING_OFF) | (self.mode == FLYING) | (self.mode == LANDING)
 
     def _set_reason(self, idx: np.ndarray, reason: str) -> None:
         for i in idx:
