@@ -97,6 +97,8 @@ class Setpoint(Message):
 
 
 DRONE_STATES = ("landed", "taking_off", "flying", "landing", "emergency")
+SAFETY_REASON_PREFIX = "safety: "
+"""A ``DroneStatus.reason`` starting with this is an event of the radio bridge's safety rules."""
 
 
 @dataclass(frozen=True, slots=True)

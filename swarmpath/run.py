@@ -33,7 +33,9 @@ from swarmpath.summary import format_summary, summarize_recording
 
 log = logging.getLogger("swarmpath.run")
 
-EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED = 0, 1, 2, 3
+EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED, EXIT_DEGRADED = 0, 1, 2, 3, 4
+SURVIVABLE = ("follower", "mocap")  # once airborne, the radio bridge's safety rules cover these
+DOWN_STATES = ("landed", "landing", "emergency")
 READY_TIMEOUT_S = 30.0
 TAKEOFF_TIMEOUT_S = 30.0
 LAND_TIMEOUT_S = 30.0
@@ -107,18 +109,34 @@ class MissionWatch:
     def missing_tokens(self, expected: set[str]) -> set[str]:
         return self.presence.missing(expected)
 
-    def all_in_state(self, state: str) -> bool:
-        return all(self.status.get(d) is not None and self.status[d].state == state for d in self.scenario.drone_ids)
+    def flying(self) -> list[str]:
+        """Drones still on the mission (not landed, landing or cut off)."""
+        return [d for d in self.scenario.drone_ids
+                if d not in self.status or self.status[d].state not in DOWN_STATES]
 
     def at_goal(self) -> bool:
+        """The leader has arrived and every drone still flying has settled on its goal slot."""
+        if not self.flying():
+            return True  # nobody left to wait for
         if self.leader is None or self.leader.phase != "reached":
             return False
-        slots = self.scenario.goal_slots()
-        for i, d in enumerate(self.scenario.drone_ids):
+        slots = dict(zip(self.scenario.drone_ids, self.scenario.goal_slots(), strict=True))
+        for d in self.flying():
             pose = self.pose.get(d)
-            if pose is None or math.dist(pose.position, slots[i]) > SETTLE_TOLERANCE_M:
+            if pose is None or math.dist(pose.position, slots[d]) > SETTLE_TOLERANCE_M:
                 return False
         return True
+
+    def took_off(self) -> bool:
+        """Every drone flying, or brought down by the safety rules."""
+        return all(self.status.get(d) is not None and (
+            self.status[d].state == "flying"
+            or (self.status[d].state in DOWN_STATES and self.status[d].reason.startswith(m.SAFETY_REASON_PREFIX)))
+            for d in self.scenario.drone_ids)
+
+    def all_down(self) -> bool:
+        return all(self.status.get(d) is not None and self.status[d].state in ("landed", "emergency")
+                   for d in self.scenario.drone_ids)
 
     def close(self) -> None:
         for entity in reversed(self._entities):
@@ -136,11 +154,18 @@ class Mission:
         stamp = time.strftime("%Y%m%dT%H%M%S")
         self.record = Path(args.record or f"runs/{scenario.name}-{stamp}.mcap")
         self.expected: dict[str, str] = {}  # liveliness key -> process name
+        self.airborne = False
+        self.lost: list[str] = []  # processes that died mid-flight
 
     def _check_processes(self) -> None:
-        dead = self.procs.dead()
-        if dead:
-            name, code = dead[0]
+        for name, code in self.procs.dead():
+            if name in self.lost:
+                continue
+            if self.airborne and name.split("/")[0] in SURVIVABLE:
+                log.warning("%s exited with code %s mid-flight; its drones are left to the radio bridge's "
+                            "safety rules, the others carry on", name, code)
+                self.lost.append(name)
+                continue
             raise RunError(f"{name} exited unexpectedly with code {code}", EXIT_PROCESS_FAILED)
 
     def _wait(self, watch: MissionWatch, done: Callable[[], bool], timeout_s: float, what: str) -> None:
@@ -200,7 +225,6 @@ class Mission:
                 seq += 1
                 log.info("sent %s", command)
 
-            airborne = False
             try:
                 try:
                     self._wait(watch, lambda: not watch.missing_tokens(set(self.expected)), READY_TIMEOUT_S,
@@ -212,8 +236,8 @@ class Mission:
                     raise
                 log.info("all %d services ready", len(self.expected))
                 send("takeoff")
-                airborne = True
-                self._wait(watch, lambda: watch.all_in_state("flying"), TAKEOFF_TIMEOUT_S, "take-off")
+                self.airborne = True
+                self._wait(watch, watch.took_off, TAKEOFF_TIMEOUT_S, "take-off")
                 hover_until = time.monotonic() + HOVER_S  # a mission step, as in swarmpath experiment
                 self._wait(watch, lambda: time.monotonic() >= hover_until, HOVER_S + 5, "hover")
                 send("start")
@@ -221,9 +245,9 @@ class Mission:
                 self._wait(watch, watch.at_goal, self.args.timeout, "the swarm to reach the goal")
                 log.info("goal reached after %.1f s", time.monotonic() - started)
                 send("land")
-                self._wait(watch, lambda: watch.all_in_state("landed"), LAND_TIMEOUT_S, "landing")
+                self._wait(watch, watch.all_down, LAND_TIMEOUT_S, "landing")
             except BaseException:
-                if airborne:
+                if self.airborne:
                     send("land")  # whatever went wrong, bring the drones down
                 raise
             finally:
@@ -280,4 +304,8 @@ def run(args: argparse.Namespace) -> int:
         print(format_summary(summary))
     if failure is not None:
         return failure.code
+    if mission.lost or any(summary["safety_events"].values()):
+        lost = f"; lost mid-flight: {', '.join(mission.lost)}" if mission.lost else ""
+        print(f"swarmpath run: degraded mission: safety rules acted{lost}", file=sys.stderr)
+        return EXIT_DEGRADED
     return EXIT_OK if summary["reached_goal"] and summary["collisions"] == 0 else EXIT_MISSION_FAILED

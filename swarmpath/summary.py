@@ -5,7 +5,7 @@ Shape (read by outside checks; keep it)::
     {"scenario", "method", "reached_goal", "completion_time_s",
      "drones": {id: {"path_length_m", "min_obstacle_clearance_m"}},
      "pairs": {"cf1-cf2": {"min_distance_m", "max_distance_m"}},
-     "collisions", "recording"}
+     "collisions", "safety_events": {id: [{"time_s", "reason"}]}, "recording"}
 
 The mission window runs from the ``start`` command to the ``land`` command (or the end of the
 recording). Completion time runs from ``start`` until every drone is within
@@ -40,12 +40,18 @@ class Trajectories:
     positions: np.ndarray
 
 
-def load_mission(path: str | Path, scenario: Scenario, namespace: str = "swarm") -> tuple[Trajectories, float | None]:
-    """Trajectories in the mission window and the start command's stamp [ns] (None if never started)."""
+SafetyEvents = dict[str, list[dict[str, Any]]]
+
+
+def load_mission(path: str | Path, scenario: Scenario,
+                 namespace: str = "swarm") -> tuple[Trajectories, int | None, SafetyEvents]:
+    """Trajectories in the mission window, the start command's stamp [ns] (None if never started),
+    and each drone's safety events (status reasons from the radio bridge's safety rules)."""
     keys = Keys(namespace)
     frames: dict[int, dict[str, tuple[float, ...]]] = defaultdict(dict)
     start_ns: int | None = None
     land_ns: int | None = None
+    reasons: dict[str, list[tuple[int, str]]] = {d: [] for d in scenario.drone_ids}
     for rec in read_records(path):
         if rec.topic == keys.cmd:
             try:
@@ -58,6 +64,15 @@ def load_mission(path: str | Path, scenario: Scenario, namespace: str = "swarm")
                 land_ns = cmd.stamp_ns
             continue
         parsed = keys.drone_topic(rec.topic)
+        if parsed is not None and parsed[1] == "status" and parsed[0] in reasons:
+            try:
+                status = m.decode(m.DroneStatus, rec.data)
+            except m.DecodeError:
+                continue
+            seen = reasons[parsed[0]]
+            if status.reason.startswith(m.SAFETY_REASON_PREFIX) and (not seen or seen[-1][1] != status.reason):
+                seen.append((status.stamp_ns, status.reason))
+            continue
         if parsed is None or parsed[1] != "pose":
             continue
         try:
@@ -72,11 +87,14 @@ def load_mission(path: str | Path, scenario: Scenario, namespace: str = "swarm")
     positions = np.array([[frames[s][d] for s in stamps] for d in ids], dtype=float).reshape(len(ids), len(stamps), 3)
     origin = start_ns if start_ns is not None else (stamps[0] if stamps else 0)
     times = (np.array(stamps, dtype=np.int64) - origin) / 1e9
-    return Trajectories(ids, times, positions), start_ns
+    events = {d: [{"time_s": round((t - origin) / 1e9, 3), "reason": r[len(m.SAFETY_REASON_PREFIX):]} for t, r in seen]
+              for d, seen in reasons.items()}
+    return Trajectories(ids, times, positions), start_ns, events
 
 
 def summarize(traj: Trajectories, scenario: Scenario, method: str = "swarmpath",
-              recording: str | None = None, started: bool = True) -> dict[str, Any]:
+              recording: str | None = None, started: bool = True,
+              safety_events: SafetyEvents | None = None) -> dict[str, Any]:
     """The summary of ``traj`` (see the module docstring)."""
     pos = traj.positions
     n, t = pos.shape[0], pos.shape[1]
@@ -113,6 +131,7 @@ def summarize(traj: Trajectories, scenario: Scenario, method: str = "swarmpath",
         "drones": drones,
         "pairs": pairs,
         "collisions": collisions,
+        "safety_events": safety_events or {d: [] for d in traj.ids},
         "recording": recording,
     }
 
@@ -120,8 +139,8 @@ def summarize(traj: Trajectories, scenario: Scenario, method: str = "swarmpath",
 def summarize_recording(path: str | Path, scenario: Scenario, namespace: str = "swarm",
                         method: str = "swarmpath") -> dict[str, Any]:
     """Load ``path`` and summarise it."""
-    traj, start_ns = load_mission(path, scenario, namespace)
-    return summarize(traj, scenario, method, str(path), started=start_ns is not None)
+    traj, start_ns, events = load_mission(path, scenario, namespace)
+    return summarize(traj, scenario, method, str(path), started=start_ns is not None, safety_events=events)
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -138,6 +157,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         lo = min(p["min_distance_m"] for p in summary["pairs"].values())
         hi = max(p["max_distance_m"] for p in summary["pairs"].values())
         lines.append(f"  pair distances: {lo:.2f} .. {hi:.2f} m")
+    for drone_id, events in summary.get("safety_events", {}).items():
+        for e in events:
+            lines.append(f"  {drone_id} safety at {e['time_s']:.1f} s: {e['reason']}")
     lines.append(f"  recording: {summary['recording']}")
     return "\n".join(lines)
 

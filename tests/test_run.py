@@ -64,28 +64,76 @@ def test_run_gate_flies_to_the_goal_and_records_everything(tmp_path: Path) -> No
     assert processes_mentioning(str(scenario)) == [], "run left processes behind"
 
 
+def start_run(scenario: Path, record: Path) -> subprocess.Popen[str]:
+    argv = [sys.executable, "-m", "swarmpath", "run", str(scenario), "--json", "--record", str(record)]
+    return subprocess.Popen(argv,
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_line(proc: subprocess.Popen[str], text: str) -> list[str]:
+    """Read the run's log until a line containing ``text`` (its own progress lines)."""
+    assert proc.stderr is not None
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"never saw {text!r}:\n{''.join(lines)[-3000:]}")
+
+
+def test_a_follower_dying_mid_flight_lands_its_drone_and_the_others_finish(tmp_path: Path) -> None:
+    scenario = tmp_path / "gate.yaml"
+    shutil.copy(SCENARIOS / "gate.yaml", scenario)
+    record = tmp_path / "r.mcap"
+    proc = start_run(scenario, record)
+    try:
+        wait_for_line(proc, "sent start")
+        victim = [pid for pid in processes_mentioning(str(scenario)) if pid in _followers_of("cf2")]
+        assert len(victim) == 1
+        os.kill(victim[0], signal.SIGKILL)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 4, err[-3000:]
+    assert "follower/cf2 exited with code -9 mid-flight" in err
+    summary = json.loads(out)
+    reasons = [e["reason"] for e in summary["safety_events"]["cf2"]]
+    assert any("holding position" in r for r in reasons) and any("landing" in r for r in reasons), reasons
+    assert [d for d, events in summary["safety_events"].items() if events] == ["cf2"]
+    assert summary["collisions"] == 0 and summary["reached_goal"] is False  # cf2 never got there
+
+    final = {}
+    for r in read_records(record):
+        parsed = r.topic.split("/")
+        if len(parsed) == 4 and parsed[3] == "pose":
+            final[parsed[2]] = m.decode(m.Pose, r.data).position
+    from shared.scenario import load_scenario
+
+    slots = dict(zip(("cf1", "cf2", "cf3", "cf4"), load_scenario(scenario).goal_slots(), strict=True))
+    for drone in ("cf1", "cf3", "cf4"):
+        assert abs(final[drone][0] - slots[drone][0]) < 0.2 and abs(final[drone][1] - slots[drone][1]) < 0.2
+        assert final[drone][2] < 0.05  # and landed there
+    assert final["cf2"][2] < 0.05  # cf2 landed where it was left
+    assert processes_mentioning(str(scenario)) == [], "run must wait for every child it stopped"
+
+
 def test_run_aborts_naming_a_process_that_dies(tmp_path: Path) -> None:
     scenario = tmp_path / "gate.yaml"
     shutil.copy(SCENARIOS / "gate.yaml", scenario)
-    proc = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(scenario), "--json",
-                             "--record", str(tmp_path / "r.mcap")], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = start_run(scenario, tmp_path / "r.mcap")
     try:
-        assert proc.stderr is not None
-        lines = []
-        for line in proc.stderr:  # wait for the run's own ready line
-            lines.append(line)
-            if "sent takeoff" in line:
-                break
-        victim = [pid for pid in processes_mentioning(str(scenario)) if pid in _followers_of("cf2")]
-        assert victim, "".join(lines)
-        os.kill(victim[0], signal.SIGKILL)
+        wait_for_line(proc, "all 8 services ready")
+        victim = [pid for pid in processes_mentioning(str(scenario)) if pid in set(processes_mentioning(
+            "services.planner"))]
+        assert len(victim) == 1
+        os.kill(victim[0], signal.SIGKILL)  # the planner is not survivable
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 3
-    assert "follower/cf2 exited unexpectedly" in err
+    assert "planner exited unexpectedly" in err
     assert processes_mentioning(str(scenario)) == [], "run must wait for every child it stopped"
 
 

@@ -22,16 +22,19 @@ class FollowerNode:
         self.obstacle_names = [o.name for o in ctx.scenario.obstacles]
         ctx.subscribe_queued(ctx.keys.leader_state)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose")
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status")
         ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose")
         self.others = [d for d in ctx.scenario.drone_ids if d not in drone_ids]
         self.other_positions: dict[str, tuple[float, float, float]] = {}
+        self.other_flying: set[str] = set()
         self.setpoint_out = {d: ctx.outlet(ctx.keys.setpoint(d)) for d in drone_ids}
         self.link_out = {d: ctx.outlet(ctx.keys.link(d)) for d in drone_ids}
         self._published_links = np.full(len(drone_ids), -2)
         self._last_link_ns = 0
 
     def _on_leader(self, leader: m.LeaderState) -> None:
-        others = np.array([self.other_positions[d] for d in self.others if d in self.other_positions])
+        others = np.array([self.other_positions[d] for d in self.others
+                           if d in self.other_positions and d in self.other_flying])
         out = self.group.update(leader.stamp_ns, np.array(leader.position), np.array(leader.velocity),
                                 others.reshape(-1, 3))
         if out is None:
@@ -52,14 +55,22 @@ class FollowerNode:
             self._last_link_ns = stamp
 
     def _on_latest(self, latest: dict[str, bytes]) -> None:
-        """Poses of the drones other processes serve (to keep clear of) and of moving poles."""
+        """Poses and states of the drones other processes serve (to keep spacing with those still
+        flying) and poses of moving poles."""
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
             if parsed is not None:
-                if parsed[0] in self.others:
+                drone, topic = parsed
+                if drone not in self.others:
+                    continue
+                if topic == "pose":
                     pose = self.ctx.decode(m.Pose, payload, key)
                     if pose is not None:
-                        self.other_positions[parsed[0]] = pose.position
+                        self.other_positions[drone] = pose.position
+                elif topic == "status":
+                    status = self.ctx.decode(m.DroneStatus, payload, key)
+                    if status is not None:
+                        (self.other_flying.add if status.state == "flying" else self.other_flying.discard)(drone)
             else:
                 obstacle = self.ctx.decode(m.ObstaclePose, payload, key)
                 if obstacle is not None:

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from shared.messages import SAFETY_REASON_PREFIX as REASON_PREFIX
 from shared.scenario import Arena
 
 HOLD, LAND = "hold", "land"
-REASON_PREFIX = "safety: "
 
 
 @dataclass(frozen=True)
