@@ -69,6 +69,27 @@ class FollowerParams:
 
 
 @dataclass(frozen=True)
+class MocapParams:
+    """Simulated motion capture: frame rate [Hz], noise [m, 1 sigma per axis], latency [s], dropout
+    probability per drone and frame, dropout length [frames], random seed."""
+
+    rate_hz: float = 100.0
+    noise_m: float = 0.0005
+    latency_s: float = 0.005
+    dropout_prob: float = 0.0
+    dropout_burst: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.rate_hz <= 1000:
+            raise ValueError("rate_hz must be in (0, 1000]")
+        if self.noise_m < 0 or self.latency_s < 0:
+            raise ValueError("noise_m and latency_s must not be negative")
+        if not 0 <= self.dropout_prob <= 1 or self.dropout_burst < 1:
+            raise ValueError("dropout_prob must be in [0, 1] and dropout_burst at least 1")
+
+
+@dataclass(frozen=True)
 class Arena:
     """Geofence box: min and max corners (x, y, z) [m, world]."""
 
@@ -99,6 +120,7 @@ class Scenario:
     planner: PlannerParams = field(default_factory=PlannerParams)
     impedance: ImpedanceParams = field(default_factory=ImpedanceParams)
     follower: FollowerParams = field(default_factory=FollowerParams)
+    mocap: MocapParams = field(default_factory=MocapParams)
     source: str = ""
 
     def slot_offsets(self) -> np.ndarray:
@@ -131,7 +153,7 @@ class Scenario:
 
 
 _TOP_KEYS = {"name", "drones", "altitude", "start", "goal", "formation", "obstacles", "arena",
-             "planner", "impedance", "follower", "description"}
+             "planner", "impedance", "follower", "mocap", "description"}
 _REQUIRED = ("name", "drones", "altitude", "start", "goal")
 
 
@@ -218,6 +240,7 @@ def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
     planner = r.params("planner", raw.get("planner", {}), PlannerParams)
     impedance = r.params("impedance", raw.get("impedance", {}), ImpedanceParams)
     follower = r.params("follower", raw.get("follower", {}), FollowerParams)
+    mocap = _mocap(r, raw.get("mocap", {}))
 
     for label, point in (("start", start), ("goal", goal)):
         for o in obstacles:
@@ -226,7 +249,26 @@ def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
     arena = _arena(r, raw.get("arena"), start, goal, obstacles, formation.radius, altitude)
     return Scenario(name=name, drone_ids=drone_ids, altitude=altitude, start=start, goal=goal,
                     formation=formation, obstacles=obstacles, arena=arena, planner=planner,
-                    impedance=impedance, follower=follower, source=source)
+                    impedance=impedance, follower=follower, mocap=mocap, source=source)
+
+
+def _mocap(r: _Reader, value: Any) -> MocapParams:
+    raw = r.mapping("mocap", value)
+    known = {f for f in MocapParams.__dataclass_fields__}
+    values: dict[str, Any] = {}
+    for key, v in raw.items():
+        if key not in known:
+            raise r.fail(f"mocap.{key}", f"unknown key (known: {', '.join(sorted(known))})")
+        number = r.number(f"mocap.{key}", v)
+        if key in ("dropout_burst", "seed"):
+            if number != int(number):
+                raise r.fail(f"mocap.{key}", f"expected a whole number, got {v!r}")
+            number = int(number)
+        values[key] = number
+    try:
+        return MocapParams(**values)
+    except ValueError as exc:
+        raise r.fail("mocap", str(exc)) from None
 
 
 def _drone_ids(r: _Reader, value: Any) -> tuple[str, ...]:

@@ -1,21 +1,45 @@
-"""``swarmpath-mocap``: motion-capture ingest (``--source sim``: the simulator's ground truth)."""
+"""``swarmpath-mocap``: motion-capture ingest (``--source sim``: the simulator's truth, with effects)."""
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 from services.mocap_bridge.node import MocapNode
+from shared.keys import check_name
 from shared.runtime import run_service, service_parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = service_parser("SwarmPath motion-capture bridge")
+    parser = service_parser("SwarmPath motion-capture bridge (effects default to the scenario's mocap options)")
     parser.add_argument("--source", choices=("sim",), default="sim", help="pose source (default %(default)s)")
-    parser.add_argument("--rate", type=float, default=100.0, help="frame rate [Hz] (default %(default)s)")
+    parser.add_argument("--drones", metavar="ID[,ID...]", help="drones to track (default: all)")
+    parser.add_argument("--rate", type=float, dest="rate_hz", help="frame rate [Hz] (default 100)")
+    parser.add_argument("--noise", type=float, dest="noise_m", help="position noise, 1 sigma [m] (default 0.0005)")
+    parser.add_argument("--latency", type=float, dest="latency_s", help="latency [s] (default 0.005)")
+    parser.add_argument("--dropout-prob", type=float, dest="dropout_prob",
+                        help="probability per drone and frame that a dropout starts (default 0)")
+    parser.add_argument("--dropout-burst", type=int, dest="dropout_burst", help="dropout length [frames] (default 1)")
+    parser.add_argument("--seed", type=int, help="random seed for noise and dropouts (default 0)")
     args = parser.parse_args(argv)
-    if not 0 < args.rate <= 1000:
-        parser.error("--rate must be in (0, 1000]")
-    return run_service("mocap", args, lambda ctx: MocapNode(ctx, args.rate))
+    try:
+        drones = [check_name("drone id", d.strip()) for d in args.drones.split(",")] if args.drones else None
+    except ValueError as exc:
+        parser.error(str(exc))
+    flags = {k: getattr(args, k) for k in ("rate_hz", "noise_m", "latency_s", "dropout_prob", "dropout_burst", "seed")
+             if getattr(args, k) is not None}
+
+    def make(ctx):
+        effects = dataclasses.replace(ctx.scenario.mocap, **flags)  # raises ValueError on bad values
+        ids = drones or list(ctx.scenario.drone_ids)
+        unknown = set(ids) - set(ctx.scenario.drone_ids)
+        if unknown:
+            raise ValueError(f"drones {', '.join(sorted(unknown))} are not in the scenario")
+        if args.instance == "main" and drones:
+            ctx.instance = ids[0] if len(ids) == 1 else f"{ids[0]}_to_{ids[-1]}"
+        return MocapNode(ctx, ids, effects)
+
+    return run_service("mocap", args, make)
 
 
 if __name__ == "__main__":

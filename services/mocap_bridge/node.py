@@ -2,33 +2,39 @@
 
 from __future__ import annotations
 
+import time
+
 from services.mocap_bridge.core import IDENTITY_QUATERNION, SimMocap
 from shared import messages as m
 from shared.runtime import ServiceContext
+from shared.scenario import MocapParams
 
-WAIT_S = 0.05
+IDLE_WAIT_S = 0.05
 
 
 class MocapNode:
-    """Publishes each new frame; a pose's stamp is the capture time (the truth's stamp)."""
+    """Captures each new truth sample, publishes frames once their latency has passed; a pose's
+    stamp is its capture time."""
 
-    def __init__(self, ctx: ServiceContext, rate_hz: float = 100.0) -> None:
-        assert ctx.scenario is not None
+    def __init__(self, ctx: ServiceContext, drone_ids: list[str], effects: MocapParams) -> None:
         self.ctx = ctx
-        self.source = SimMocap(rate_hz)
-        self.known = set(ctx.scenario.drone_ids)
+        self.source = SimMocap(drone_ids, effects)
         ctx.subscribe_latest(ctx.keys.sim_truth)
-        self.pose_out = {d: ctx.outlet(ctx.keys.pose(d)) for d in ctx.scenario.drone_ids}
+        self.pose_out = {d: ctx.outlet(ctx.keys.pose(d)) for d in drone_ids}
+
+    def _publish_due(self) -> None:
+        for stamp, frame in self.source.due(time.time_ns()):
+            for drone_id, position in frame:
+                self.pose_out[drone_id].publish(m.Pose, stamp, position=position, orientation=IDENTITY_QUATERNION)
 
     def run(self) -> None:
         while not self.ctx.stop.is_set():
-            if not self.ctx.mailbox.arrived.wait(WAIT_S):
-                continue
+            release = self.source.next_release_ns()
+            wait = IDLE_WAIT_S if release is None else max(0.0, (release - time.time_ns()) / 1e9)
+            self.ctx.mailbox.arrived.wait(min(wait, IDLE_WAIT_S))
             latest, _ = self.ctx.mailbox.take()
             for key, payload in latest.items():
                 truth = self.ctx.decode(m.SimTruth, payload, key)
-                frame = self.source.frame(truth) if truth is not None else None
-                for drone_id, position in frame or ():
-                    if drone_id in self.known:
-                        self.pose_out[drone_id].publish(m.Pose, truth.stamp_ns, position=position,
-                                                        orientation=IDENTITY_QUATERNION)
+                if truth is not None:
+                    self.source.capture(truth.stamp_ns, truth.ids, truth.positions)
+            self._publish_due()
