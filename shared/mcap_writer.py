@@ -23,7 +23,9 @@ SCHEMA_ENCODING = "jsonschema"
 class McapRecorder:
     """Writes samples to ``path``; one writer thread only (the dashboard's ingest thread)."""
 
-    def __init__(self, path: Path, keys: Keys, flush_period_s: float = 0.5) -> None:
+    def __init__(self, path: Path, keys: Keys, flush_period_s: float = 0.5,
+                 metadata: dict[str, dict[str, str]] | None = None) -> None:
+        """``metadata``: named string maps written first (e.g. the scenario the run flew)."""
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.keys = keys
@@ -31,6 +33,8 @@ class McapRecorder:
         self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._file, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
         self._writer.start(profile="", library="swarmpath")
+        for name, data in (metadata or {}).items():
+            self._writer.add_metadata(name, data)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._sequence: dict[int, int] = {}

@@ -3,6 +3,7 @@
     swarmpath run SCENARIO [--record F] [--json] ...    fly a mission, every service its own process
     swarmpath experiment SCENARIO [--method apf] ...    one deterministic offline run (virtual clock)
     swarmpath sweep SCENARIO --set impedance.damping=12.5,12.6 ...   a parameter grid, offline
+    swarmpath report FILE.mcap [--compare OTHER.mcap]   summary of a recording; APE between two
     swarmpath forest --seed N --obstacles K [--out F]   a random pole-forest scenario
     swarmpath router [--listen ENDPOINT]                a Zenoh router
     swarmpath cmd takeoff|start|pause|land|estop        send a mission command
@@ -29,6 +30,7 @@ COMMANDS = {
     "run": ("swarmpath.run", "add_run_args", "run", "fly a scenario with every service as a process"),
     "experiment": ("swarmpath.experiment", "add_experiment_args", "experiment", "one deterministic offline run"),
     "sweep": ("swarmpath.sweep", "add_sweep_args", "sweep", "run a parameter grid offline"),
+    "report": ("swarmpath.report", "add_report_args", "report", "summarise a recording, compare two"),
     "forest": ("swarmpath.forest", "add_forest_args", "forest", "write a random pole-forest scenario"),
     "cmd": ("swarmpath.commands", "add_cmd_args", "send_command", "send a mission command"),
     "status": ("swarmpath.commands", "add_status_args", "show_status", "show every service's counters"),

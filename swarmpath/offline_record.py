@@ -9,6 +9,7 @@ import numpy as np
 from services.planner.core import PHASES
 from shared import messages as m
 from shared.keys import Keys
+from shared.mcap_reader import scenario_metadata
 from shared.mcap_writer import McapRecorder
 from swarmpath.offline import OfflineBatch, TickFrame
 
@@ -26,7 +27,8 @@ class FrameRecorder:
         self.keys = Keys(namespace)
         self.ids = list(batch.scenarios[run].drone_ids)
         self.obstacle_names = [o.name for o in batch.scenarios[run].obstacles]
-        self.recorder = McapRecorder(path, self.keys, flush_period_s=1e9)
+        self.recorder = McapRecorder(path, self.keys, flush_period_s=1e9,
+                                     metadata=scenario_metadata(batch.scenarios[run].source, namespace))
         self._seq: dict[str, int] = {}
         self._ticks = 0
         self._links = np.full(len(self.ids), -2)

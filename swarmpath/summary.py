@@ -7,6 +7,7 @@ Shape (read by outside checks; keep it)::
      "pairs": {"cf1-cf2": {"min_distance_m", "max_distance_m"}},
      "collisions", "safety_events": {id: [{"time_s", "reason"}]}, "recording"}
 
+Path lengths are measured on samples 0.1 s apart, so that mocap noise does not inflate them.
 The mission window runs from the ``start`` command to the ``land`` command (or the end of the
 recording). Completion time runs from ``start`` until every drone is within
 ``GOAL_TOLERANCE_M`` of its goal slot. Clearance is the least horizontal distance from a
@@ -25,10 +26,11 @@ import numpy as np
 
 from shared import messages as m
 from shared.keys import Keys
+from shared.mcap_reader import read_records
 from shared.scenario import DRONE_RADIUS_M, Scenario
-from swarmpath.recording import read_records
 
 GOAL_TOLERANCE_M = 0.2
+PATH_SAMPLE_S = 0.1
 
 
 @dataclass
@@ -92,6 +94,21 @@ def load_mission(path: str | Path, scenario: Scenario,
     return Trajectories(ids, times, positions), start_ns, events
 
 
+def _path_samples(times: np.ndarray) -> np.ndarray:
+    """Indices of samples at least ``PATH_SAMPLE_S`` apart (and the last one): path lengths measured
+    on them do not grow with mocap noise (0.5 mm per 10 ms frame would add about 5% at 0.4 m/s)."""
+    if not len(times):
+        return np.zeros(0, dtype=int)
+    keep, last = [0], times[0]
+    for k in range(1, len(times)):
+        if times[k] - last >= PATH_SAMPLE_S - 1e-9:
+            keep.append(k)
+            last = times[k]
+    if keep[-1] != len(times) - 1:
+        keep.append(len(times) - 1)
+    return np.array(keep)
+
+
 def summarize(traj: Trajectories, scenario: Scenario, method: str = "swarmpath",
               recording: str | None = None, started: bool = True,
               safety_events: SafetyEvents | None = None) -> dict[str, Any]:
@@ -101,8 +118,9 @@ def summarize(traj: Trajectories, scenario: Scenario, method: str = "swarmpath",
     drones: dict[str, dict[str, float | None]] = {}
     centers, radii, _, _ = scenario.obstacle_array()
     collisions = 0
+    sampled = _path_samples(traj.times)
     for i, drone_id in enumerate(traj.ids):
-        steps = np.linalg.norm(np.diff(pos[i], axis=0), axis=1) if t > 1 else np.zeros(0)
+        steps = np.linalg.norm(np.diff(pos[i, sampled], axis=0), axis=1) if len(sampled) > 1 else np.zeros(0)
         clearance = None
         if len(centers) and t:
             gaps = np.linalg.norm(pos[i, :, None, :2] - centers[None], axis=2) - radii[None]

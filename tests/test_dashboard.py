@@ -15,9 +15,9 @@ from services.dashboard.app import create_app
 from services.dashboard.state import SwarmState
 from shared import messages as m
 from shared.keys import Keys
+from shared.mcap_reader import read_records
 from shared.mcap_writer import McapRecorder
 from swarmpath.processes import ProcessGroup, free_port
-from swarmpath.recording import read_records
 from tests.zenoh_helpers import Liveliness, open_session
 
 KEYS = Keys("swarm")

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from services.planner.core import REACHED, ApfBatch
+from shared.mcap_reader import read_records
 from shared.obstacles import ObstacleField
 from shared.scenario import Obstacle, PlannerParams, load_scenario
 from swarmpath.forest import MIN_SPACING_M, forest_dict, forest_scenario
 from swarmpath.offline import OfflineBatch
-from swarmpath.recording import read_records
 from swarmpath.summary import summarize_recording
 from swarmpath.sweep import run_grid
 from tests.conftest import SCENARIOS, run_cli

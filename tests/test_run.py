@@ -12,7 +12,7 @@ from collections import Counter
 from pathlib import Path
 
 from shared import messages as m
-from swarmpath.recording import read_records
+from shared.mcap_reader import read_records
 from tests.conftest import ROOT, SCENARIOS, run_cli
 
 
@@ -62,6 +62,17 @@ def test_run_gate_flies_to_the_goal_and_records_everything(tmp_path: Path) -> No
     assert commands[:3] == ["takeoff", "start", "land"]
 
     assert processes_mentioning(str(scenario)) == [], "run left processes behind"
+
+    # the distributed run flies what the offline experiment flies
+    offline = tmp_path / "offline.mcap"
+    assert run_cli("experiment", str(scenario), "--record", str(offline)).returncode == 0
+    report = run_cli("report", str(record), "--compare", str(offline), "--json")
+    assert report.returncode == 0, report.stderr
+    compared = json.loads(report.stdout)
+    assert compared["drones"] == summary["drones"]  # report reads the recording as run did
+    assert compared["compare"]["total_ape_percent"] < 3.0
+    assert all(v < 3.0 for v in compared["compare"]["ape_percent"].values())
+    assert compared["compare"]["compared_seconds"] > 10
 
 
 def start_run(scenario: Path, record: Path) -> subprocess.Popen[str]:

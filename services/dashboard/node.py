@@ -12,6 +12,7 @@ import zenoh
 from services.dashboard.app import create_app
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
+from shared.mcap_reader import scenario_metadata
 from shared.mcap_writer import McapRecorder
 from shared.runtime import ServiceContext
 
@@ -52,7 +53,8 @@ class DashboardNode:
     def __init__(self, ctx: ServiceContext, settings: DashboardSettings) -> None:
         self.ctx, self.settings = ctx, settings
         self.state = SwarmState(ctx.keys)
-        self.recorder = McapRecorder(settings.record_path, ctx.keys, settings.flush_period_s) \
+        metadata = scenario_metadata(ctx.scenario.source, ctx.keys.ns) if ctx.scenario else {}
+        self.recorder = McapRecorder(settings.record_path, ctx.keys, settings.flush_period_s, metadata) \
             if settings.record_path else None
         self.samples = SampleQueue()
         ctx.track(ctx.session.declare_subscriber(ctx.keys.all, self.samples.put))

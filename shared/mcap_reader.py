@@ -51,3 +51,32 @@ def read_records(path: str | Path) -> Iterator[Record]:
             if count == 0:
                 raise RecordingError(f"{path}: not a readable MCAP file ({type(exc).__name__})") from None
             log.warning("%s: truncated recording, read %d messages before the cut", path, count)
+
+
+SCENARIO_METADATA = "swarmpath.scenario"
+"""MCAP metadata record holding the scenario a recording flew: {"name", "yaml", "namespace"}."""
+
+
+def scenario_metadata(scenario_source: str, namespace: str) -> dict[str, dict[str, str]]:
+    """The metadata a recorder writes so that ``report`` can read a recording on its own."""
+    try:
+        text = Path(scenario_source).read_text()
+    except OSError:
+        return {}
+    return {SCENARIO_METADATA: {"yaml": text, "namespace": namespace, "file": scenario_source}}
+
+
+def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """Every metadata record of ``path`` by name; works on files cut short by a crash too."""
+    from mcap.records import Metadata
+    from mcap.stream_reader import StreamReader
+
+    found: dict[str, dict[str, str]] = {}
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f, skip_magic=False).records:
+                if isinstance(record, Metadata):
+                    found[record.name] = dict(record.metadata)
+        except Exception:  # a truncated tail: keep what came before it
+            pass
+    return found
