@@ -4,6 +4,7 @@
     swarmpath experiment SCENARIO [--method apf] ...    one deterministic offline run (virtual clock)
     swarmpath sweep SCENARIO --set impedance.damping=12.5,12.6 ...   a parameter grid, offline
     swarmpath report FILE.mcap [--compare OTHER.mcap]   summary of a recording; APE between two
+    swarmpath replay FILE.mcap [--rate R] [--topics G ...]   publish a recording back onto Zenoh
     swarmpath forest --seed N --obstacles K [--out F]   a random pole-forest scenario
     swarmpath router [--listen ENDPOINT]                a Zenoh router
     swarmpath cmd takeoff|start|pause|land|estop        send a mission command
@@ -31,6 +32,7 @@ COMMANDS = {
     "experiment": ("swarmpath.experiment", "add_experiment_args", "experiment", "one deterministic offline run"),
     "sweep": ("swarmpath.sweep", "add_sweep_args", "sweep", "run a parameter grid offline"),
     "report": ("swarmpath.report", "add_report_args", "report", "summarise a recording, compare two"),
+    "replay": ("swarmpath.replay", "add_replay_args", "replay", "publish a recording back onto Zenoh"),
     "forest": ("swarmpath.forest", "add_forest_args", "forest", "write a random pole-forest scenario"),
     "cmd": ("swarmpath.commands", "add_cmd_args", "send_command", "send a mission command"),
     "status": ("swarmpath.commands", "add_status_args", "show_status", "show every service's counters"),

@@ -11,9 +11,13 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import pytest
+
 from shared import messages as m
 from shared.mcap_reader import read_records
+from swarmpath.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
+from tests.zenoh_helpers import Liveliness, open_session
 
 
 def processes_mentioning(text: str) -> list[int]:
@@ -31,13 +35,20 @@ def processes_mentioning(text: str) -> list[int]:
     return found
 
 
-def test_run_gate_flies_to_the_goal_and_records_everything(tmp_path: Path) -> None:
-    scenario = tmp_path / "gate.yaml"
+@pytest.fixture(scope="module")
+def gate_flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict, str]:
+    """One ``swarmpath run scenarios/gate.yaml --json`` as a user runs it: scenario, recording, summary, log."""
+    tmp = tmp_path_factory.mktemp("gate")
+    scenario = tmp / "gate.yaml"
     shutil.copy(SCENARIOS / "gate.yaml", scenario)
-    record = tmp_path / "gate.mcap"
+    record = tmp / "gate.mcap"
     result = run_cli("run", str(scenario), "--json", "--record", str(record), timeout=240)
     assert result.returncode == 0, result.stderr[-3000:]
-    summary = json.loads(result.stdout)  # stdout holds the JSON and nothing else
+    return scenario, record, json.loads(result.stdout), result.stderr  # stdout holds the JSON and nothing else
+
+
+def test_run_gate_flies_to_the_goal_and_records_everything(gate_flight, tmp_path: Path) -> None:
+    scenario, record, summary, _ = gate_flight
 
     assert summary["scenario"] == "gate" and summary["method"] == "swarmpath"
     assert summary["reached_goal"] is True
@@ -150,3 +161,40 @@ def test_run_aborts_naming_a_process_that_dies(tmp_path: Path) -> None:
 
 def _followers_of(drone_id: str) -> set[int]:
     return set(processes_mentioning(f"--drones {drone_id} --instance {drone_id}"))
+
+
+def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_flight, router: str) -> None:
+    """Replay only the leader state and the poses into a new follower: its setpoints are the recorded ones."""
+    scenario, record, _, _ = gate_flight
+    recorded: dict[tuple[str, int], tuple[float, ...]] = {}
+    for r in read_records(record):
+        parts = r.topic.split("/")
+        if len(parts) == 4 and parts[3] == "setpoint":
+            sp = m.decode(m.Setpoint, r.data)
+            recorded[(parts[2], sp.stamp_ns)] = sp.position
+
+    fresh: dict[tuple[str, int], tuple[float, ...]] = {}
+    procs = ProcessGroup()
+    with open_session(router) as session:
+        live = Liveliness(session, "replay")
+
+        def on_setpoint(sample) -> None:
+            sp = m.decode(m.Setpoint, sample.payload.to_bytes())
+            fresh[(str(sample.key_expr).split("/")[2], sp.stamp_ns)] = sp.position
+
+        sub = session.declare_subscriber("replay/drone/*/setpoint", on_setpoint)
+        procs.start("follower", [sys.executable, "-m", "services.follower", "--connect", router, "--namespace",
+                                 "replay", "--scenario", str(scenario), "--drones", "cf1,cf2,cf3,cf4"])
+        try:
+            assert live.wait("replay/alive/follower/cf1_to_cf4")
+            result = run_cli("replay", str(record), "--topics", "swarm/leader/state", "swarm/drone/*/pose",
+                             "--namespace", "replay", "--rate", "4", "--wait-for-subscribers", "--connect", router,
+                             timeout=120)
+            assert result.returncode == 0, result.stderr
+        finally:
+            procs.stop()
+        sub.undeclare()
+    common = set(recorded) & set(fresh)
+    assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded))
+    worst = max(max(abs(a - b) for a, b in zip(recorded[k], fresh[k], strict=True)) for k in common)
+    assert worst < 1e-9, f"replayed setpoints differ from the recorded ones by up to {worst} m"
