@@ -61,3 +61,35 @@ def test_estop_cuts_motors_and_the_drone_falls() -> None:
     run(sim, 1.0)
     assert sim.position[1, 2] == 0.0 and sim.mode[1] == EMERGENCY
     assert sim.mode[0] == FLYING
+
+
+def test_step_response_matches_the_tracking_gains() -> None:
+    """A small step (no saturation): overshoot exp(-zeta pi / sqrt(1 - zeta^2)), 2% settling ~ 4 / (zeta omega)."""
+    sim = make()
+    sim.command("takeoff", ["cf1"])
+    run(sim, 6.0)
+    start = sim.position[0].copy()
+    step = 0.05
+    sim.set_setpoint("cf1", start + (step, 0.0, 0.0), np.zeros(3))
+    xs = np.array([h for h in (sim.step(0.001) or sim.position[0, 0] for _ in range(3000))]) - start[0]
+    p = sim.params
+    overshoot = (xs.max() - step) / step
+    expected = np.exp(-p.zeta * np.pi / np.sqrt(1 - p.zeta**2))
+    assert abs(overshoot - expected) < 0.002, (overshoot, expected)
+    outside = np.flatnonzero(np.abs(xs - step) > 0.02 * step)
+    settling = (outside[-1] + 1) * 0.001
+    assert 0.6 * 4 / (p.zeta * p.omega) < settling < 1.2 * 4 / (p.zeta * p.omega), settling
+
+
+def test_hover_holds_within_2_cm() -> None:
+    sim = make()
+    sim.command("takeoff")
+    run(sim, 6.0)
+    rng = np.random.default_rng(1)
+    hover = sim.position.copy()
+    worst = 0.0
+    for _ in range(500):  # 5 s of setpoints computed from noisy (0.5 mm) mocap of a hovering drone
+        sim.set_setpoints(hover + rng.normal(0, 0.0005, hover.shape), np.zeros_like(hover))
+        sim.step(0.01)
+        worst = max(worst, float(np.abs(sim.position[:, 2] - 1.0).max()))
+    assert worst < 0.02
