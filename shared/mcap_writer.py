@@ -69,6 +69,10 @@ class McapRecorder:
         self.messages += 1
         self.maybe_flush()
 
+    def bytes_written(self) -> int:
+        """Size of the file so far [bytes] (what has reached it)."""
+        return self._file.tell()
+
     def maybe_flush(self) -> None:
         """Close the current chunk if the flush period has passed (call at least that often)."""
         now = time.monotonic()

@@ -70,8 +70,12 @@ def test_step_response_matches_the_tracking_gains() -> None:
     run(sim, 6.0)
     start = sim.position[0].copy()
     step = 0.05
-    sim.set_setpoint("cf1", start + (step, 0.0, 0.0), np.zeros(3))
-    xs = np.array([h for h in (sim.step(0.001) or sim.position[0, 0] for _ in range(3000))]) - start[0]
+    sim.set_setpoint("cf1", start + np.array([step, 0.0, 0.0]), np.zeros(3))
+    xs = []
+    for _ in range(3000):
+        sim.step(0.001)
+        xs.append(sim.position[0, 0] - start[0])
+    xs = np.array(xs)
     p = sim.params
     overshoot = (xs.max() - step) / step
     expected = np.exp(-p.zeta * np.pi / np.sqrt(1 - p.zeta**2))

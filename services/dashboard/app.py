@@ -1,19 +1,30 @@
-"""``create_app``: the FastAPI application over a :class:`SwarmState`."""
+"""``create_app``: the FastAPI application over the dashboard's state."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 from fastapi import FastAPI
 
-from services.dashboard.api import health, swarm
+from services.dashboard.api import cmd, health, live, page, recordings, swarm
+from services.dashboard.recordings import Recordings
+from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
-from shared.mcap_writer import McapRecorder
 
 
-def create_app(state: SwarmState, recorder: McapRecorder | None = None) -> FastAPI:
-    """The dashboard app. The Zenoh side (the node) owns ``state`` and ``recorder``."""
+def create_app(state: SwarmState, settings: DashboardSettings | None = None, recordings_: Recordings | None = None,
+               send_command: Callable[[str, tuple[str, ...]], None] | None = None,
+               scenario: dict[str, Any] | None = None) -> FastAPI:
+    """The dashboard app. The Zenoh side (the node) owns ``state``, the recordings and the command sender."""
+    settings = settings or DashboardSettings()
     app = FastAPI(title="SwarmPath dashboard", version="0.1.0")
     app.state.swarm = state
-    app.state.recorder = recorder
-    app.include_router(health.router)
-    app.include_router(swarm.router)
+    app.state.recordings = recordings_
+    app.state.token = settings.token
+    app.state.update_hz = settings.update_hz
+    app.state.scenario = scenario
+    app.state.send_command = send_command
+    for module in (health, swarm, cmd, recordings, live, page):
+        app.include_router(module.router)
     return app

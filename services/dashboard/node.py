@@ -1,20 +1,25 @@
-"""Zenoh wiring of the dashboard: every sample under ``{ns}/**`` into the state and the recorder."""
+"""Zenoh wiring of the dashboard: every sample under ``{ns}/**`` into the state and the recording;
+HTTP commands out on ``{ns}/cmd``."""
 
 from __future__ import annotations
 
 import collections
+import dataclasses
 import threading
 import time
+from typing import Any
 
 import uvicorn
 import zenoh
 
 from services.dashboard.app import create_app
+from services.dashboard.recordings import Recordings
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
+from shared import messages as m
 from shared.mcap_reader import scenario_metadata
-from shared.mcap_writer import McapRecorder
 from shared.runtime import ServiceContext
+from shared.scenario import Scenario
 
 MAX_BACKLOG = 500_000
 WAIT_S = 0.1
@@ -47,6 +52,15 @@ class SampleQueue:
         return items
 
 
+def scenario_view(scenario: Scenario) -> dict[str, Any]:
+    """What the page draws: arena, obstacles with their radii, formation slots, start and goal."""
+    return {"name": scenario.name, "drones": list(scenario.drone_ids), "altitude": scenario.altitude,
+            "start": list(scenario.start), "goal": list(scenario.goal),
+            "arena": {"min": list(scenario.arena.min), "max": list(scenario.arena.max)},
+            "obstacles": [dataclasses.asdict(o) for o in scenario.obstacles],
+            "slots": scenario.slot_offsets().tolist()}
+
+
 class DashboardNode:
     """Serves HTTP on a thread of its own; ready (token declared) only once it listens."""
 
@@ -54,25 +68,41 @@ class DashboardNode:
         self.ctx, self.settings = ctx, settings
         self.state = SwarmState(ctx.keys)
         metadata = scenario_metadata(ctx.scenario.source, ctx.keys.ns) if ctx.scenario else {}
-        self.recorder = McapRecorder(settings.record_path, ctx.keys, settings.flush_period_s, metadata) \
-            if settings.record_path else None
+        self.recordings = Recordings(settings.record_dir, ctx.keys, settings.flush_period_s, settings.rotate_bytes,
+                                     metadata)
         self.samples = SampleQueue()
+        self._cmd_lock = threading.Lock()
+        self._cmd_seq = 0
+        self.cmd_out = ctx.track(ctx.session.declare_publisher(ctx.keys.cmd))
         ctx.track(ctx.session.declare_subscriber(ctx.keys.all, self.samples.put))
         ctx.track(ctx.session.liveliness().declare_subscriber(ctx.keys.alive_all, self._on_alive, history=True))
-        app = create_app(self.state, self.recorder)
-        config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning", access_log=False)
+        if settings.record_path:
+            self.recordings.start(settings.record_path)
+        app = create_app(self.state, settings, self.recordings, self.send_command,
+                         scenario_view(ctx.scenario) if ctx.scenario else None)
+        config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning", access_log=False,
+                                ws="websockets")
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, name="dashboard-http", daemon=True)
         self.thread.start()
         deadline = time.monotonic() + SERVER_START_TIMEOUT_S
         while not self.server.started:
             if not self.thread.is_alive() or time.monotonic() > deadline:
-                self._close_recorder()
+                self.recordings.stop()
                 raise ValueError(f"cannot serve HTTP on {settings.host}:{settings.port}")
             time.sleep(0.01)
-        ctx.log.info("dashboard at http://%s:%d", settings.host, settings.port)
-        if self.recorder:
-            ctx.log.info("recording to %s", self.recorder.path)
+        ctx.log.info("dashboard at http://%s:%d (control token %s)", settings.host, settings.port, settings.token)
+        if self.recordings.current:
+            ctx.log.info("recording to %s", self.recordings.current.path)
+
+    def send_command(self, command: str, drones: tuple[str, ...]) -> None:
+        """Publish a mission command (called from HTTP handlers, never from a Zenoh callback)."""
+        with self._cmd_lock:
+            msg = m.Command(stamp_ns=time.time_ns(), seq=self._cmd_seq, command=command, drones=drones)
+            self._cmd_seq += 1
+            self.cmd_out.put(m.encode(msg))
+        self.ctx.counters.msgs_out += 1
+        self.ctx.log.info("command %s from the dashboard (%s)", command, ",".join(drones) or "all")
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         self.state.set_alive(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
@@ -80,17 +110,11 @@ class DashboardNode:
     def _ingest(self) -> None:
         for key, payload, recv_ns in self.samples.drain():
             self.ctx.counters.msgs_in += 1
-            if self.recorder:
-                self.recorder.write(key, payload, recv_ns)
+            self.recordings.write(key, payload, recv_ns)
             self.state.ingest(key, payload, recv_ns)
         self.ctx.counters.bad_inputs = self.state.bad_inputs
-        if self.recorder:
-            self.recorder.maybe_flush()
-
-    def _close_recorder(self) -> None:
-        if self.recorder:
-            self.recorder.close()
-            self.ctx.log.info("recording closed: %s (%d messages)", self.recorder.path, self.recorder.messages)
+        self.recordings.dropped = self.samples.dropped
+        self.recordings.tick()
 
     def run(self) -> None:
         try:
@@ -100,7 +124,9 @@ class DashboardNode:
         finally:
             self.server.should_exit = True
             self._ingest()
-            self._close_recorder()
+            closed = self.recordings.stop()
+            if closed:
+                self.ctx.log.info("recording closed: %s", closed)
             self.thread.join(timeout=2.0)
             if self.samples.dropped:
                 self.ctx.log.warning("dropped %d samples: ingest fell behind", self.samples.dropped)

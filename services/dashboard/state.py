@@ -19,7 +19,10 @@ class SwarmState:
         self._lock = threading.Lock()
         self._drones: dict[str, dict[str, tuple[m.Message, int]]] = {}
         self._leader: m.LeaderState | None = None
+        self._path: m.LeaderPath | None = None
         self._alive: dict[tuple[str, str], bool] = {}
+        self._started_ns: int | None = None
+        self._last_command: str | None = None
         self.bad_inputs = 0
         self.samples = 0
 
@@ -41,6 +44,12 @@ class SwarmState:
                 self._drones.setdefault(parsed[0], {})[parsed[1]] = (msg, recv_ns)
             elif isinstance(msg, m.LeaderState):
                 self._leader = msg
+            elif isinstance(msg, m.LeaderPath):
+                self._path = msg
+            elif isinstance(msg, m.Command):
+                self._last_command = msg.command
+                if msg.command == "start" and self._started_ns is None:
+                    self._started_ns = recv_ns
 
     def set_alive(self, key: str, alive: bool) -> None:
         parts = self.keys.alive_parts(key)
@@ -53,7 +62,8 @@ class SwarmState:
             return [{"service": s, "instance": i, "alive": a} for (s, i), a in sorted(self._alive.items())]
 
     def swarm(self) -> dict[str, Any]:
-        """JSON-ready snapshot: per-drone latest messages with their age, the leader, services."""
+        """JSON-ready snapshot: per-drone latest messages with their age [s], the leader and its path,
+        the mission (last command, elapsed time since start [s]) and services."""
         now = time.time_ns()
         with self._lock:
             drones = {
@@ -64,4 +74,7 @@ class SwarmState:
                 for drone_id, topics in sorted(self._drones.items())
             }
             leader = dataclasses.asdict(self._leader) if self._leader else None
-        return {"drones": drones, "leader": leader, "services": self.services()}
+            path = [list(p) for p in self._path.points] if self._path else []
+            mission = {"last_command": self._last_command, "phase": leader["phase"] if leader else None,
+                       "elapsed_s": (now - self._started_ns) / 1e9 if self._started_ns else None}
+        return {"drones": drones, "leader": leader, "path": path, "mission": mission, "services": self.services()}

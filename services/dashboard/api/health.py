@@ -4,14 +4,15 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
-router = APIRouter()
+router = APIRouter(tags=["health"])
 
 
 @router.get("/api/health")
 def health(request: Request) -> dict[str, object]:
-    """Liveness of the dashboard itself and what it has seen."""
-    state = request.app.state.swarm
-    recorder = request.app.state.recorder
+    """Liveness of the dashboard itself and what it has seen and recorded."""
+    state, recordings = request.app.state.swarm, request.app.state.recordings
+    current = recordings.current if recordings else None
     return {"status": "ok", "samples": state.samples, "bad_inputs": state.bad_inputs,
-            "recording": str(recorder.path) if recorder else None,
-            "recorded_messages": recorder.messages if recorder else 0}
+            "recording": current.path.name if current else None,
+            "recorded_messages": current.messages if current else 0,
+            "dropped_samples": recordings.dropped if recordings else 0}
