@@ -1,0 +1,85 @@
+"""The dashboard page in a real browser (Debian's Chromium driven by Playwright) against live services.
+
+Needs /usr/bin/chromium: ``make test`` installs Debian's ``chromium`` package when run as root (CI is).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from swarmpath.processes import ProcessGroup, free_port
+from tests.conftest import ROOT, SCENARIOS
+from tests.zenoh_helpers import Liveliness, open_session, wait_until
+
+CHROMIUM = Path("/usr/bin/chromium")
+TOKEN = "browser-test-token"
+pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium (make test installs it as root)")
+
+
+def swarm(port: int) -> dict:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/swarm", timeout=5) as r:
+        return json.load(r)
+
+
+def states(port: int) -> set[str]:
+    return {d.get("status", {}).get("state") for d in swarm(port)["drones"].values()}
+
+
+def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path) -> None:
+    from playwright.sync_api import sync_playwright
+
+    port = free_port()
+    gate = str(SCENARIOS / "gate.yaml")
+    common = ["--connect", router, "--scenario", gate]
+    procs = ProcessGroup()
+    for name, module, extra in (("radio", "services.radio_bridge", []), ("mocap", "services.mocap_bridge", []),
+                                ("planner", "services.planner", []),
+                                ("follower", "services.follower", ["--drones", "cf1,cf2,cf3,cf4"]),
+                                ("dashboard", "services.dashboard", ["--port", str(port), "--token", TOKEN,
+                                                                     "--record-dir", str(tmp_path)])):
+        procs.start(name, [sys.executable, "-m", module, *common, *extra])
+    try:
+        with open_session(router) as session:
+            live = Liveliness(session)
+            for key in ("radio/main", "mocap/main", "planner/main", "follower/cf1_to_cf4", "dashboard/main"):
+                assert live.wait(f"swarm/alive/{key}"), key
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run"])
+            page = browser.new_page(viewport={"width": 1500, "height": 950})
+            answer = {"token": "wrong-token"}  # what the user types when the page asks for the token
+            page.on("dialog", lambda dialog: dialog.accept(answer["token"]))
+            page.goto(f"http://127.0.0.1:{port}/")
+            page.wait_for_selector("#drones tbody tr[data-drone='cf4']")
+            page.wait_for_function("document.querySelectorAll('#services span[data-alive=true]').length >= 5")
+            assert page.locator("#scenario").inner_text() == "scenario gate"
+
+            page.click("button[data-cmd=takeoff]")  # the wrong token: refused, nothing moves
+            page.wait_for_function("document.getElementById('message').textContent.includes('token refused')")
+            assert states(port) == {"landed"}
+
+            answer["token"] = TOKEN
+            page.click("button[data-cmd=takeoff]")
+            assert wait_until(lambda: states(port) == {"flying"}, 20)
+            page.click("button[data-cmd=start]")
+            before = {d: v["pose"]["position"] for d, v in swarm(port)["drones"].items()}
+            page.wait_for_function("document.getElementById('mission').textContent.includes('running')")
+            assert wait_until(lambda: all(abs(v["pose"]["position"][0] - before[d][0]) > 0.3
+                                          for d, v in swarm(port)["drones"].items()), 15)
+            rows = page.locator("#drones tbody tr")
+            assert rows.count() == 4 and page.locator("#drones tbody tr.ok").count() == 4
+            page.screenshot(path=str(ROOT / "docs" / "dashboard.png"))
+
+            page.click("button[data-cmd=land]")
+            assert wait_until(lambda: states(port) == {"landed"}, 20)
+            page.wait_for_function("[...document.querySelectorAll('#drones tbody tr td:nth-child(2)')]"
+                                   ".every(td => td.textContent === 'landed')")
+            browser.close()
+    finally:
+        procs.stop()
