@@ -5,6 +5,7 @@
     swarmpath sweep SCENARIO --set impedance.damping=12.5,12.6 ...   a parameter grid, offline
     swarmpath report FILE.mcap [--compare OTHER.mcap]   summary of a recording; APE between two
     swarmpath replay FILE.mcap [--rate R] [--topics G ...]   publish a recording back onto Zenoh
+    swarmpath export-foxglove IN.mcap OUT.mcap          a copy with Foxglove schemas (3D scene)
     swarmpath forest --seed N --obstacles K [--out F]   a random pole-forest scenario
     swarmpath router [--listen ENDPOINT]                a Zenoh router
     swarmpath cmd takeoff|start|pause|land|estop        send a mission command
@@ -33,6 +34,8 @@ COMMANDS = {
     "sweep": ("swarmpath.sweep", "add_sweep_args", "sweep", "run a parameter grid offline"),
     "report": ("swarmpath.report", "add_report_args", "report", "summarise a recording, compare two"),
     "replay": ("swarmpath.replay", "add_replay_args", "replay", "publish a recording back onto Zenoh"),
+    "export-foxglove": ("swarmpath.foxglove_export", "add_export_args", "export_foxglove",
+                        "write a copy Foxglove shows as a 3D scene"),
     "forest": ("swarmpath.forest", "add_forest_args", "forest", "write a random pole-forest scenario"),
     "cmd": ("swarmpath.commands", "add_cmd_args", "send_command", "send a mission command"),
     "status": ("swarmpath.commands", "add_status_args", "show_status", "show every service's counters"),
