@@ -81,7 +81,7 @@ class DashboardNode:
         app = create_app(self.state, settings, self.recordings, self.send_command,
                          scenario_view(ctx.scenario) if ctx.scenario else None)
         config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning", access_log=False,
-                                ws="websockets")
+                                ws="websockets-sansio")
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, name="dashboard-http", daemon=True)
         self.thread.start()
