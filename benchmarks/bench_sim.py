@@ -25,16 +25,22 @@ from shared.scenario import Arena
 TICK_S = 0.01
 
 
-def bridge_ratio(n: int, seconds: float = 10.0) -> float:
-    """The bridge's whole per-tick work without the network: decode n setpoints, safety, step,
-    encode the truth, n statuses at 10 Hz."""
+def flying_swarm(n: int) -> SimDrones:
+    """``n`` simulated drones scattered over the arena, taken off and hovering."""
     rng = np.random.default_rng(0)
-    ids = [f"cf{i}" for i in range(n)]
-    sim = SimDrones(ids, np.column_stack([rng.uniform(-3, 3, (n, 2)), np.zeros(n)]), 1.0)
-    safety = SafetyMonitor(n, SafetyLimits(Arena((-50.0, -50.0, 0.0), (50.0, 50.0, 3.0))))
+    sim = SimDrones([f"cf{i}" for i in range(n)], np.column_stack([rng.uniform(-3, 3, (n, 2)), np.zeros(n)]), 1.0)
     sim.command("takeoff")
     while not (sim.mode == FLYING).all():
         sim.step(TICK_S)
+    return sim
+
+
+def bridge_ratio(n: int, seconds: float = 10.0) -> float:
+    """The bridge's whole per-tick work without the network: decode n setpoints, safety, step,
+    encode the truth, n statuses at 10 Hz."""
+    sim = flying_swarm(n)
+    ids = sim.ids
+    safety = SafetyMonitor(n, SafetyLimits(Arena((-50.0, -50.0, 0.0), (50.0, 50.0, 3.0))))
     ticks = int(seconds / TICK_S)
     start = time.process_time()
     for k in range(ticks):
@@ -58,11 +64,7 @@ def bridge_ratio(n: int, seconds: float = 10.0) -> float:
 
 
 def ratio(n: int, seconds: float = 20.0) -> float:
-    rng = np.random.default_rng(0)
-    sim = SimDrones([f"cf{i}" for i in range(n)], np.column_stack([rng.uniform(-3, 3, (n, 2)), np.zeros(n)]), 1.0)
-    sim.command("takeoff")
-    while not (sim.mode == FLYING).all():
-        sim.step(TICK_S)
+    sim = flying_swarm(n)
     ticks = int(seconds / TICK_S)
     start = time.process_time()
     for k in range(ticks):
