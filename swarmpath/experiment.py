@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from services.radio_bridge.sim_backend import MODELS
 from shared.scenario import ScenarioError, load_scenario
 from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
 from swarmpath.offline_record import FrameRecorder
@@ -22,6 +23,8 @@ def add_experiment_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", metavar="FILE.mcap", help="record the run (same topics as swarmpath run)")
     parser.add_argument("--json", action="store_true", help="print only the summary as JSON on stdout")
     parser.add_argument("--plot", metavar="FILE.png", help="draw the trajectories top-down")
+    parser.add_argument("--model", choices=MODELS, default="point",
+                        help="simulated drone model, as the radio bridge's --model (default %(default)s)")
     parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT_S,
                         help="mission time limit [s, simulated] (default %(default)s)")
 
@@ -39,7 +42,7 @@ def experiment(args: argparse.Namespace) -> int:
         if value and not Path(value).parent.is_dir():
             print(f"swarmpath experiment: {flag} {value}: no such directory", file=sys.stderr)
             return EXIT_USAGE
-    batch = OfflineBatch([scenario], args.method, args.time_limit)
+    batch = OfflineBatch([scenario], args.method, args.time_limit, args.model)
     recorder = FrameRecorder(Path(args.record), batch) if args.record else None
     try:
         result = batch.run(on_tick=recorder.record if recorder else None)[0]

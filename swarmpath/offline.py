@@ -71,7 +71,7 @@ class OfflineBatch:
     """R runs of one method, each with N drones (the same N for every run)."""
 
     def __init__(self, scenarios: list[Scenario], method: str = "swarmpath",
-                 time_limit_s: float = DEFAULT_TIME_LIMIT_S) -> None:
+                 time_limit_s: float = DEFAULT_TIME_LIMIT_S, model: str = "point") -> None:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r} (known: {', '.join(METHODS)})")
         sizes = {len(s.drone_ids) for s in scenarios}
@@ -95,7 +95,8 @@ class OfflineBatch:
                                     np.repeat(altitude, n), escape=False)
             self.followers = None
         self.sim = SimDrones([f"r{i}d{k}" for i in range(r) for k in range(n)],
-                             np.concatenate([s.start_slots() for s in scenarios]), np.repeat(altitude, n))
+                             np.concatenate([s.start_slots() for s in scenarios]), np.repeat(altitude, n),
+                             model=model)
         self.goal_slots = np.array([s.goal_slots() for s in scenarios])              # (R, N, 3)
         self.run_phase = np.full(r, TAKEOFF)
         self.start_s = np.full(r, np.nan)

@@ -61,6 +61,8 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones-per-follower", type=int, default=0,
                         help=f"drones per follower process (default: 1 up to {AUTO_GROUPING_ABOVE} drones, "
                              f"else {AUTO_GROUP_SIZE})")
+    parser.add_argument("--model", choices=("point", "quadrotor"), default="point",
+                        help="simulated drone model of the radio bridge (default %(default)s)")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     add_zenoh_args(parser)
 
@@ -195,7 +197,7 @@ class Mission:
         port = self.args.dashboard_port or free_port()
         services: list[tuple[str, str, str, list[str]]] = [
             ("planner", "main", "services.planner", []),
-            ("radio", "main", "services.radio_bridge", ["--backend", "sim"]),
+            ("radio", "main", "services.radio_bridge", ["--backend", "sim", "--model", self.args.model]),
             ("mocap", "main", "services.mocap_bridge", ["--source", "sim"]),
             ("dashboard", "main", "services.dashboard", ["--port", str(port), "--record", str(self.record)]),
         ]

@@ -19,11 +19,11 @@ BATTERY_DRAIN_V_PER_S = 0.0015
 class RadioNode:
     """Runs the backend at ``rate_hz``; the simulator's dt is the loop's measured period."""
 
-    def __init__(self, ctx: ServiceContext, rate_hz: float = 100.0) -> None:
+    def __init__(self, ctx: ServiceContext, rate_hz: float = 100.0, model: str = "point") -> None:
         assert ctx.scenario is not None
         self.ctx, self.rate_hz = ctx, rate_hz
         sc = ctx.scenario
-        self.drones = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude)
+        self.drones = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude, model=model)
         self.safety = SafetyMonitor(len(sc.drone_ids), SafetyLimits(arena=sc.arena))
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint")
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose")

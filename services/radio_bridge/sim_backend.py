@@ -1,11 +1,12 @@
 """Simulated drones: the radio bridge's ``sim`` backend. Pure: time passed in, vectorised.
 
-Each drone tracks a reference with a second-order response (natural frequency ``omega``,
-damping ratio ``zeta``), its acceleration and speed capped, standing on the ground at z = 0.
+Two models behind one interface: ``point`` (default: each drone tracks its reference with a second-order
+response, natural frequency ``omega``, damping ratio ``zeta``, acceleration and speed capped) and
+``quadrotor`` (services/radio_bridge/quadrotor.py: the identified Crazyflie 2.x attitude model under a
+firmware-like position controller, with thrust and tilt limits). Both stand on the ground at z = 0.
 Onboard states follow the Crazyflie's: landed -> taking_off -> flying -> landing -> landed,
 and emergency (motors off: the drone falls and stays down). Take-off and landing move the
 height reference along a smooth (smoothstep) profile, so the commanded height never steps.
-A full quadrotor model replaces this in a later version behind the same interface.
 """
 
 from __future__ import annotations
@@ -14,8 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.radio_bridge.quadrotor import QuadrotorParams, position_control, so_rpy_derivatives
 from shared.messages import DRONE_STATES
 from shared.numeric import cap_norm
+
+MODELS = ("point", "quadrotor")
 
 LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = range(5)
 GRAVITY = 9.81
@@ -44,8 +48,13 @@ class SimDrones:
     """N simulated drones; positions [m, world], velocities [m/s, world]."""
 
     def __init__(self, ids: list[str], initial_positions: np.ndarray, altitude: float | np.ndarray,
-                 params: SimParams | None = None) -> None:
-        """``altitude``: take-off height [m], one for all or one per drone."""
+                 params: SimParams | None = None, model: str = "point",
+                 quadrotor: QuadrotorParams | None = None) -> None:
+        """``altitude``: take-off height [m], one for all or one per drone; ``model``: one of MODELS."""
+        if model not in MODELS:
+            raise ValueError(f"unknown drone model {model!r} (known: {', '.join(MODELS)})")
+        self.model = model
+        self.quad = quadrotor or QuadrotorParams()
         self.ids = list(ids)
         self.index = {d: i for i, d in enumerate(ids)}
         self.params = params or SimParams()
@@ -54,6 +63,8 @@ class SimDrones:
         self.position = np.array(initial_positions, dtype=float).reshape(n, 3)
         self.position[:, 2] = np.maximum(self.position[:, 2], 0.0)
         self.velocity = np.zeros((n, 3))
+        self.rpy = np.zeros((n, 3))
+        self.rpy_rate = np.zeros((n, 3))
         self.mode = np.full(n, LANDED)
         self.reference = self.position.copy()
         self.reference_velocity = np.zeros((n, 3))
@@ -130,9 +141,56 @@ class SimDrones:
         self.reference_velocity[flying] = velocities[flying]
 
     def step(self, dt: float) -> None:
-        """Advance the simulation by ``dt`` [s] in substeps of at most ``substep_s``.
+        """Advance the simulation by ``dt`` [s]; flight states change at the end of a step (take-off
+        and landing complete there)."""
+        if self.model == "quadrotor":
+            self._step_quadrotor(dt)
+        else:
+            self._step_point(dt)
 
-        Flight states change at the end of a step (take-off and landing complete there)."""
+    def _advance_vertical(self, vertical: np.ndarray, h: float) -> None:
+        self._elapsed[vertical] += h
+        u = self._elapsed[vertical] / self._duration[vertical]
+        z_from, z_to = self._z_from[vertical], self._z_to[vertical]
+        self.reference[vertical, 2] = z_from + (z_to - z_from) * smoothstep(u)
+
+    def _step_quadrotor(self, dt: float) -> None:
+        """Position control once per step (the firmware's 100 Hz), attitude dynamics in 2 ms substeps."""
+        q = self.quad
+        vertical = (self.mode == TAKING_OFF) | (self.mode == LANDING)
+        if vertical.any():
+            self._advance_vertical(vertical, dt)
+        moving = self.mode != LANDED
+        if not moving.any():
+            return
+        idx = np.flatnonzero(moving)
+        cmd_rpy, cmd_thrust = position_control(self.position[idx], self.velocity[idx], self.reference[idx],
+                                               self.reference_velocity[idx], np.zeros(len(idx)), q)
+        off = self.mode[idx] == EMERGENCY  # motors cut: no thrust, no attitude control
+        cmd_thrust[off] = -q.acc_coef / q.cmd_f_coef
+        cmd_rpy[off] = 0.0
+        steps = max(1, int(np.ceil(dt / q.attitude_substep_s)))
+        h = dt / steps
+        p, v, rpy, rate = self.position[idx], self.velocity[idx], self.rpy[idx], self.rpy_rate[idx]
+        for _ in range(steps):
+            accel, rpy_acc = so_rpy_derivatives(rpy, rate, cmd_rpy, cmd_thrust, q)
+            rate = rate + np.where(off[:, None], 0.0, rpy_acc) * h
+            rpy = rpy + rate * h
+            v = v + accel * h
+            p = p + v * h
+            below = p[:, 2] < 0.0
+            if below.any():  # the ground holds the drone up and stops it
+                p[below, 2] = 0.0
+                v[below] = 0.0
+        self.position[idx], self.velocity[idx], self.rpy[idx], self.rpy_rate[idx] = p, v, rpy, rate
+        if vertical.any():
+            self._finish_vertical()
+            landed = self.mode == LANDED
+            self.rpy[landed] = 0.0
+            self.rpy_rate[landed] = 0.0
+
+    def _step_point(self, dt: float) -> None:
+        """Second-order tracking in substeps of at most ``substep_s``."""
         steps = max(1, int(np.ceil(dt / self.params.substep_s)))
         h = dt / steps
         p = self.params
@@ -144,10 +202,7 @@ class SimDrones:
         kp, kd = p.omega**2, 2 * p.zeta * p.omega
         for _ in range(steps):
             if any_vertical:
-                self._elapsed[vertical] += h
-                u = self._elapsed[vertical] / self._duration[vertical]
-                z_from, z_to = self._z_from[vertical], self._z_to[vertical]
-                self.reference[vertical, 2] = z_from + (z_to - z_from) * smoothstep(u)
+                self._advance_vertical(vertical, h)
             accel = cap_norm(kp * (self.reference - self.position) + kd * (self.reference_velocity - self.velocity),
                              p.max_accel)
             if any_falling:
