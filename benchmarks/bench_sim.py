@@ -25,20 +25,21 @@ from shared.scenario import Arena
 TICK_S = 0.01
 
 
-def flying_swarm(n: int) -> SimDrones:
+def flying_swarm(n: int, model: str = "point") -> SimDrones:
     """``n`` simulated drones scattered over the arena, taken off and hovering."""
     rng = np.random.default_rng(0)
-    sim = SimDrones([f"cf{i}" for i in range(n)], np.column_stack([rng.uniform(-3, 3, (n, 2)), np.zeros(n)]), 1.0)
+    sim = SimDrones([f"cf{i}" for i in range(n)], np.column_stack([rng.uniform(-3, 3, (n, 2)), np.zeros(n)]), 1.0,
+                    model=model)
     sim.command("takeoff")
     while not (sim.mode == FLYING).all():
         sim.step(TICK_S)
     return sim
 
 
-def bridge_ratio(n: int, seconds: float = 10.0) -> float:
+def bridge_ratio(n: int, seconds: float = 10.0, model: str = "point") -> float:
     """The bridge's whole per-tick work without the network: decode n setpoints, safety, step,
     encode the truth, n statuses at 10 Hz."""
-    sim = flying_swarm(n)
+    sim = flying_swarm(n, model)
     ids = sim.ids
     safety = SafetyMonitor(n, SafetyLimits(Arena((-50.0, -50.0, 0.0), (50.0, 50.0, 3.0))))
     ticks = int(seconds / TICK_S)
@@ -63,8 +64,8 @@ def bridge_ratio(n: int, seconds: float = 10.0) -> float:
     return seconds / (time.process_time() - start)
 
 
-def ratio(n: int, seconds: float = 20.0) -> float:
-    sim = flying_swarm(n)
+def ratio(n: int, seconds: float = 20.0, model: str = "point") -> float:
+    sim = flying_swarm(n, model)
     ticks = int(seconds / TICK_S)
     start = time.process_time()
     for k in range(ticks):
@@ -77,10 +78,11 @@ def ratio(n: int, seconds: float = 20.0) -> float:
 
 
 def main() -> None:
-    print("drones  simulator alone           radio bridge work per tick (decode, safety, step, encode)")
-    for n in (4, 16, 50, 200):
-        r, b = ratio(n), bridge_ratio(n)
-        print(f"{n:6d}  {r:6.1f}x ({100 / r:5.1f}% core)    {b:6.1f}x real time ({100 / b:5.1f}% of one core)")
+    for model in ("point", "quadrotor"):
+        print(f"model {model}: drones, simulator alone, radio bridge work per tick (decode, safety, step, encode)")
+        for n in (4, 16, 50, 200):
+            r, b = ratio(n, model=model), bridge_ratio(n, model=model)
+            print(f"{n:6d}  {r:6.1f}x ({100 / r:5.1f}% core)    {b:6.1f}x real time ({100 / b:5.1f}% of one core)")
 
 
 if __name__ == "__main__":
