@@ -21,6 +21,11 @@ def check_name(kind: str, name: str) -> str:
     return name
 
 
+def group_instance(drone_ids: list[str] | tuple[str, ...]) -> str:
+    """Instance name of a service serving ``drone_ids``: the id itself, or ``first_to_last``."""
+    return drone_ids[0] if len(drone_ids) == 1 else f"{drone_ids[0]}_to_{drone_ids[-1]}"
+
+
 @dataclass(frozen=True)
 class Keys:
     """Key expressions for namespace ``ns``."""

@@ -21,7 +21,7 @@ from pathlib import Path
 import zenoh
 
 from shared import messages as m
-from shared.keys import Keys
+from shared.keys import Keys, group_instance
 from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
 from shared.scenario import Scenario, ScenarioError, load_scenario
@@ -202,7 +202,7 @@ class Mission:
             ("dashboard", "main", "services.dashboard", ["--port", str(port), "--record", str(self.record)]),
         ]
         for group in follower_groups(self.scenario.drone_ids, self.args.drones_per_follower):
-            instance = group[0] if len(group) == 1 else f"{group[0]}_to_{group[-1]}"
+            instance = group_instance(group)
             services.append(("follower", instance, "services.follower",
                              ["--drones", ",".join(group), "--instance", instance]))
         for service, instance, module, extra in services:

@@ -5,13 +5,8 @@ from __future__ import annotations
 import sys
 
 from services.follower.node import FollowerNode
-from shared.keys import check_name
+from shared.keys import check_name, group_instance
 from shared.runtime import run_service, service_parser
-
-
-def default_instance(drone_ids: list[str]) -> str:
-    """Instance name of a follower serving ``drone_ids``: the id, or first_to_last for a group."""
-    return drone_ids[0] if len(drone_ids) == 1 else f"{drone_ids[0]}_to_{drone_ids[-1]}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     def make(ctx):
         ids = drone_ids or list(ctx.scenario.drone_ids)
         if args.instance == "main":
-            ctx.instance = default_instance(ids)
+            ctx.instance = group_instance(ids)
         return FollowerNode(ctx, ids)
 
     return run_service("follower", args, make)

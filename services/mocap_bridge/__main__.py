@@ -6,7 +6,7 @@ import dataclasses
 import sys
 
 from services.mocap_bridge.node import MocapNode
-from shared.keys import check_name
+from shared.keys import check_name, group_instance
 from shared.runtime import run_service, service_parser
 
 
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             raise ValueError(f"drones {', '.join(sorted(unknown))} are not in the scenario")
         if args.instance == "main" and drones:
-            ctx.instance = ids[0] if len(ids) == 1 else f"{ids[0]}_to_{ids[-1]}"
+            ctx.instance = group_instance(ids)
         return MocapNode(ctx, ids, effects)
 
     return run_service("mocap", args, make)
