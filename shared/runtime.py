@@ -31,7 +31,7 @@ import zenoh
 from shared import messages as m
 from shared.keys import Keys
 from shared.scenario import Scenario, ScenarioError, load_scenario
-from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
+from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
 
 log = logging.getLogger("swarmpath.runtime")
 
@@ -228,10 +228,8 @@ def run_service(name: str, args: argparse.Namespace, make_node: Callable[[Servic
 
     stop = stop_on_signals(name)
 
-    try:
-        session = zenoh.open(conf)
-    except Exception as exc:
-        print(f"swarmpath-{name}: cannot open Zenoh session ({exc})", file=sys.stderr)
+    session = open_session(conf, f"swarmpath-{name}")
+    if session is None:
         return 1
     with session:
         ctx = ServiceContext(name, args.instance, session, keys, scenario, stop)

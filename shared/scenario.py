@@ -8,6 +8,7 @@ README.md; tests and outside checks write their own files in it, so keys keep th
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -209,6 +210,15 @@ def load_scenario(path: str | Path) -> Scenario:
         where = f" at line {mark.line + 1}" if mark else ""
         raise ScenarioError(f"{source}: not valid YAML{where}") from None
     return parse_scenario(raw, source)
+
+
+def load_scenario_or_report(path: str | Path, prog: str) -> Scenario | None:
+    """:func:`load_scenario`, or print the one-line problem as ``prog: ...`` and return None."""
+    try:
+        return load_scenario(path)
+    except ScenarioError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return None
 
 
 def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:

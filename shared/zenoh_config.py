@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import zenoh
@@ -59,6 +60,15 @@ def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = No
     except Exception as exc:
         raise ZenohConfigError(f"bad Zenoh endpoint ({exc})") from None
     return conf
+
+
+def open_session(conf: zenoh.Config, prog: str) -> zenoh.Session | None:
+    """Open a Zenoh session, or say in one line why not (``prog: cannot open ...``) and return None."""
+    try:
+        return zenoh.open(conf)
+    except Exception as exc:  # zenoh raises ZError with the transport's message
+        print(f"{prog}: cannot open Zenoh session ({exc})", file=sys.stderr)
+        return None
 
 
 def config_from_args(args: argparse.Namespace, default_mode: str = "peer") -> zenoh.Config:

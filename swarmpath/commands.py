@@ -13,7 +13,7 @@ import zenoh
 
 from shared import messages as m
 from shared.keys import Keys, check_name
-from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
+from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
 
 STATUS_TIMEOUT_S = 2.0
 DISCOVERY_TIMEOUT_S = 3.0
@@ -43,12 +43,11 @@ def add_status_args(parser: argparse.ArgumentParser) -> None:
 def _open(args: argparse.Namespace) -> zenoh.Session | None:
     try:
         Keys(args.namespace)
-        return zenoh.open(config_from_args(args, default_mode="client"))
+        conf = config_from_args(args, default_mode="client")
     except (ZenohConfigError, ValueError) as exc:
         print(f"swarmpath: {exc}", file=sys.stderr)
-    except Exception as exc:
-        print(f"swarmpath: cannot open Zenoh session ({exc})", file=sys.stderr)
-    return None
+        return None
+    return open_session(conf, "swarmpath")
 
 
 def send_command(args: argparse.Namespace) -> int:

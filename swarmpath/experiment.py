@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from services.radio_bridge.sim_backend import MODELS
-from shared.scenario import ScenarioError, load_scenario
+from shared.scenario import load_scenario_or_report
 from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
 from swarmpath.offline_record import FrameRecorder
 from swarmpath.summary import format_summary
@@ -30,10 +30,8 @@ def add_experiment_args(parser: argparse.ArgumentParser) -> None:
 
 
 def experiment(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
-        print(f"swarmpath experiment: {exc}", file=sys.stderr)
+    scenario = load_scenario_or_report(args.scenario, "swarmpath experiment")
+    if scenario is None:
         return EXIT_USAGE
     if args.time_limit <= 0:
         print("swarmpath experiment: --time-limit must be positive", file=sys.stderr)

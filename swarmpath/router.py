@@ -5,10 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-import zenoh
-
 from shared.runtime import stop_on_signals
-from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, zenoh_config
+from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, open_session, zenoh_config
 
 READY_LINE = "swarmpath-router: ready"
 
@@ -26,10 +24,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarmpath router: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals("router")
-    try:
-        session = zenoh.open(conf)
-    except Exception as exc:
-        print(f"swarmpath router: cannot start ({exc})", file=sys.stderr)
+    session = open_session(conf, "swarmpath router")
+    if session is None:
         return 1
     with session:
         print(f"{READY_LINE} on {', '.join(args.listen or [DEFAULT_ROUTER])}", flush=True)

@@ -24,7 +24,7 @@ from shared import messages as m
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
-from shared.scenario import Scenario, ScenarioError, load_scenario
+from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
 from swarmpath.offline import HOVER_S
 from swarmpath.processes import ProcessGroup, free_port
@@ -269,10 +269,8 @@ class Mission:
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``swarmpath run``; returns the exit code."""
     setup_logging(args.log_level)
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
-        print(f"swarmpath run: {exc}", file=sys.stderr)
+    scenario = load_scenario_or_report(args.scenario, "swarmpath run")
+    if scenario is None:
         return EXIT_USAGE
     if args.timeout <= 0:
         print("swarmpath run: --timeout must be positive", file=sys.stderr)
