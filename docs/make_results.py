@@ -57,58 +57,73 @@ def tables_1_to_3(lines: list[str]) -> None:
         lines += ["", f"Largest variation of a drone's path length across the four values: {spread:.2%}.", ""]
 
 
-def comparison(lines: list[str]) -> None:
-    lines += ["## SwarmPath against conventional APF (paper scenarios)", "",
-              "`swarmpath experiment SCENARIO --method swarmpath|apf --json`. Completion: from `start` until "
-              "every drone is within 0.2 m of its goal slot.", "",
+LAWS = {
+    "paper": "the paper's eq. 3-4 (our default)",
+    "goal_scaled": "Ge and Cui's goal-scaled law, the one the authors' code runs",
+}
+
+
+def _max_pair(summary: dict) -> float:
+    return max(p["max_distance_m"] for p in summary["pairs"].values())
+
+
+def _change(ours: float, theirs: float) -> str:
+    return f"{(ours - theirs) / theirs:+.0%}"
+
+
+def comparison(lines: list[str], law: str) -> None:
+    lines += [f"### Paper scenarios, repulsion `{law}`", "",
+              f"`swarmpath experiment SCENARIO --method swarmpath|apf --repulsion {law} --json`.", "",
               "| scenario | method | reached | collisions | completion [s] | largest pair distance [m] | "
               "least clearance [m] |", "|---|---|---|---|---|---|---|"]
+    deltas = []
     for name in ("gate", "obstacles", "gate_and_obstacles", "cluttered"):
+        runs = {}
         for method in ("swarmpath", "apf"):
-            s = swarmpath("experiment", f"scenarios/{name}.yaml", "--method", method, "--json",
-                          "--plot", str(FIGURES / f"{name}-{method}.png"))
-            pair = max(p["max_distance_m"] for p in s["pairs"].values())
+            figure = FIGURES / f"{name}-{method}{'' if law == 'paper' else '-' + law}.png"
+            s = runs[method] = swarmpath("experiment", f"scenarios/{name}.yaml", "--method", method,
+                                         "--repulsion", law, "--json", "--plot", str(figure))
             clearance = min(d["min_obstacle_clearance_m"] for d in s["drones"].values())
             lines.append(f"| {name} | {method} | {s['reached_goal']} | {s['collisions']} | "
-                         f"{s['completion_time_s']} | {pair:.2f} | {clearance:.3f} |")
-    lines += ["", "### Table IV: largest distance of drone 2 from drones 1, 3, 4 (cluttered scenario)", "",
+                         f"{s['completion_time_s']} | {_max_pair(s):.2f} | {clearance:.3f} |")
+        ours, theirs = runs["swarmpath"], runs["apf"]
+        deltas.append(f"{name}: completion {_change(ours['completion_time_s'], theirs['completion_time_s'])}, "
+                      f"largest pair distance {_change(_max_pair(ours), _max_pair(theirs))}")
+    lines += ["", "SwarmPath against conventional APF: " + "; ".join(deltas) + ".", "",
+              f"Table IV, largest distance of drone 2 from drones 1, 3, 4 (cluttered scenario, `{law}`):", "",
               "| method | cf2-cf1 | cf2-cf3 | cf2-cf4 | paper |", "|---|---|---|---|---|"]
     for method in ("apf", "swarmpath"):
-        s = swarmpath("experiment", "scenarios/cluttered.yaml", "--method", method, "--json")
-        pairs = s["pairs"]
-        row = [pairs[key]["max_distance_m"] for key in ("cf1-cf2", "cf2-cf3", "cf2-cf4")]
+        s = swarmpath("experiment", "scenarios/cluttered.yaml", "--method", method, "--repulsion", law, "--json")
+        row = [s["pairs"][key]["max_distance_m"] for key in ("cf1-cf2", "cf2-cf3", "cf2-cf4")]
         lines.append(f"| {method} | " + " | ".join(f"{v:.2f}" for v in row) + " | "
                      + " / ".join(f"{v:.2f}" for v in PAPER_TABLE_IV[method]) + " |")
     lines.append("")
 
 
-def forests(lines: list[str]) -> None:
-    scenarios = [forest_scenario(seed, 6 + seed % 5) for seed in range(100)]
+def forests(lines: list[str], law: str) -> None:
+    scenarios = [forest_scenario(seed, 6 + seed % 5).with_repulsion(law) for seed in range(100)]
     rows = {}
     for method in ("swarmpath", "apf"):
         results = [r.summary for r in OfflineBatch(scenarios, method).run()]
         ok = [s["reached_goal"] and s["collisions"] == 0 for s in results]
         times = [s["completion_time_s"] for s in results if s["completion_time_s"] is not None]
-        pairs = [max(p["max_distance_m"] for p in s["pairs"].values()) for s in results]
         rows[method] = (sum(ok), sum(s["reached_goal"] for s in results), sum(s["collisions"] > 0 for s in results),
-                        float(np.mean(times)), float(np.max(pairs)), results)
+                        float(np.mean(times)), max(_max_pair(s) for s in results), results)
     ours, theirs = rows["swarmpath"][5], rows["apf"][5]
-    both = [(a["completion_time_s"], b["completion_time_s"]) for a, b in zip(ours, theirs, strict=True)
+    both = [(a["completion_time_s"], b["completion_time_s"], _max_pair(a), _max_pair(b))
+            for a, b in zip(ours, theirs, strict=True)
             if a["completion_time_s"] is not None and b["completion_time_s"] is not None]
-    faster = sum(a < b for a, b in both)
-    lines += ["## 100 random forests (6-10 poles, seeds 0-99)", "",
-              "`swarmpath forest --seed N --obstacles 6+N%5` for N in 0..99, each flown offline by both methods.", "",
+    sooner = sum(a < b for a, b, _, _ in both)
+    tighter = sum(pa < pb for _, _, pa, pb in both)
+    ratio = np.array([a / b for a, b, _, _ in both])
+    lines += [f"### 100 random forests, repulsion `{law}`", "",
               "| method | success (goal, no collision) | reached goal | runs with a collision | mean completion [s] | "
               "largest pair distance [m] |", "|---|---|---|---|---|---|"]
     for method, (success, reached, collided, mean_t, pair, _) in rows.items():
         lines.append(f"| {method} | {success}% | {reached}% | {collided} | {mean_t:.2f} | {pair:.2f} |")
-    lines += ["", f"SwarmPath finished sooner than conventional APF in {faster} of the {len(both)} forests both "
-              f"completed; mean completion {rows['swarmpath'][3]:.2f} s against {rows['apf'][3]:.2f} s.", ""]
-    subprocess.run([sys.executable, "-m", "swarmpath", "forest", "--seed", "1", "--obstacles", "7", "--out",
-                    str(FIGURES / "forest-s1-k7.yaml")], cwd=ROOT, check=True)
-    for method in ("swarmpath", "apf"):
-        swarmpath("experiment", str(FIGURES / "forest-s1-k7.yaml"), "--method", method, "--json",
-                  "--plot", str(FIGURES / f"forest-s1-k7-{method}.png"))
+    lines += ["", f"Of the {len(both)} forests both completed, SwarmPath finished sooner in {sooner} and had the "
+              f"smaller largest pair distance in {tighter}; its completion time relative to conventional APF: "
+              f"mean {ratio.mean() - 1:+.1%}, best {ratio.min() - 1:+.1%}, worst {ratio.max() - 1:+.1%}.", ""]
 
 
 def main() -> None:
@@ -116,11 +131,27 @@ def main() -> None:
     lines = ["# Results", "", "Generated by `.venv/bin/python docs/make_results.py`; every number below comes "
              "from the commands it names, on the offline runner (virtual clock, deterministic).", ""]
     tables_1_to_3(lines)
-    comparison(lines)
-    forests(lines)
+    lines += ["## SwarmPath against conventional APF", "",
+              "Conventional APF: each drone its own APF from its start slot to its goal slot, same parameters, "
+              "speed and simulated drones. Completion: from `start` until every drone is on its goal slot "
+              "(within 0.2 m of it, from the recorded positions). Each comparison is run with both "
+              "repulsion laws (`planner.repulsion`), the same law for both methods: "
+              + "; ".join(f"`{law}`, {text}" for law, text in LAWS.items()) + ". Forests: "
+              "`swarmpath forest --seed N --obstacles 6+N%5` for N in 0..99.", ""]
+    for law in LAWS:
+        comparison(lines, law)
+        forests(lines, law)
+    subprocess.run([sys.executable, "-m", "swarmpath", "forest", "--seed", "1", "--obstacles", "7", "--out",
+                    str(FIGURES / "forest-s1-k7.yaml")], cwd=ROOT, check=True)
+    for method in ("swarmpath", "apf"):
+        swarmpath("experiment", str(FIGURES / "forest-s1-k7.yaml"), "--method", method, "--json",
+                  "--plot", str(FIGURES / f"forest-s1-k7-{method}.png"))
     lines += ["## Pictures", ""]
-    for name in ("gate", "cluttered", "forest-s1-k7"):
-        lines.append(f"![{name}, SwarmPath](figures/{name}-swarmpath.png) ![{name}, APF](figures/{name}-apf.png)")
+    for name in ("gate", "cluttered", "cluttered-goal_scaled", "forest-s1-k7"):
+        base = name.split("-goal_scaled")[0]
+        suffix = name[len(base):]
+        lines.append(f"![{name}, SwarmPath](figures/{base}-swarmpath{suffix}.png) "
+                     f"![{name}, APF](figures/{base}-apf{suffix}.png)")
     lines.append("")
     (ROOT / "docs" / "results.md").write_text("\n".join(lines) + "\n" + DISCUSSION)
 
@@ -138,18 +169,27 @@ discretises the link exactly (zero-order hold: one matrix exponential of the aug
 step length), whose discrete poles exp(lambda dt) lie inside the unit circle for *every* dt > 0, so
 every row of the tables gives the same well-behaved trajectories (variation above).
 
-**Against conventional APF.** Our conventional-APF baseline gives each drone its own field from its
-start slot to its goal slot, with the scenario's k_att, k_rep, r_apf and speed, on the same simulated
-drones. With these parameters the drones' APF lets them brush past poles: it collides in the
-cluttered scenario and in the forest runs counted above, which SwarmPath never does. It does not,
-however, lose much time: each drone slides round poles at the same speed, so completion times are
-close, and the formation, rarely disturbed, stays about as compact. The paper's 30% time saving and
-its Table IV spread (2.75 m) come from its conventional-APF drones oscillating in local minima and
-going round obstacles on different sides; our baseline reproduces that less strongly. We report the
-numbers as measured.
+**Against conventional APF.** The result depends on how strongly the repulsion holds a drone off a
+pole, so both laws are run, each for both methods. With the paper's eq. 3-4 (`paper`) the repulsion
+stays finite and, far from the goal, the attraction (k_att times a distance of several metres)
+outweighs it: conventional-APF drones slide past poles, close enough to hit them (2 collisions in the
+cluttered scenario, 15 of 100 forests), losing almost no time, so completion times are within 3% and
+the formation is about as compact. With the goal-scaled law of the authors' code (`goal_scaled`)
+the repulsion grows without bound at a pole, the drones keep clear of the poles, and conventional APF
+shows what the paper reports: in the cluttered scenario (the paper's comparison) drones pass poles on
+different sides, two merge behind the same pole, and one is held sliding on a pole's `r_apf` edge,
+so SwarmPath finishes 42% sooner with a 70% smaller largest pair distance, and drone 2's spread
+(2.60 / 3.49 / 1.75 m against 0.93 / 1.06 / 1.32 m) has the shape of the paper's Table IV.
+Over 100 forests SwarmPath is then never more than about 1% slower, up to 10% faster, and more
+compact in most.
+
+Where the way is clear, no method can be much faster: with the same speed, both fly nearly straight
+lines, and a SwarmPath drone also trails its leader by 0.19 s (the leader link's soft trail), so on
+the gate and obstacles scenarios the two methods finish within 1-3% of each other, either way round.
+The paper's 30% is a cluttered-scene effect, not a general one.
 
 **Beyond the paper.** The leader escapes APF local minima (a stall or oscillation triggers a
-tangential field for 3 s), drones keep between 0.25 m and 1.45 m from each other, obstacle links are
+tangential field for 3 s), drones keep between 0.25 m and 1.35 m from each other (setpoints), obstacle links are
 real impedance links whose deflection grows with the drone's average speed, and poles can move
 (`{ns}/obstacle/{name}/pose`).
 """

@@ -7,6 +7,7 @@ README.md; tests and outside checks write their own files in it, so keys keep th
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from dataclasses import dataclass, field
@@ -37,15 +38,27 @@ class Obstacle:
     r_imp: float
 
 
+REPULSION_LAWS = ("paper", "goal_scaled")
+
+
 @dataclass(frozen=True)
 class PlannerParams:
-    """APF gains (dimensionless), leader speed [m/s], goal threshold [m], publish rate [Hz]."""
+    """APF gains (dimensionless), leader speed [m/s], goal threshold [m], publish rate [Hz] and the
+    repulsion law: ``paper`` (the paper's eq. 3-4) or ``goal_scaled`` (Ge and Cui's law, which the
+    authors' code uses; see services/planner/core.py)."""
 
     k_att: float = 1.0
     k_rep: float = 0.8
     speed: float = 0.4
     goal_threshold: float = 0.2
     rate_hz: float = 100.0
+    repulsion: str = "paper"
+
+    choices = {"repulsion": REPULSION_LAWS}
+
+    def __post_init__(self) -> None:
+        if self.repulsion not in REPULSION_LAWS:
+            raise ValueError(f"repulsion must be one of {', '.join(REPULSION_LAWS)}, got {self.repulsion!r}")
 
 
 @dataclass(frozen=True)
@@ -60,12 +73,15 @@ class ImpedanceParams:
 @dataclass(frozen=True)
 class FollowerParams:
     """Leader-link force gain [N s/m] (force = -gain * leader velocity), setpoint speed cap [m/s],
-    least and greatest drone-drone distance [m], how far the obstacle deflection grows with speed [s]."""
+    least and greatest drone-drone distance [m], how far the obstacle deflection grows with speed [s].
+
+    ``max_spread`` bounds the *setpoints*; the drones' tracking lag adds up to about 0.1 m to it while a
+    deflected drone moves fast, so 1.35 m keeps the measured pairs within 1.5 m (docs/results.md)."""
 
     trail_gain: float = 4.0
     max_speed: float = 1.0
     min_separation: float = 0.25
-    max_spread: float = 1.45
+    max_spread: float = 1.35
     deflection_lead_s: float = 0.25
 
 
@@ -123,6 +139,10 @@ class Scenario:
     follower: FollowerParams = field(default_factory=FollowerParams)
     mocap: MocapParams = field(default_factory=MocapParams)
     source: str = ""
+
+    def with_repulsion(self, law: str) -> Scenario:
+        """This scenario with the planner's repulsion law replaced (one of ``REPULSION_LAWS``)."""
+        return dataclasses.replace(self, planner=dataclasses.replace(self.planner, repulsion=law))
 
     def slot_offsets(self) -> np.ndarray:
         """Formation offsets from the leader, shape (N, 3) [m, world]: slot i at angle
@@ -186,14 +206,22 @@ class _Reader:
             raise self.fail(path, f"expected a mapping, got {type(value).__name__}")
         return value
 
+    def choice(self, path: str, value: Any, allowed: tuple[str, ...]) -> str:
+        if value not in allowed:
+            raise self.fail(path, f"expected one of {', '.join(allowed)}, got {value!r}")
+        return value
+
     def params(self, path: str, value: Any, cls: type, positive: bool = True) -> Any:
-        """A mapping of numeric parameters into dataclass ``cls``; unknown keys are errors."""
+        """A mapping of parameters into dataclass ``cls``: numbers, or a name from ``cls.choices`` for
+        the fields listed there; unknown keys are errors."""
         raw = self.mapping(path, value)
         known = {f for f in cls.__dataclass_fields__}
+        choices: dict[str, tuple[str, ...]] = getattr(cls, "choices", {})
         for key in raw:
             if key not in known:
                 raise self.fail(f"{path}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
-        return cls(**{k: self.number(f"{path}.{k}", v, positive=positive) for k, v in raw.items()})
+        return cls(**{k: self.choice(f"{path}.{k}", v, choices[k]) if k in choices
+                      else self.number(f"{path}.{k}", v, positive=positive) for k, v in raw.items()})
 
 
 def load_scenario(path: str | Path) -> Scenario:

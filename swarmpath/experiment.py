@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from services.radio_bridge.sim_backend import MODELS
-from shared.scenario import load_scenario_or_report
+from shared.scenario import REPULSION_LAWS, load_scenario_or_report
 from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
 from swarmpath.offline_record import FrameRecorder
 from swarmpath.summary import format_summary
@@ -25,6 +25,8 @@ def add_experiment_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", metavar="FILE.png", help="draw the trajectories top-down")
     parser.add_argument("--model", choices=MODELS, default="point",
                         help="simulated drone model, as the radio bridge's --model (default %(default)s)")
+    parser.add_argument("--repulsion", choices=REPULSION_LAWS,
+                        help="APF repulsion law for the leader or the APF drones (default: the scenario's, else paper)")
     parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT_S,
                         help="mission time limit [s, simulated] (default %(default)s)")
 
@@ -40,6 +42,8 @@ def experiment(args: argparse.Namespace) -> int:
         if value and not Path(value).parent.is_dir():
             print(f"swarmpath experiment: {flag} {value}: no such directory", file=sys.stderr)
             return EXIT_USAGE
+    if args.repulsion:
+        scenario = scenario.with_repulsion(args.repulsion)
     batch = OfflineBatch([scenario], args.method, args.time_limit, args.model)
     recorder = FrameRecorder(Path(args.record), batch) if args.record else None
     try:

@@ -24,8 +24,9 @@ class SweepError(ValueError):
     """A ``--set`` that cannot be applied."""
 
 
-def parse_set(text: str, scenario: Scenario) -> tuple[str, list[float]]:
-    """``section.key=v1,v2,...`` -> (``section.key``, values)."""
+def parse_set(text: str, scenario: Scenario) -> tuple[str, list[float] | list[str]]:
+    """``section.key=v1,v2,...`` -> (``section.key``, values): numbers, or names for a choice field
+    such as ``planner.repulsion``."""
     name, sep, values = text.partition("=")
     section, dot, key = name.partition(".")
     if not sep or not dot or not values:
@@ -36,6 +37,12 @@ def parse_set(text: str, scenario: Scenario) -> tuple[str, list[float]]:
     if key not in {f.name for f in dataclasses.fields(params)}:
         known = ", ".join(f.name for f in dataclasses.fields(params))
         raise SweepError(f"--set {text!r}: {section} has no {key!r} (known: {known})")
+    allowed = getattr(type(params), "choices", {}).get(key)
+    if allowed:
+        names = values.split(",")
+        if any(v not in allowed for v in names):
+            raise SweepError(f"--set {text!r}: values must be among {', '.join(allowed)}")
+        return name, names
     try:
         numbers = [float(v) for v in values.split(",")]
     except ValueError:
@@ -45,7 +52,7 @@ def parse_set(text: str, scenario: Scenario) -> tuple[str, list[float]]:
     return name, numbers
 
 
-def apply(scenario: Scenario, assignment: dict[str, float]) -> Scenario:
+def apply(scenario: Scenario, assignment: dict[str, float | str]) -> Scenario:
     """``scenario`` with the ``section.key`` values of ``assignment`` replaced."""
     changes: dict[str, Any] = {}
     for name, value in assignment.items():
@@ -54,7 +61,7 @@ def apply(scenario: Scenario, assignment: dict[str, float]) -> Scenario:
     return dataclasses.replace(scenario, **changes)
 
 
-def expand_grid(scenario: Scenario, sets: list[str]) -> list[tuple[dict[str, float], Scenario]]:
+def expand_grid(scenario: Scenario, sets: list[str]) -> list[tuple[dict[str, float | str], Scenario]]:
     """Every combination of the ``--set`` values, with its scenario."""
     axes = [parse_set(text, scenario) for text in sets]
     names = [name for name, _ in axes]
@@ -72,9 +79,13 @@ def _progress(fraction: float) -> None:
     print(f"\rsweep [{'#' * done}{'.' * (width - done)}] {fraction:4.0%}", end=end, file=sys.stderr, flush=True)
 
 
+def _value(v: float | str) -> str:
+    return v if isinstance(v, str) else f"{v:g}"
+
+
 def table(results: list[dict[str, Any]], markdown: bool) -> str:
     """The results as a table: one column per grid point, rows per drone and per metric."""
-    heads = [", ".join(f"{k.split('.')[-1]}={v:g}" for k, v in r["set"].items()) for r in results]
+    heads = [", ".join(f"{k.split('.')[-1]}={_value(v)}" for k, v in r["set"].items()) for r in results]
     drones = list(results[0]["drones"]) if results else []
     rows = [[f"{d} path [m]"] + [f"{r['drones'][d]['path_length_m']:.2f}" for r in results] for d in drones]
     rows.append(["completion [s]"] + [f"{r['completion_time_s']:.1f}" if r["completion_time_s"] is not None

@@ -76,6 +76,49 @@ def test_100_forests_success_rate_of_swarmpath_and_plain_apf() -> None:
     assert sum(ok) >= 95
 
 
+def test_in_the_cluttered_scenario_swarmpath_beats_conventional_apf_with_the_goal_scaled_law() -> None:
+    """The paper's comparison (its cluttered case), with the repulsion law of the authors' code for both
+    methods: SwarmPath finishes at least 30% sooner, with a smaller largest pair distance and no collision."""
+    sc = load_scenario(SCENARIOS / "cluttered.yaml").with_repulsion("goal_scaled")
+    ours, theirs = (OfflineBatch([sc], method).run()[0].summary for method in ("swarmpath", "apf"))
+    assert ours["reached_goal"] and ours["collisions"] == 0 and theirs["reached_goal"]
+    assert ours["completion_time_s"] <= 0.7 * theirs["completion_time_s"]
+    assert max_pair(ours) <= 1.5 < max_pair(theirs)
+
+
+def test_over_forests_swarmpath_is_never_much_slower_and_mostly_more_compact() -> None:
+    """Seeded forests, goal-scaled law for both methods: completion within 2% of conventional APF or
+    better in every forest, and a smaller largest pair distance in most."""
+    scenarios = [forest_scenario(seed, 6 + seed % 5).with_repulsion("goal_scaled") for seed in range(20)]
+    ours, theirs = ([r.summary for r in OfflineBatch(scenarios, m).run()] for m in ("swarmpath", "apf"))
+    ratios = [a["completion_time_s"] / b["completion_time_s"] for a, b in zip(ours, theirs, strict=True)]
+    tighter = sum(max_pair(a) < max_pair(b) for a, b in zip(ours, theirs, strict=True))
+    print(f"completion ratio swarmpath/apf: mean {np.mean(ratios):.3f}, worst {max(ratios):.3f}; "
+          f"tighter in {tighter}/20")
+    assert all(a["reached_goal"] and a["collisions"] == 0 and max_pair(a) <= 1.5 for a in ours)
+    assert max(ratios) <= 1.02 and np.mean(ratios) < 1.0
+    assert tighter > 10
+
+
+def test_experiment_cli_takes_the_repulsion_law() -> None:
+    runs = [json.loads(run_cli("experiment", str(SCENARIOS / "cluttered.yaml"), "--method", "apf", "--json",
+                               *extra).stdout) for extra in ((), ("--repulsion", "goal_scaled"))]
+    assert runs[1]["completion_time_s"] > runs[0]["completion_time_s"] + 5  # the drones now stall at poles
+    bad = run_cli("experiment", str(SCENARIOS / "cluttered.yaml"), "--repulsion", "strong")
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+def test_sweep_over_the_repulsion_law() -> None:
+    result = run_cli("sweep", str(SCENARIOS / "cluttered.yaml"), "--method", "apf",
+                     "--set", "planner.repulsion=paper,goal_scaled", "--json")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)["results"]
+    assert [r["set"] for r in out] == [{"planner.repulsion": "paper"}, {"planner.repulsion": "goal_scaled"}]
+    assert out[0]["completion_time_s"] != out[1]["completion_time_s"]
+    bad = run_cli("sweep", str(SCENARIOS / "gate.yaml"), "--set", "planner.repulsion=paper,1")
+    assert bad.returncode == 2 and "must be among paper, goal_scaled" in bad.stderr
+
+
 def test_conventional_apf_flies_each_drone_on_its_own_field() -> None:
     sc = load_scenario(SCENARIOS / "cluttered.yaml")
     apf = OfflineBatch([sc], "apf").run()[0]

@@ -10,9 +10,9 @@ from shared.scenario import Obstacle, PlannerParams, load_scenario
 from tests.conftest import SCENARIOS
 
 
-def batch(start, goal, obstacles, k_att=1.0, k_rep=0.8) -> ApfBatch:
+def batch(start, goal, obstacles, k_att=1.0, k_rep=0.8, repulsion="paper") -> ApfBatch:
     return ApfBatch(np.array([start]), np.array([goal]), ObstacleField.from_runs([tuple(obstacles)]),
-                    [PlannerParams(k_att=k_att, k_rep=k_rep)], np.array([1.0]))
+                    [PlannerParams(k_att=k_att, k_rep=k_rep, repulsion=repulsion)], np.array([1.0]))
 
 
 def test_attraction_only_outside_every_r_apf() -> None:
@@ -72,3 +72,29 @@ def test_leader_path_keeps_out_of_the_poles() -> None:
         centers, radii, _, _ = sc.obstacle_array()
         gaps = np.linalg.norm(path[:, None, :2] - centers[None], axis=2) - radii
         assert gaps.min() > 0.1, name
+
+
+def test_goal_scaled_repulsion_matches_ge_and_cui() -> None:
+    """At (1, 0.1) with the goal at the origin and a pole at (1.2, 0): the gradient part away from the
+    pole, scaled by the squared goal distance, plus the part toward the goal."""
+    p, pole, r_apf, k_rep = np.array([1.0, 0.1]), np.array([1.2, 0.0]), 0.32, 0.8
+    b = batch(p, [0.0, 0.0], [Obstacle("p", tuple(pole), 0.05, r_apf, 0.2)], k_att=0.0, repulsion="goal_scaled")
+    d_o, d_g = np.linalg.norm(p - pole), np.linalg.norm(p)
+    closeness = 1 / d_o - 1 / r_apf
+    expected = (k_rep * closeness * d_g**2 / d_o**2 * (p - pole) / d_o
+                + k_rep * closeness**2 * d_g * (-p / d_g))
+    np.testing.assert_allclose(b.force(b.position)[0], expected, rtol=1e-12)
+
+
+def test_goal_scaled_repulsion_holds_a_point_off_a_pole_where_the_papers_law_does_not() -> None:
+    """Heading straight at a pole 3 m from the goal: the paper's law lets the attraction push the
+    point close to the pole; the goal-scaled law stops it near the edge of r_apf."""
+    stop = {}
+    for law in ("paper", "goal_scaled"):
+        b = batch([-3.0, 0.0], [3.0, 0.0], [Obstacle("p", (0.0, 0.0), 0.05, 0.6, 0.3)], repulsion=law)
+        b.escape = False
+        b.command("start")
+        for _ in range(2000):
+            b.step(0.01)
+        stop[law] = float(np.linalg.norm(b.position[0]))
+    assert stop["paper"] < 0.2 and stop["goal_scaled"] > 0.5

@@ -70,6 +70,8 @@ def test_drone_id_list_and_defaults(tmp_path: Path) -> None:
     ({"obstacles": [{"name": "p", "center": [0, 0], "radius": 0.5, "r_apf": 0.3, "r_imp": 0.6}]},
      "obstacles[0].r_apf"),
     ({"planner": {"speed": 0}}, "planner.speed"),
+    ({"planner": {"repulsion": "khatib"}}, "planner.repulsion"),
+    ({"planner": {"speed": "paper"}}, "planner.speed"),
     ({"impedance": {"mass": -1.9}}, "impedance.mass"),
     ({"arena": {"min": [0, 0, 0], "max": [1, 1, 1]}}, "start"),
     ({"colour": "red"}, "colour"),
@@ -100,3 +102,9 @@ def test_cli_reports_a_bad_scenario_in_one_line_with_exit_2(tmp_path: Path) -> N
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "altitude" in lines[0] and str(path) in lines[0]
     assert "Traceback" not in result.stderr
+
+
+def test_planner_repulsion_law_is_read_and_defaults_to_the_papers(tmp_path: Path) -> None:
+    assert load_scenario(write(tmp_path, GOOD)).planner.repulsion == "paper"
+    chosen = load_scenario(write(tmp_path, {**GOOD, "planner": {"repulsion": "goal_scaled", "k_rep": 0.5}}))
+    assert chosen.planner.repulsion == "goal_scaled" and chosen.planner.k_rep == 0.5

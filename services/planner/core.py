@@ -2,8 +2,16 @@
 
 :class:`ApfBatch` steps R independent leaders at once (NumPy over runs); :class:`ApfLeader` is
 one of them with the interface the planner node uses. Per leader, in the horizontal plane at
-flight altitude (the paper's eq. 3-4): attraction ``k_att * (goal - p)``; repulsion from each pole
-within ``r_apf`` of its centre, of magnitude ``k_rep * (1/d_o - 1/r_apf)``, pointing away from it.
+flight altitude: attraction ``k_att * (goal - p)`` plus a repulsion from each pole within ``r_apf``
+of its centre (``d_o`` its distance, ``d_g`` the distance to the goal), by one of two laws:
+
+* ``paper`` (the paper's eq. 3-4): ``k_rep * (1/d_o - 1/r_apf)`` away from the pole;
+* ``goal_scaled`` (Ge and Cui, 2000, with n = 2; the law the authors' code uses): the gradient
+  repulsion ``k_rep * (1/d_o - 1/r_apf) * d_g^2 / d_o^2`` away from the pole plus
+  ``k_rep * (1/d_o - 1/r_apf)^2 * d_g`` toward the goal. It grows without bound at the pole, so it
+  holds a point off a pole however far the goal is, and vanishes at the goal, so a goal next to a
+  pole stays reachable.
+
 The leader moves at ``speed`` along the unit total force. Within ``goal_threshold`` of the goal it
 counts as arrived and glides straight onto the goal point, so the formation ends on its goal slots.
 
@@ -52,6 +60,8 @@ class ApfBatch:
         self.field = field
         self.k_att = np.array([p.k_att for p in params])
         self.k_rep = np.array([p.k_rep for p in params])
+        self.goal_scaled = np.array([p.repulsion == "goal_scaled" for p in params], dtype=bool)
+        self.params = list(params)
         self.speed = np.array([p.speed for p in params])
         self.threshold = np.array([p.goal_threshold for p in params])
         self.altitude = np.broadcast_to(np.asarray(altitude, dtype=float), (r,)).copy()
@@ -83,9 +93,17 @@ class ApfBatch:
         dist = np.maximum(row_norm(away), 1e-6)
         unit = away / dist[..., None]
         inside = dist <= self.field.r_apf
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mag = np.where(inside, self.k_rep[:, None] * (1.0 / dist - 1.0 / np.maximum(self.field.r_apf, 1e-9)), 0.0)
-        return (unit * mag[..., None]).sum(axis=1), unit, inside
+        closeness = np.where(inside, 1.0 / dist - 1.0 / np.maximum(self.field.r_apf, 1e-9), 0.0)  # (R, M) [1/m]
+        k_rep = self.k_rep[:, None]
+        repulsion = (unit * (k_rep * closeness)[..., None]).sum(axis=1)
+        if self.goal_scaled.any():
+            to_goal = self.goal - p
+            d_goal = row_norm(to_goal)
+            goal_unit = to_goal / np.maximum(d_goal, 1e-12)[:, None]
+            away_part = (unit * (k_rep * closeness * d_goal[:, None] ** 2 / dist**2)[..., None]).sum(axis=1)
+            goal_part = goal_unit * (k_rep * closeness**2).sum(axis=1, keepdims=True) * d_goal[:, None]
+            repulsion = np.where(self.goal_scaled[:, None], away_part + goal_part, repulsion)
+        return repulsion, unit, inside
 
     def force(self, p: np.ndarray) -> np.ndarray:
         """The plain APF force at ``p`` (R, 2): attraction plus repulsion (no escape field)."""
@@ -155,11 +173,10 @@ class ApfBatch:
         one = slice(run, run + 1)
         field = ObstacleField(self.field.centers[one], self.field.radius[one], self.field.r_apf[one],
                               self.field.r_imp[one], self.field.names[one])
-        params = PlannerParams(k_att=float(self.k_att[run]), k_rep=float(self.k_rep[run]),
-                               speed=float(self.speed[run]), goal_threshold=float(self.threshold[run]))
+        params = self.params[run]
         probe = ApfBatch(self.position[one].copy(), self.goal[one], field, [params], self.altitude[one], self.escape)
         probe.command("start")
-        dt = step_m / params.speed
+        dt = step_m / float(self.speed[run])
         points = [probe.positions3()[0]]
         while len(points) < max_points and probe.phase[0] == RUNNING:
             points.append(probe.step(dt)[0][0])
