@@ -77,7 +77,7 @@ class OfflineBatch:
         sizes = {len(s.drone_ids) for s in scenarios}
         if len(sizes) != 1:
             raise ValueError("every run of a batch needs the same number of drones")
-        self.scenarios, self.method, self.time_limit_s = scenarios, method, time_limit_s
+        self.scenarios, self.method, self.time_limit_s, self.model = scenarios, method, time_limit_s, model
         r, n = len(scenarios), sizes.pop()
         self.r, self.n = r, n
         field_ = ObstacleField.from_runs([s.obstacles for s in scenarios])

@@ -17,6 +17,7 @@ PATH_EVERY_TICKS = 100      # 1 Hz, as the planner node
 STATUS_EVERY_TICKS = 10     # 10 Hz, as the radio bridge
 LINK_EVERY_TICKS = 20       # 5 Hz, as the follower node
 IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
+OFFLINE_METADATA = "swarmpath.offline"
 
 
 class FrameRecorder:
@@ -27,8 +28,12 @@ class FrameRecorder:
         self.keys = Keys(namespace)
         self.ids = list(batch.scenarios[run].drone_ids)
         self.obstacle_names = [o.name for o in batch.scenarios[run].obstacles]
-        self.recorder = McapRecorder(path, self.keys, flush_period_s=1e9,
-                                     metadata=scenario_metadata(batch.scenarios[run].source, namespace))
+        scenario = batch.scenarios[run]
+        metadata = scenario_metadata(scenario.source, namespace)
+        # what the scenario file does not say: how this run was flown
+        metadata[OFFLINE_METADATA] = {"method": batch.method, "model": batch.model,
+                                      "repulsion": scenario.planner.repulsion}
+        self.recorder = McapRecorder(path, self.keys, flush_period_s=1e9, metadata=metadata)
         self._seq: dict[str, int] = {}
         self._ticks = 0
         self._links = np.full(len(self.ids), -2)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from services.planner.core import REACHED, ApfBatch
-from shared.mcap_reader import read_records
+from shared.mcap_reader import read_metadata, read_records
 from shared.obstacles import ObstacleField
 from shared.scenario import Obstacle, PlannerParams, load_scenario
 from swarmpath.forest import MIN_SPACING_M, forest_dict, forest_scenario
@@ -100,10 +100,15 @@ def test_over_forests_swarmpath_is_never_much_slower_and_mostly_more_compact() -
     assert tighter > 10
 
 
-def test_experiment_cli_takes_the_repulsion_law() -> None:
+def test_experiment_cli_takes_the_repulsion_law(tmp_path: Path) -> None:
     runs = [json.loads(run_cli("experiment", str(SCENARIOS / "cluttered.yaml"), "--method", "apf", "--json",
                                *extra).stdout) for extra in ((), ("--repulsion", "goal_scaled"))]
     assert runs[1]["completion_time_s"] > runs[0]["completion_time_s"] + 5  # the drones now stall at poles
+    record = tmp_path / "gs.mcap"
+    assert run_cli("experiment", str(SCENARIOS / "cluttered.yaml"), "--repulsion", "goal_scaled",
+                   "--record", str(record)).returncode == 0
+    assert read_metadata(record)["swarmpath.offline"] == {"method": "swarmpath", "model": "point",
+                                                          "repulsion": "goal_scaled"}
     bad = run_cli("experiment", str(SCENARIOS / "cluttered.yaml"), "--repulsion", "strong")
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
 
