@@ -27,6 +27,10 @@ SCHEMA_VERSION = 1
 MAX_STRING = 256
 MAX_LIST = 10_000
 MAX_INT = 2**63 - 1
+MAX_MAP_KEYS = 16
+"""No message has more fields than this (the header and ``v`` included)."""
+DEFAULT_MAX_BYTES = 1024
+"""Wire size limit [bytes] of a message type that does not state its own ``MAX_BYTES``."""
 POSITION_LIMIT_M = 1_000.0
 VELOCITY_LIMIT_MPS = 100.0
 
@@ -51,6 +55,8 @@ class Message:
     seq: int = _spec("uint", "per-publisher sequence number, starting at 0")
 
     TYPE: ClassVar[str] = "Message"
+    MAX_BYTES: ClassVar[int] = DEFAULT_MAX_BYTES
+    """Largest valid payload of this type [bytes]: anything longer is refused before unpacking."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +79,7 @@ class LeaderPath(Message):
                                      POSITION_LIMIT_M)
 
     TYPE: ClassVar[str] = "LeaderPath"
+    MAX_BYTES: ClassVar[int] = 64 * 1024
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,6 +118,7 @@ class DroneStatus(Message):
     reason: str = _spec("str", "why the state last changed (empty if commanded normally)")
 
     TYPE: ClassVar[str] = "DroneStatus"
+    MAX_BYTES: ClassVar[int] = 2048
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,6 +130,7 @@ class Link(Message):
     offset: Vec3 = _spec("vec3", "impedance offset from the formation slot [m, world]", POSITION_LIMIT_M)
 
     TYPE: ClassVar[str] = "Link"
+    MAX_BYTES: ClassVar[int] = 2048
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,6 +154,7 @@ class Command(Message):
     drones: tuple[str, ...] = _spec("str_list", "drone ids the command is for; empty means all")
 
     TYPE: ClassVar[str] = "Command"
+    MAX_BYTES: ClassVar[int] = 64 * 1024
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,6 +166,7 @@ class SimTruth(Message):
     velocities: tuple[Vec3, ...] = _spec("vec3_list", "true velocities [m/s, world]", VELOCITY_LIMIT_MPS)
 
     TYPE: ClassVar[str] = "SimTruth"
+    MAX_BYTES: ClassVar[int] = MAX_LIST * 128
 
     def _check(self) -> None:
         if not len(self.ids) == len(self.positions) == len(self.velocities):
@@ -170,11 +181,15 @@ class ServiceStatus(Message):
     instance: str = _spec("str", "instance name")
     msgs_in: int = _spec("uint", "valid messages received")
     msgs_out: int = _spec("uint", "messages published")
-    bad_inputs: int = _spec("uint", "malformed messages dropped")
+    bad_inputs: int = _spec("uint", "malformed or oversized messages dropped")
+    stale_inputs: int = _spec("uint", "messages dropped for their stamp (too old, ahead of this clock, out of "
+                                      "order) or for what they claim (a pole moving too fast)")
+    dropped_inputs: int = _spec("uint", "messages dropped unread because an inbox was full (count or bytes)")
     loop_overruns: int = _spec("uint", "control loop iterations that missed their deadline")
     uptime_s: float = _spec("float", "time since the service started [s]", 1e9)
 
     TYPE: ClassVar[str] = "ServiceStatus"
+    MAX_BYTES: ClassVar[int] = 2048
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
@@ -192,10 +207,26 @@ def encode(msg: Message) -> bytes:
     return msgpack.packb(body, use_bin_type=True)
 
 
+class OversizeError(DecodeError):
+    """A payload longer than its type's ``MAX_BYTES``: refused before it is unpacked."""
+
+
+def check_size(cls: type[Message], size: int) -> None:
+    """Raise :class:`OversizeError` if a ``cls`` payload of ``size`` bytes is too long to be valid."""
+    if size > cls.MAX_BYTES:
+        raise OversizeError(f"{size} bytes, more than the {cls.MAX_BYTES} a {cls.TYPE} may have")
+
+
 def decode(cls: type[M], payload: bytes) -> M:
-    """Parse and validate ``payload`` as a ``cls``; raise :class:`DecodeError` on anything wrong."""
+    """Parse and validate ``payload`` as a ``cls``; raise :class:`DecodeError` on anything wrong.
+
+    The size is checked before unpacking, msgpack's own length limits bound every string, list and
+    map inside, and a field the type does not have is an error (so is a missing one)."""
+    check_size(cls, len(payload))
     try:
-        body = msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=False)
+        body = msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=False,
+                               max_str_len=MAX_STRING * 4, max_bin_len=0, max_ext_len=0,
+                               max_array_len=MAX_LIST, max_map_len=MAX_MAP_KEYS)
     except Exception as exc:  # msgpack raises several unrelated types on garbage
         raise DecodeError(f"not msgpack ({type(exc).__name__})") from None
     if not isinstance(body, dict):
@@ -203,6 +234,10 @@ def decode(cls: type[M], payload: bytes) -> M:
     version = body.get("v")
     if version != SCHEMA_VERSION or isinstance(version, bool):
         raise DecodeError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
+    names = _field_names(cls)
+    unknown = [k for k in body if k != "v" and k not in names]
+    if unknown:
+        raise DecodeError(f"unknown field {str(unknown[0])[:40]!r} in a {cls.TYPE}")
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         if f.name not in body:
@@ -213,6 +248,16 @@ def decode(cls: type[M], payload: bytes) -> M:
     if check is not None:
         check()
     return msg
+
+
+_FIELD_NAMES: dict[type, frozenset[str]] = {}
+
+
+def _field_names(cls: type[Message]) -> frozenset[str]:
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = frozenset(f.name for f in dataclasses.fields(cls))
+    return names
 
 
 def _number(name: str, value: Any, limit: float | None) -> float:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import logging
 import signal
 import sys
@@ -46,13 +47,16 @@ class Counters:
     msgs_in: int = 0
     msgs_out: int = 0
     bad_inputs: int = 0
+    stale_inputs: int = 0
+    dropped_inputs: int = 0
     loop_overruns: int = 0
     started: float = field(default_factory=time.monotonic)
 
     def status(self, service: str, instance: str, seq: int) -> m.ServiceStatus:
         return m.ServiceStatus(
             stamp_ns=time.time_ns(), seq=seq, service=service, instance=instance, msgs_in=self.msgs_in,
-            msgs_out=self.msgs_out, bad_inputs=self.bad_inputs, loop_overruns=self.loop_overruns,
+            msgs_out=self.msgs_out, bad_inputs=self.bad_inputs, stale_inputs=self.stale_inputs,
+            dropped_inputs=self.dropped_inputs, loop_overruns=self.loop_overruns,
             uptime_s=time.monotonic() - self.started,
         )
 
@@ -75,34 +79,68 @@ class RateLimitedLog:
         self._log.warning("%s: %s%s", reason, detail, f" (+{held} more since last report)" if held else "")
 
 
+MAILBOX_MAX_BYTES = 8 * 1024 * 1024
+"""Most payload bytes a mailbox holds at once; past it new samples are dropped and counted."""
+MAILBOX_MAX_QUEUED = 1000
+"""Most samples in a mailbox's ordered queue; past it the oldest is dropped and counted."""
+MAILBOX_MAX_KEYS = 4096
+"""Most distinct keep-latest keys a mailbox holds (forged ids on ``drone/*/...`` cannot grow it further)."""
+
+
 class Mailbox:
     """Hands Zenoh samples to the service thread. Safe to feed from Zenoh callbacks.
 
-    ``latest`` keys keep only their newest payload (poses); ``queued`` keys keep every
-    payload up to ``maxlen`` (leader ticks, commands), dropping the oldest and counting it.
+    ``latest`` keys keep only their newest payload (poses); ``queued`` keys keep every payload up to
+    ``MAILBOX_MAX_QUEUED`` (leader ticks, commands), dropping the oldest. A payload longer than its
+    subscription allows is refused before it is copied (``oversize``); the mailbox never holds more
+    than ``MAILBOX_MAX_BYTES`` or ``MAILBOX_MAX_KEYS`` latest keys (``overflow`` counts what it dropped).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, max_bytes: int = MAILBOX_MAX_BYTES, max_queued: int = MAILBOX_MAX_QUEUED,
+                 max_keys: int = MAILBOX_MAX_KEYS) -> None:
         self._lock = threading.Lock()
         self._latest: dict[str, bytes] = {}
         self._queue: collections.deque[tuple[str, bytes]] = collections.deque()
-        self._maxlen = 1000
+        self._max_bytes, self._maxlen, self._max_keys = max_bytes, max_queued, max_keys
+        self._bytes = 0
         self.overflow = 0
+        self.oversize = 0
         self.arrived = threading.Event()
 
-    def put_latest(self, sample: zenoh.Sample) -> None:
+    def _fits(self, sample: zenoh.Sample, max_payload: int) -> bool:
+        if len(sample.payload) > max_payload:
+            self.oversize += 1  # only ever incremented here, on Zenoh's callback thread
+            return False
+        return True
+
+    def put_latest(self, sample: zenoh.Sample, max_payload: int = m.DEFAULT_MAX_BYTES) -> None:
+        if not self._fits(sample, max_payload):
+            return
         payload = sample.payload.to_bytes()
+        key = str(sample.key_expr)
         with self._lock:
-            self._latest[str(sample.key_expr)] = payload
+            old = self._latest.get(key)
+            held = self._bytes - (len(old) if old is not None else 0) + len(payload)
+            if held > self._max_bytes or (old is None and len(self._latest) >= self._max_keys):
+                self.overflow += 1
+                return
+            self._latest[key] = payload
+            self._bytes = held
         self.arrived.set()
 
-    def put_queued(self, sample: zenoh.Sample) -> None:
+    def put_queued(self, sample: zenoh.Sample, max_payload: int = m.DEFAULT_MAX_BYTES) -> None:
+        if not self._fits(sample, max_payload):
+            return
         payload = sample.payload.to_bytes()
         with self._lock:
-            if len(self._queue) >= self._maxlen:
-                self._queue.popleft()
+            while self._queue and (len(self._queue) >= self._maxlen or self._bytes + len(payload) > self._max_bytes):
+                self._bytes -= len(self._queue.popleft()[1])
                 self.overflow += 1
+            if self._bytes + len(payload) > self._max_bytes:
+                self.overflow += 1
+                return
             self._queue.append((str(sample.key_expr), payload))
+            self._bytes += len(payload)
         self.arrived.set()
 
     def take(self) -> tuple[dict[str, bytes], list[tuple[str, bytes]]]:
@@ -112,6 +150,7 @@ class Mailbox:
             latest, self._latest = self._latest, {}
             queued = list(self._queue)
             self._queue.clear()
+            self._bytes = 0
         return latest, queued
 
 
@@ -133,7 +172,7 @@ class ServiceContext:
     """What a node gets: the session, its keys, counters, a mailbox and the stop event."""
 
     def __init__(self, name: str, instance: str, session: zenoh.Session, keys: Keys,
-                 scenario: Scenario | None, stop: threading.Event) -> None:
+                 scenario: Scenario | None, stop: StopSignal) -> None:
         self.name, self.instance, self.session, self.keys = name, instance, session, keys
         self.scenario = scenario
         self.stop = stop
@@ -148,13 +187,16 @@ class ServiceContext:
         self._declared.append(entity)
         return entity
 
-    def subscribe_latest(self, key_expr: str) -> None:
-        """Keep only the newest sample per key matching ``key_expr``."""
-        self.track(self.session.declare_subscriber(key_expr, self.mailbox.put_latest))
+    def subscribe_latest(self, key_expr: str, *types: type[m.Message]) -> None:
+        """Keep only the newest sample per key matching ``key_expr``, which carries ``types``
+        (longer payloads than the largest of them allows are refused unread)."""
+        limit = max(t.MAX_BYTES for t in types)
+        self.track(self.session.declare_subscriber(key_expr, lambda s: self.mailbox.put_latest(s, limit)))
 
-    def subscribe_queued(self, key_expr: str) -> None:
-        """Keep every sample matching ``key_expr``, in order."""
-        self.track(self.session.declare_subscriber(key_expr, self.mailbox.put_queued))
+    def subscribe_queued(self, key_expr: str, *types: type[m.Message]) -> None:
+        """Keep every sample matching ``key_expr``, which carries ``types``, in order."""
+        limit = max(t.MAX_BYTES for t in types)
+        self.track(self.session.declare_subscriber(key_expr, lambda s: self.mailbox.put_queued(s, limit)))
 
     def outlet(self, key: str) -> Outlet:
         return Outlet(self.track(self.session.declare_publisher(key)), self.counters)
@@ -165,10 +207,21 @@ class ServiceContext:
             msg = m.decode(cls, payload)
         except m.DecodeError as exc:
             self.counters.bad_inputs += 1
-            self._bad_log.warning(f"dropped bad {cls.TYPE} on {key}", str(exc))
+            self._bad_log.warning(f"dropped bad {cls.TYPE} on {key[:120]}", str(exc))
             return None
         self.counters.msgs_in += 1
         return msg
+
+    def drop_stale(self, what: str, key: str, reason: str) -> None:
+        """Count and log (rate-limited) a valid message not acted on for its stamp or its claim."""
+        self.counters.stale_inputs += 1
+        self._bad_log.warning(f"dropped {what} on {key[:120]}", reason)
+
+    def status(self, seq: int) -> m.ServiceStatus:
+        """The counters as a ``ServiceStatus``, with what the mailbox refused or dropped."""
+        status = self.counters.status(self.name, self.instance, seq)
+        return dataclasses.replace(status, bad_inputs=status.bad_inputs + self.mailbox.oversize,
+                                   dropped_inputs=status.dropped_inputs + self.mailbox.overflow)
 
     def undeclare_all(self) -> None:
         for entity in reversed(self._declared):
@@ -201,13 +254,25 @@ def setup_logging(level: str) -> None:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
 
 
-def stop_on_signals(name: str) -> threading.Event:
-    """An event set by SIGINT or SIGTERM. Wait on it with a timeout: a signal that lands on a Zenoh
-    thread only runs its Python handler once the main thread wakes."""
-    stop = threading.Event()
+class StopSignal(threading.Event):
+    """Set by the first SIGINT or SIGTERM; ``forced`` is set by a second one (stop now, whatever is left)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.forced = threading.Event()
+
+
+def stop_on_signals(name: str) -> StopSignal:
+    """A :class:`StopSignal` set by SIGINT or SIGTERM. Wait on it with a timeout: a signal that lands on a
+    Zenoh thread only runs its Python handler once the main thread wakes."""
+    stop = StopSignal()
 
     def on_signal(signum: int, _frame: object) -> None:
-        log.info("%s: signal %d, stopping", name, signum)
+        if stop.is_set():
+            log.warning("%s: signal %d again, stopping now", name, signum)
+            stop.forced.set()
+        else:
+            log.info("%s: signal %d, stopping", name, signum)
         stop.set()
 
     signal.signal(signal.SIGINT, on_signal)
@@ -260,7 +325,7 @@ def _serve_status(ctx: ServiceContext) -> threading.Thread:
     def serve() -> None:
         seq = 0
         for query in queryable:  # ends when the queryable is undeclared
-            status = ctx.counters.status(ctx.name, ctx.instance, seq)
+            status = ctx.status(seq)
             query.reply(key, m.encode(status))
             seq += 1
 
@@ -277,13 +342,14 @@ class RateLoop:
         self._ctx = ctx
         self._next = time.monotonic()
 
-    def sleep(self) -> bool:
-        """Wait for the next tick; False once the service is stopping."""
+    def sleep(self, until: threading.Event | None = None) -> bool:
+        """Wait for the next tick; False once ``until`` (default: the service's stop event) is set."""
+        until = until if until is not None else self._ctx.stop
         self._next += self.period
         delay = self._next - time.monotonic()
         if delay < 0:
             self._ctx.counters.loop_overruns += 1
             if delay < -5 * self.period:  # far behind: resynchronise instead of bursting
                 self._next = time.monotonic()
-            return not self._ctx.stop.is_set()
-        return not self._ctx.stop.wait(delay)
+            return not until.is_set()
+        return not until.wait(delay)

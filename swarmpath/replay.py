@@ -1,12 +1,16 @@
-"""``swarmpath replay FILE.mcap``: publish a recording back onto Zenoh, bytes unchanged.
+"""``swarmpath replay FILE.mcap``: publish a recording back onto Zenoh.
 
-    swarmpath replay flight.mcap [--rate R] [--loop] [--start S] [--end S]
+    swarmpath replay flight.mcap [--rate R] [--loop] [--start S] [--end S] [--include-control] [--keep-stamps]
                                  [--topics GLOB ...] [--exclude GLOB ...] [--remap OLD=NEW ...] [--namespace NS]
 
 Messages go out with their recorded spacing (log time), scaled by ``--rate`` (0: as fast as
-possible). ``--start``/``--end`` are seconds from the first message. Topic globs are shell-style
-over the whole key (``swarm/drone/*/pose``; ``*`` also crosses ``/``). ``--remap`` replaces a key
-prefix; ``--namespace`` puts the recording's namespace (stored in it, default ``swarm``) under a new
+possible). Control topics (``{ns}/cmd``, ``{ns}/drone/*/setpoint``) are left out unless
+``--include-control``: old take-offs and setpoints must not reach a live swarm by accident. Live
+services refuse stale stamps, so each message's ``stamp_ns`` is moved onto the replay's clock
+(recorded spacing kept, divided by ``--rate``); ``--keep-stamps`` sends the recorded bytes unchanged.
+``--start``/``--end`` are seconds from the first message. Topic globs are shell-style over
+the whole key (``swarm/drone/*/pose``; ``*`` also crosses ``/``). ``--remap`` replaces a key prefix;
+``--namespace`` puts the recording's namespace (stored in it, default ``swarm``) under a new
 one. Replaying only ``{ns}/leader/state`` and ``{ns}/drone/*/pose`` into live followers makes them
 compute fresh setpoints from a real flight: the way to test a follower change against it.
 """
@@ -14,17 +18,20 @@ compute fresh setpoints from a real flight: the way to test a follower change ag
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import fnmatch
 import logging
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
 
+from shared import messages as m
+from shared.keys import Keys
 from shared.mcap_reader import SCENARIO_METADATA, Record, RecordingError, read_metadata, read_records
 from shared.runtime import setup_logging, stop_on_signals
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
@@ -33,16 +40,33 @@ log = logging.getLogger("swarmpath.replay")
 DISCOVERY_TIMEOUT_S = 5.0
 
 
+CONTROL_TOPICS = ("{ns}/cmd", "{ns}/drone/*/setpoint")
+"""Keys that command drones: replayed only with ``--include-control``."""
+
+
+class RecordingSource:
+    """A recording's records, read afresh (streamed, bounded memory) each time it is iterated."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __iter__(self) -> Iterator[Record]:
+        return read_records(self.path)
+
+
 @dataclass
 class ReplayPlan:
-    """What to send and when: pure (no Zenoh, no clock)."""
+    """What to send and when: pure (no Zenoh, no clock). ``records`` may be iterated more than once."""
 
-    records: list[Record]
+    records: Iterable[Record]
     topics: list[str] = field(default_factory=list)
     exclude: list[str] = field(default_factory=list)
     remap: list[tuple[str, str]] = field(default_factory=list)
     start_s: float = 0.0
     end_s: float | None = None
+    include_control: bool = False
+    namespace: str = "swarm"
+    """The recording's namespace (where its control topics are)."""
 
     def key(self, topic: str) -> str:
         for old, new in self.remap:
@@ -51,22 +75,51 @@ class ReplayPlan:
         return topic
 
     def selected(self, topic: str) -> bool:
+        if not self.include_control and any(fnmatch.fnmatchcase(topic, g.format(ns=self.namespace))
+                                            for g in CONTROL_TOPICS):
+            return False
         if self.topics and not any(fnmatch.fnmatchcase(topic, g) for g in self.topics):
             return False
         return not any(fnmatch.fnmatchcase(topic, g) for g in self.exclude)
 
     def messages(self) -> Iterator[tuple[float, str, bytes]]:
         """``(offset [s] from the replay's first message, key, bytes)`` in recorded order."""
-        if not self.records:
-            return
-        first = self.records[0].log_time_ns
+        for offset, _log_ns, _topic, key, data in self.timed():
+            yield offset, key, data
+
+    def timed(self) -> Iterator[tuple[float, int, str, str, bytes]]:
+        """``(offset [s] from the replay's first message, recorded log time [ns], recorded topic, key to
+        send on, bytes)``."""
+        first: int | None = None
         origin = None
         for rec in self.records:
+            first = rec.log_time_ns if first is None else first
             t = (rec.log_time_ns - first) / 1e9
             if t < self.start_s or (self.end_s is not None and t > self.end_s) or not self.selected(rec.topic):
                 continue
             origin = t if origin is None else origin
-            yield t - origin, self.key(rec.topic), rec.data
+            yield t - origin, rec.log_time_ns, rec.topic, self.key(rec.topic), rec.data
+
+
+class Restamper:
+    """Moves a recorded message's ``stamp_ns`` onto the replay's clock: ``origin_ns + (stamp - first log
+    time) / rate``, exact integer shifts at rate 1 (so dt between stamps is unchanged to the nanosecond)."""
+
+    def __init__(self, keys: Keys, first_log_ns: int, origin_ns: int, rate: float) -> None:
+        self.keys, self.first_log_ns, self.origin_ns = keys, first_log_ns, origin_ns
+        self.rate = rate if rate > 0 else 1.0
+
+    def __call__(self, topic: str, data: bytes) -> bytes:
+        cls = self.keys.message_type(topic)
+        if cls is None:
+            return data
+        try:
+            msg = m.decode(cls, data)
+        except m.DecodeError:
+            return data  # what was recorded, as it was: live services drop it again
+        since = msg.stamp_ns - self.first_log_ns
+        moved = since if self.rate == 1.0 else round(since / self.rate)
+        return m.encode(dataclasses.replace(msg, stamp_ns=max(0, self.origin_ns + moved)))
 
 
 def parse_remap(items: list[str]) -> list[tuple[str, str]]:
@@ -88,6 +141,10 @@ def add_replay_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--topics", nargs="+", default=[], metavar="GLOB", help="replay only matching keys")
     parser.add_argument("--exclude", nargs="+", default=[], metavar="GLOB", help="skip matching keys")
     parser.add_argument("--remap", nargs="+", default=[], metavar="OLD=NEW", help="replace key prefixes")
+    parser.add_argument("--include-control", action="store_true",
+                        help="also replay {ns}/cmd and setpoints (left out by default: they command drones)")
+    parser.add_argument("--keep-stamps", action="store_true",
+                        help="send the recorded bytes unchanged (default: stamps moved onto the replay's clock)")
     parser.add_argument("--wait-for-subscribers", action="store_true",
                         help="before sending, wait until some subscriber matches the first key")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
@@ -108,18 +165,21 @@ def replay(args: argparse.Namespace) -> int:
             if path.is_file() else "swarm"
         if args.namespace and args.namespace != recorded_ns:
             remap.append((recorded_ns, args.namespace))
-        records = list(read_records(path))
+        next(iter(read_records(path)), None)  # readable at all: say so now, in one line
         conf = config_from_args(args, default_mode="client")
     except (ValueError, RecordingError, ZenohConfigError) as exc:
         print(f"swarmpath replay: {exc}", file=sys.stderr)
         return 2
-    plan = ReplayPlan(records, args.topics, args.exclude, remap, args.start, args.end)
+    plan = ReplayPlan(RecordingSource(path), args.topics, args.exclude, remap, args.start, args.end,
+                      args.include_control, recorded_ns)
+    keys = Keys(recorded_ns)
     stop = stop_on_signals("replay")
     with zenoh.open(conf) as session:
         publishers: dict[str, zenoh.Publisher] = {}
         sent = 0
         while not stop.is_set():
-            sent += _play_once(session, plan, args.rate, publishers, stop, args.wait_for_subscribers and sent == 0)
+            sent += _play_once(session, plan, args.rate, publishers, stop, args.wait_for_subscribers and sent == 0,
+                               None if args.keep_stamps else keys)
             if not args.loop:
                 break
         for pub in publishers.values():
@@ -137,10 +197,11 @@ def _wait_matching(publisher: zenoh.Publisher) -> None:
 
 
 def _play_once(session: zenoh.Session, plan: ReplayPlan, rate: float, publishers: dict[str, zenoh.Publisher],
-               stop: threading.Event, wait_first: bool) -> int:
+               stop: threading.Event, wait_first: bool, restamp_keys: Keys | None) -> int:
     started = time.monotonic()
+    restamp: Restamper | None = None
     count = 0
-    for offset, key, data in plan.messages():
+    for offset, log_ns, topic, key, data in plan.timed():
         pub = publishers.get(key)
         if pub is None:
             pub = publishers[key] = session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
@@ -153,6 +214,10 @@ def _play_once(session: zenoh.Session, plan: ReplayPlan, rate: float, publishers
                 break
         elif stop.is_set():
             break
+        if restamp_keys is not None:
+            if restamp is None:  # the replay's clock starts with its first message
+                restamp = Restamper(restamp_keys, log_ns, time.time_ns(), rate)
+            data = restamp(topic, data)
         pub.put(data)
         count += 1
     return count

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import zenoh
 
+from services.radio_bridge.node import STOP_LANDING_TIMEOUT_S
 from shared import messages as m
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
@@ -83,7 +84,8 @@ class MissionWatch:
         self.presence = Presence(session, keys.alive_all, on_change=self.mailbox.arrived.set)
         self._entities = [
             session.declare_subscriber(keys.leader_state, self.mailbox.put_latest),
-            session.declare_subscriber(f"{keys.ns}/drone/*/status", self.mailbox.put_latest),
+            session.declare_subscriber(f"{keys.ns}/drone/*/status",
+                                       lambda s: self.mailbox.put_latest(s, m.DroneStatus.MAX_BYTES)),
             session.declare_subscriber(f"{keys.ns}/drone/*/pose", self.mailbox.put_latest),
         ]
         self.leader: m.LeaderState | None = None
@@ -250,20 +252,36 @@ class Mission:
                 self._wait(watch, watch.all_down, LAND_TIMEOUT_S, "landing")
             except BaseException:
                 if self.airborne:
-                    send("land")  # whatever went wrong, bring the drones down
+                    try:
+                        send("land")  # whatever went wrong, bring the drones down (the bus may be gone too:
+                    except Exception:  # then stop() has the radio bridge land them itself)
+                        log.warning("could not send land; the radio bridge lands its drones as it stops")
                 raise
             finally:
                 cmd.undeclare()
                 watch.close()
 
     def stop(self) -> None:
-        """Stop the services, then the recorder, then the router."""
-        others = {c.name for c in self.procs.children} - {"dashboard", "router"}
+        """Stop the radio bridge first (told to stop, it lands any drone still up and exits once all are
+        down), then the other services, then the recorder, then the router."""
+        codes = self.procs.stop({"radio"}, timeout_s=STOP_LANDING_TIMEOUT_S + 5.0)
+        if codes.get("radio", 0) not in (0, None):
+            log.warning("radio bridge exited with %s", codes["radio"])
+        others = {c.name for c in self.procs.children} - {"dashboard", "router", "radio"}
         self.procs.stop(others)
         codes = self.procs.stop({"dashboard"})
         self.procs.stop({"router"})
         if codes.get("dashboard", 0) != 0:
             log.warning("dashboard exited with %s; the recording may be incomplete", codes["dashboard"])
+
+
+def _summary_or_none(record: Path, scenario: Scenario, namespace: str) -> dict | None:
+    """The summary of ``record``, or None (said in one line) if there is no readable recording."""
+    try:
+        return summarize_recording(record, scenario, namespace)
+    except Exception as exc:  # no file, or nothing readable in it: the failure line already says why
+        print(f"swarmpath run: no summary: {record}: {exc}", file=sys.stderr)
+        return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -295,9 +313,9 @@ def run(args: argparse.Namespace) -> int:
         mission.stop()
     if failure is not None:
         print(f"swarmpath run: {failure}", file=sys.stderr)
-        if failure.code != EXIT_MISSION_FAILED or not mission.record.exists():
-            return failure.code
-    summary = summarize_recording(mission.record, scenario, args.namespace)
+    summary = _summary_or_none(mission.record, scenario, args.namespace)
+    if summary is None:
+        return failure.code if failure is not None else EXIT_PROCESS_FAILED
     if args.json:
         print(json.dumps(summary))
     else:

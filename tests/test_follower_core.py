@@ -22,7 +22,7 @@ def fly(name: str, jitter: bool = False) -> tuple[np.ndarray, list[np.ndarray], 
         dt_ns = TICK_NS + (int(rng.integers(-3, 4)) * 1_000_000 if jitter else 0)
         stamp += dt_ns
         tick = leader.step(dt_ns / 1e9)
-        out = group.update(stamp, tick.position, tick.velocity)
+        out = group.update(stamp, stamp, tick.position, tick.velocity)
         setpoints.append(out.setpoint)
         links.append(out.link)
         if tick.phase == "reached" and np.linalg.norm(out.offset, axis=1).max() < 1e-3:
@@ -34,7 +34,7 @@ def test_first_tick_puts_drones_on_their_slots() -> None:
     sc = load_scenario(SCENARIOS / "gate.yaml")
     group = FollowerGroup(sc, ["cf2", "cf1"])
     leader = np.array([*sc.start, sc.altitude])
-    out = group.update(1, leader, np.zeros(3))
+    out = group.update(1, 1, leader, np.zeros(3))
     np.testing.assert_allclose(out.setpoint, leader + sc.slot_offsets()[[1, 0]])
 
 
@@ -44,7 +44,7 @@ def test_drones_trail_the_moving_leader_by_the_documented_gain() -> None:
     v = np.array([0.4, 0.0, 0.0])
     p = np.array([-3.0, -2.5, 1.0])  # far from every obstacle
     for i in range(1000):
-        out = group.update(i * TICK_NS, p + v * i * 0.01, v)
+        out = group.update(i * TICK_NS, i * TICK_NS, p + v * i * 0.01, v)
     expected = -(sc.follower.trail_gain / sc.impedance.stiffness) * v
     np.testing.assert_allclose(out.offset[0], expected, atol=1e-6)
 
@@ -72,9 +72,44 @@ def test_stale_or_repeated_stamps_are_ignored() -> None:
     sc = load_scenario(SCENARIOS / "gate.yaml")
     group = FollowerGroup(sc, ["cf1"])
     p = np.array([*sc.start, 1.0])
-    assert group.update(100, p, np.zeros(3)) is not None
-    assert group.update(100, p, np.zeros(3)) is None
-    assert group.update(50, p, np.zeros(3)) is None
+    assert group.update(100, 100, p, np.zeros(3)) is not None
+    assert group.update(100, 110, p, np.zeros(3)) is None and "behind" in group.last_drop
+    assert group.update(50, 120, p, np.zeros(3)) is None
+
+
+def test_a_forged_far_future_tick_is_dropped_and_never_stalls_later_ticks() -> None:
+    """Finding 2: one LeaderState stamped 2^63-1 used to make dt <= 0 for every later tick, for good."""
+    sc = load_scenario(SCENARIOS / "gate.yaml")
+    group = FollowerGroup(sc, ["cf1"])
+    p, v = np.array([*sc.start, 1.0]), np.array([0.4, 0.0, 0.0])
+    now = 1_000 * TICK_NS
+    assert group.update(now, now, p, v) is not None
+    assert group.update(2**63 - 1, now + TICK_NS // 2, p, v) is None
+    assert "ahead of this clock" in group.last_drop
+    for i in range(1, 50):  # every genuine tick after it is used
+        now += TICK_NS
+        assert group.update(now, now, p + v * i * 0.01, v) is not None, group.last_drop
+
+
+def test_a_tick_100_s_ahead_cannot_lift_the_step_cap() -> None:
+    """Finding 2: a stamp 100 s ahead made dt = 100 s, so the setpoint could move max_speed x 100 s at once."""
+    sc = load_scenario(SCENARIOS / "gate.yaml")
+    group = FollowerGroup(sc, ["cf1"])
+    p = np.array([*sc.start, 1.0])
+    now = 1_000 * TICK_NS
+    first = group.update(now, now, p, np.zeros(3)).setpoint
+    assert group.update(now + 100 * 10**9, now + TICK_NS, p + np.array([5.0, 0, 0]), np.zeros(3)) is None
+    # a tick just inside the clock window, far ahead of the last one, still steps at most MAX_STEP_S
+    out = group.update(now + 400_000_000, now + TICK_NS, p + np.array([5.0, 0, 0]), np.zeros(3))
+    assert out is not None
+    assert np.linalg.norm(out.setpoint - first) <= sc.follower.max_speed * 0.1 + 1e-9
+
+
+def test_stale_ticks_are_dropped() -> None:
+    sc = load_scenario(SCENARIOS / "gate.yaml")
+    group = FollowerGroup(sc, ["cf1"])
+    p = np.array([*sc.start, 1.0])
+    assert group.update(0, 10**9, p, np.zeros(3)) is None and "old" in group.last_drop
 
 
 def test_same_ticks_give_the_same_setpoints_bit_for_bit() -> None:

@@ -192,12 +192,16 @@ def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_f
         try:
             assert live.wait("replay/alive/follower/cf1_to_cf4")
             result = run_cli("replay", str(record), "--topics", "swarm/leader/state", "swarm/drone/*/pose",
-                             "--namespace", "replay", "--rate", "4", "--wait-for-subscribers", "--connect", router,
+                             "--namespace", "replay", "--rate", "1", "--wait-for-subscribers", "--connect", router,
                              timeout=120)
             assert result.returncode == 0, result.stderr
         finally:
             procs.stop()
         sub.undeclare()
+    # replay moved the stamps onto its own clock by one exact shift (followers refuse stale stamps)
+    shifts = Counter(f - r for (d, f) in list(fresh)[:20] for (e, r) in recorded if d == e)
+    shift = shifts.most_common(1)[0][0]
+    fresh = {(d, stamp - shift): p for (d, stamp), p in fresh.items()}
     common = set(recorded) & set(fresh)
     assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded))
     worst = max(max(abs(a - b) for a, b in zip(recorded[k], fresh[k], strict=True)) for k in common)

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.follower.impedance import ImpedanceLink
+from shared.freshness import OrderedStream
 from shared.numeric import cap_norm, row_norm
 from shared.obstacles import ObstacleField
 from shared.scenario import FollowerParams, ImpedanceParams, Scenario
@@ -201,24 +202,26 @@ class FollowerGroup:
         self.batch = FollowerBatch(slots[None], ObstacleField.from_runs([scenario.obstacles]), [scenario.impedance],
                                    [scenario.follower], course_heading(scenario)[None])
         self.max_speed = scenario.follower.max_speed
-        self.last_stamp_ns: int | None = None
+        self.stream = OrderedStream()
+        self.last_drop: str | None = None
+        """Why the last tick was dropped (None if it was used)."""
 
     @property
     def field(self) -> ObstacleField:
         return self.batch.field
 
-    def update(self, stamp_ns: int, leader_position: np.ndarray, leader_velocity: np.ndarray,
+    def update(self, stamp_ns: int, now_ns: int, leader_position: np.ndarray, leader_velocity: np.ndarray,
                others: np.ndarray | None = None) -> FollowerOutput | None:
-        """Advance to the leader tick stamped ``stamp_ns``; None for a stale or repeated stamp.
+        """Advance to the leader tick stamped ``stamp_ns`` [ns, sender's clock], received at ``now_ns``
+        [ns, this clock]. None (and ``last_drop`` says why) for a tick too far from this clock, or not
+        after the last one: see :mod:`shared.freshness`. The step is at most ``MAX_STEP_S``.
         ``others``: positions (K, 3) [m, world] of drones this group must keep clear of."""
+        dt, self.last_drop = self.stream.accept(stamp_ns, now_ns)
+        if self.last_drop is not None:
+            return None
         leader_position, leader_velocity = leader_position[None], leader_velocity[None]
-        if self.last_stamp_ns is None:
-            self.last_stamp_ns = stamp_ns
+        if dt is None:
             out = self.batch.start(leader_position)
         else:
-            dt = (stamp_ns - self.last_stamp_ns) / 1e9
-            if dt <= 0:
-                return None
-            self.last_stamp_ns = stamp_ns
             out = self.batch.step(dt, leader_position, leader_velocity, None if others is None else others[None])
         return FollowerOutput(out.setpoint[0], out.velocity[0], out.offset[0], out.link[0])

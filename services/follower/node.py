@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from services.follower.core import FollowerGroup
 from shared import messages as m
+from shared.freshness import FreshnessRule, PoleReports
 from shared.runtime import ServiceContext
 
 LINK_PERIOD_NS = 200_000_000
@@ -20,10 +23,12 @@ class FollowerNode:
         self.ctx = ctx
         self.group = FollowerGroup(ctx.scenario, drone_ids)
         self.obstacle_names = [o.name for o in ctx.scenario.obstacles]
-        ctx.subscribe_queued(ctx.keys.leader_state)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose")
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status")
-        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose")
+        self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, time.time_ns())
+        self.pose_rule = FreshnessRule()
+        ctx.subscribe_queued(ctx.keys.leader_state, m.LeaderState)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status", m.DroneStatus)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
         self.others = [d for d in ctx.scenario.drone_ids if d not in drone_ids]
         self.other_positions: dict[str, tuple[float, float, float]] = {}
         self.other_flying: set[str] = set()
@@ -32,12 +37,13 @@ class FollowerNode:
         self._published_links = np.full(len(drone_ids), -2)
         self._last_link_ns = 0
 
-    def _on_leader(self, leader: m.LeaderState) -> None:
+    def _on_leader(self, leader: m.LeaderState, key: str) -> None:
         others = np.array([self.other_positions[d] for d in self.others
                            if d in self.other_positions and d in self.other_flying])
-        out = self.group.update(leader.stamp_ns, np.array(leader.position), np.array(leader.velocity),
-                                others.reshape(-1, 3))
+        out = self.group.update(leader.stamp_ns, time.time_ns(), np.array(leader.position),
+                                np.array(leader.velocity), others.reshape(-1, 3))
         if out is None:
+            self.ctx.drop_stale("leader tick", key, self.group.last_drop or "")
             return
         stamp = leader.stamp_ns
         for i, drone_id in enumerate(self.group.ids):
@@ -57,6 +63,7 @@ class FollowerNode:
     def _on_latest(self, latest: dict[str, bytes]) -> None:
         """Poses and states of the drones other processes serve (to keep spacing with those still
         flying) and poses of moving poles."""
+        now = time.time_ns()
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
             if parsed is not None:
@@ -65,7 +72,12 @@ class FollowerNode:
                     continue
                 if topic == "pose":
                     pose = self.ctx.decode(m.Pose, payload, key)
-                    if pose is not None:
+                    if pose is None:
+                        continue
+                    problem = self.pose_rule.problem(pose.stamp_ns, now)
+                    if problem is not None:
+                        self.ctx.drop_stale("pose", key, problem)
+                    else:
                         self.other_positions[drone] = pose.position
                 elif topic == "status":
                     status = self.ctx.decode(m.DroneStatus, payload, key)
@@ -73,8 +85,14 @@ class FollowerNode:
                         (self.other_flying.add if status.state == "flying" else self.other_flying.discard)(drone)
             else:
                 obstacle = self.ctx.decode(m.ObstaclePose, payload, key)
-                if obstacle is not None:
-                    self.group.field.move(0, key.split("/")[-2], obstacle.position[:2])
+                if obstacle is None:
+                    continue
+                name = key.split("/")[-2]
+                problem = self.poles.accept(name, obstacle.position[:2], obstacle.stamp_ns, now)
+                if problem is not None:
+                    self.ctx.drop_stale("obstacle pose", key, problem)
+                else:
+                    self.group.field.move(0, name, obstacle.position[:2])
 
     def run(self) -> None:
         while not self.ctx.stop.is_set():
@@ -85,4 +103,4 @@ class FollowerNode:
             for key, payload in queued:
                 leader = self.ctx.decode(m.LeaderState, payload, key)
                 if leader is not None:
-                    self._on_leader(leader)
+                    self._on_leader(leader, key)

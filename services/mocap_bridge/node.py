@@ -19,7 +19,7 @@ class MocapNode:
     def __init__(self, ctx: ServiceContext, drone_ids: list[str], effects: MocapParams) -> None:
         self.ctx = ctx
         self.source = SimMocap(drone_ids, effects)
-        ctx.subscribe_latest(ctx.keys.sim_truth)
+        ctx.subscribe_latest(ctx.keys.sim_truth, m.SimTruth)
         self.pose_out = {d: ctx.outlet(ctx.keys.pose(d)) for d in drone_ids}
 
     def _publish_due(self) -> None:

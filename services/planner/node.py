@@ -6,35 +6,50 @@ import time
 
 from services.planner.core import ApfLeader
 from shared import messages as m
+from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule, PoleReports, bounded_step_s
 from shared.runtime import RateLoop, ServiceContext
 
 PATH_PERIOD_S = 1.0
 
 
 class PlannerNode:
-    """Steps the leader at ``planner.rate_hz``; dt is the difference of its own published stamps."""
+    """Steps the leader at ``planner.rate_hz``; dt is the difference of its own published stamps,
+    bounded (a clock that jumps back or ahead never makes a step of less than 0 or more than 0.1 s)."""
 
     def __init__(self, ctx: ServiceContext) -> None:
         assert ctx.scenario is not None
         self.ctx = ctx
         self.leader = ApfLeader(ctx.scenario)
-        ctx.subscribe_queued(ctx.keys.cmd)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose")
+        self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
+        self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, time.time_ns())
+        ctx.subscribe_queued(ctx.keys.cmd, m.Command)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
         self.state_out = ctx.outlet(ctx.keys.leader_state)
         self.path_out = ctx.outlet(ctx.keys.leader_path)
 
     def _apply_inputs(self) -> bool:
-        """Move poles that reported a pose and apply queued commands; True if the phase changed."""
+        """Move poles that reported a believable pose and apply fresh commands; True if the phase changed."""
         before = self.leader.phase
         latest, queued = self.ctx.mailbox.take()
+        now = time.time_ns()
         for key, payload in latest.items():
             pose = self.ctx.decode(m.ObstaclePose, payload, key)
-            if pose is not None:
+            if pose is None:
+                continue
+            problem = self.poles.accept(key.split("/")[-2], pose.position[:2], pose.stamp_ns, now)
+            if problem is not None:
+                self.ctx.drop_stale("obstacle pose", key, problem)
+            else:
                 self.leader.move_obstacle(key.split("/")[-2], pose.position[:2])
         for key, payload in queued:
             cmd = self.ctx.decode(m.Command, payload, key)
-            if cmd is not None:
-                self.leader.command(cmd.command)
+            if cmd is None:
+                continue
+            problem = self.command_rule.problem(cmd.stamp_ns, now)
+            if problem is not None:
+                self.ctx.drop_stale(f"command {cmd.command}", key, problem)
+                continue
+            self.leader.command(cmd.command)
         if self.leader.phase != before:
             self.ctx.log.info("phase %s -> %s", before, self.leader.phase)
             return True
@@ -51,11 +66,11 @@ class PlannerNode:
         while loop.sleep():
             changed = self._apply_inputs()
             stamp = time.time_ns()
-            tick = self.leader.step(max(0, stamp - last_stamp) / 1e9)
+            tick = self.leader.step(bounded_step_s(last_stamp, stamp))
             last_stamp = stamp
             self.state_out.publish(m.LeaderState, stamp, position=tuple(map(float, tick.position)),
                                    velocity=tuple(map(float, tick.velocity)), phase=tick.phase,
                                    progress=tick.progress)
-            if changed or stamp - last_path >= PATH_PERIOD_S * 1e9:
+            if changed or abs(stamp - last_path) >= PATH_PERIOD_S * 1e9:
                 self._publish_path(stamp)
                 last_path = stamp

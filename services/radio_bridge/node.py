@@ -1,4 +1,10 @@
-"""Zenoh wiring of the radio bridge: setpoints and commands in; status and (sim) ground truth out."""
+"""Zenoh wiring of the radio bridge: setpoints, poses and commands in; status and (sim) ground truth out.
+
+The bridge is the last line before the drones and trusts nothing it receives: every input is size-
+checked before it is read, decoded, checked for freshness (a pose, a command), and passed through the
+safety rules. Told to stop (SIGTERM, SIGINT) with drones in the air, it lands them first and exits once
+they are down; a second signal, or ``STOP_LANDING_TIMEOUT_S``, makes it exit at once.
+"""
 
 from __future__ import annotations
 
@@ -6,14 +12,18 @@ import time
 
 import numpy as np
 
-from services.radio_bridge.safety import HOLD, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
+from services.radio_bridge.safety import HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
 from services.radio_bridge.sim_backend import SimDrones
 from shared import messages as m
+from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
 from shared.runtime import RateLoop, ServiceContext
 
 STATUS_PERIOD_S = 0.1
 FULL_BATTERY_V = 4.15
 BATTERY_DRAIN_V_PER_S = 0.0015
+STOP_LANDING_TIMEOUT_S = 20.0
+"""Longest the bridge keeps landing its drones after a stop signal [s] (a landing from 2 m takes ~8 s)."""
+STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
 
 
 class RadioNode:
@@ -25,19 +35,32 @@ class RadioNode:
         sc = ctx.scenario
         self.drones = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude, model=model)
         self.safety = SafetyMonitor(len(sc.drone_ids), SafetyLimits(arena=sc.arena))
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint")
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose")
-        ctx.subscribe_queued(ctx.keys.cmd)
+        self.pose_rule = FreshnessRule(max_age_s=self.safety.limits.pose_stale_s)
+        self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint", m.Setpoint)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
+        ctx.subscribe_queued(ctx.keys.cmd, m.Command)
         self.truth_out = ctx.outlet(ctx.keys.sim_truth)
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
+        self.stopping = False
+        self._started = time.monotonic()
+        self._last_status = -1e9
+        self._previous = (self.drones.mode.copy(), list(self.drones.reason))
 
-    def _apply_inputs(self, now_s: float) -> None:
+    def _apply_inputs(self, now_s: float, now_ns: int) -> None:
         latest, queued = self.ctx.mailbox.take()
         for key, payload in queued:
             cmd = self.ctx.decode(m.Command, payload, key)
-            if cmd is not None:
-                self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones) or "all")
-                self.drones.command(cmd.command, cmd.drones)
+            if cmd is None:
+                continue
+            problem = self.command_rule.problem(cmd.stamp_ns, now_ns)
+            if problem is not None:
+                self.ctx.drop_stale(f"command {cmd.command}", key, problem)
+                continue
+            if self.stopping and cmd.command != "estop":
+                continue  # landing before exit: only an emergency stop may still change that
+            self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones)[:200] or "all")
+            self.drones.command(cmd.command, cmd.drones)
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
             if parsed is None or parsed[0] not in self.drones.index:
@@ -45,8 +68,14 @@ class RadioNode:
             drone_id, topic = parsed
             i = self.drones.index[drone_id]
             if topic == "pose":
-                if self.ctx.decode(m.Pose, payload, key) is not None:
-                    self.safety.pose_seen(i, now_s)
+                pose = self.ctx.decode(m.Pose, payload, key)
+                if pose is None:
+                    continue
+                problem = self.pose_rule.problem(pose.stamp_ns, now_ns)
+                if problem is not None:
+                    self.ctx.drop_stale("pose", key, problem)  # not fresh: the mocap watchdog keeps counting
+                    continue
+                self.safety.pose_seen(i, now_s, np.array(pose.position))
             elif topic == "setpoint":
                 sp = self.ctx.decode(m.Setpoint, payload, key)
                 if sp is None:
@@ -54,8 +83,12 @@ class RadioNode:
                 position, event = self.safety.filter_setpoint(i, np.array(sp.position), now_s)
                 if event is not None:
                     self._report(event)
-                if position is not None:
-                    self.drones.set_setpoint(drone_id, position, np.array(sp.velocity))
+                if position is None:
+                    continue
+                velocity, why = self.safety.safe_velocity(position, np.array(sp.velocity))
+                if why is not None:
+                    self._report(SafetyEvent(i, "", why))
+                self.drones.set_setpoint(drone_id, position, velocity)
 
     def _report(self, event: SafetyEvent) -> None:
         drone_id = self.drones.ids[event.drone]
@@ -63,6 +96,8 @@ class RadioNode:
             self.ctx.log.warning("%s: %s", drone_id, event.reason)
         if event.action == HOLD:
             self.drones.hold(drone_id, event.reason)
+        elif event.action == HOLD_AT:
+            self.drones.hold(drone_id, event.reason, at=event.target)
         elif event.action == LAND:
             self.drones.command("land", [drone_id], event.reason)
         else:
@@ -80,25 +115,52 @@ class RadioNode:
             self.status_out[drone_id].publish(m.DroneStatus, stamp, state=self.drones.state(i), battery_v=battery,
                                               link_quality=1.0, reason=self.drones.reason[i])
 
+    def _land_all_before_stopping(self) -> bool:
+        """Called once stopping: land every drone still up; True if there are any."""
+        self.stopping = True
+        up = [d for i, d in enumerate(self.drones.ids) if self.drones.airborne()[i]
+              and self.drones.state(i) != "landing"]
+        if up:
+            self.ctx.log.warning("stopping with %d drone(s) in the air: landing them first "
+                                 "(signal again to stop at once)", len(up))
+            self.drones.command("land", up, STOP_REASON)
+        return bool(self.drones.airborne().any())
+
+    def tick(self, now_s: float, now_ns: int, dt: float) -> None:
+        """One loop iteration at ``now_s`` [s, monotonic] / ``now_ns`` [ns, wall clock]: read inputs, apply
+        the safety rules, advance the backend by ``dt`` [s], publish truth and (when due) statuses."""
+        self._apply_inputs(now_s, now_ns)
+        self._watch(now_s)
+        self.drones.step(dt)
+        self.truth_out.publish(
+            m.SimTruth, now_ns, ids=tuple(self.drones.ids),
+            positions=tuple(map(tuple, self.drones.position.tolist())),
+            velocities=tuple(map(tuple, self.drones.velocity.tolist())),
+        )
+        changed = not np.array_equal(self._previous[0], self.drones.mode) or self._previous[1] != self.drones.reason
+        if changed or now_s - self._last_status >= STATUS_PERIOD_S:
+            self._publish_status(now_ns, now_s - self._started)
+            self._last_status = now_s
+            self._previous = (self.drones.mode.copy(), list(self.drones.reason))
+
     def run(self) -> None:
         loop = RateLoop(self.rate_hz, self.ctx)
-        started = last = time.monotonic()
-        last_status = -1.0
-        previous = (self.drones.mode.copy(), list(self.drones.reason))
-        while loop.sleep():
+        last = time.monotonic()
+        stop_deadline: float | None = None
+        while True:
+            if stop_deadline is None:
+                if not loop.sleep():
+                    if not self._land_all_before_stopping():
+                        break
+                    stop_deadline = time.monotonic() + STOP_LANDING_TIMEOUT_S
+            else:
+                airborne = bool(self.drones.airborne().any())
+                if not airborne or not loop.sleep(self.ctx.stop.forced) or time.monotonic() > stop_deadline:
+                    if airborne:
+                        self.ctx.log.error("exiting with drones still in the air")
+                    else:
+                        self.ctx.log.info("every drone is down")
+                    break
             now = time.monotonic()
-            self._apply_inputs(now)
-            self._watch(now)
-            self.drones.step(now - last)
+            self.tick(now, time.time_ns(), now - last)
             last = now
-            stamp = time.time_ns()
-            self.truth_out.publish(
-                m.SimTruth, stamp, ids=tuple(self.drones.ids),
-                positions=tuple(map(tuple, self.drones.position.tolist())),
-                velocities=tuple(map(tuple, self.drones.velocity.tolist())),
-            )
-            changed = not np.array_equal(previous[0], self.drones.mode) or previous[1] != self.drones.reason
-            if changed or now - last_status >= STATUS_PERIOD_S:
-                self._publish_status(stamp, now - started)
-                last_status = now
-                previous = (self.drones.mode.copy(), list(self.drones.reason))

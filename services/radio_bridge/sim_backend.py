@@ -109,11 +109,11 @@ class SimDrones:
             self.mode[idx] = EMERGENCY
             self._set_reason(idx, reason or "emergency stop")
 
-    def hold(self, drone_id: str, reason: str = "") -> None:
-        """Hold drone ``drone_id`` where it is now (zero velocity reference)."""
+    def hold(self, drone_id: str, reason: str = "", at: np.ndarray | None = None) -> None:
+        """Hold drone ``drone_id`` where it is now, or at ``at`` [m, world] (zero velocity reference)."""
         i = self.index[drone_id]
         if self.mode[i] == FLYING:
-            self.reference[i] = self.position[i]
+            self.reference[i] = self.position[i] if at is None else at
             self.reference_velocity[i] = 0.0
             self.reason[i] = reason
 

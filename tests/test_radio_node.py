@@ -1,0 +1,153 @@
+"""The radio bridge node on a fake session: the last line before the drones trusts nothing it receives."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from services.radio_bridge.node import RadioNode
+from shared import messages as m
+from shared.scenario import load_scenario
+from tests.conftest import SCENARIOS
+from tests.fake_context import fake_context
+
+DT = 0.01
+
+
+class Flight:
+    """A radio node on a fake bus with a clock of our own; the test plays the mocap and the followers."""
+
+    def __init__(self) -> None:
+        self.scenario = load_scenario(SCENARIOS / "gate.yaml")
+        self.ctx, self.bus = fake_context("radio", self.scenario)
+        self.node = RadioNode(self.ctx)
+        self.t_s, self.t_ns = 0.0, time.time_ns()
+        self.seq = 0
+
+    def send(self, key: str, msg_cls: type[m.Message], stamp_ns: int | None = None, **fields) -> None:
+        msg = msg_cls(stamp_ns=self.t_ns if stamp_ns is None else stamp_ns, seq=self.seq, **fields)
+        self.seq += 1
+        self.bus.put(key, m.encode(msg))
+
+    def mocap(self) -> None:
+        """Every drone's true position as a fresh pose (a perfect motion-capture system)."""
+        for i, d in enumerate(self.node.drones.ids):
+            self.send(f"swarm/drone/{d}/pose", m.Pose, position=tuple(self.node.drones.position[i]),
+                      orientation=(0.0, 0.0, 0.0, 1.0))
+
+    def step(self, seconds: float, each=None) -> None:
+        for _ in range(round(seconds / DT)):
+            self.t_s += DT
+            self.t_ns += int(DT * 1e9)
+            self.mocap()
+            if each is not None:
+                each()
+            self.node.tick(self.t_s, self.t_ns, DT)
+
+    def take_off(self) -> None:
+        self.send("swarm/cmd", m.Command, command="takeoff", drones=())
+        self.step(5.0)
+        assert all(self.node.drones.state(i) == "flying" for i in range(4))
+
+    def reasons(self, drone: str) -> list[str]:
+        return [s.reason for s in self.bus.messages(f"swarm/drone/{drone}/status", m.DroneStatus)]
+
+
+def test_a_fast_velocity_feed_forward_cannot_fly_a_drone_out_of_the_arena() -> None:
+    """Finding 1: position inside the arena, velocity 50 m/s toward the edge: the drone left the arena."""
+    flight = Flight()
+    flight.take_off()
+    i = flight.node.drones.index["cf1"]
+    hi = np.array(flight.scenario.arena.max)
+    inside = tuple(float(v) for v in flight.node.drones.position[i])
+
+    def attack() -> None:
+        flight.send("swarm/drone/cf1/setpoint", m.Setpoint, position=inside, velocity=(50.0, 0.0, 0.0), yaw=0.0)
+
+    track = []
+    for _ in range(60):  # 6 s of the attack, as it was demonstrated
+        flight.step(0.1, attack)
+        track.append(flight.node.drones.position[i].copy())
+    track = np.array(track)
+    assert track[:, 0].max() <= hi[0], f"flew to x = {track[:, 0].max():.2f} m, the arena ends at {hi[0]}"
+    assert any("velocity" in r and "capped" in r for r in flight.reasons("cf1"))
+
+
+def test_velocity_is_capped_and_its_outward_part_removed_near_the_edge() -> None:
+    flight = Flight()
+    lo, hi = np.array(flight.scenario.arena.min), np.array(flight.scenario.arena.max)
+    safe, why = flight.node.safety.safe_velocity(np.array([0.0, 0.0, 1.0]), np.array([30.0, 40.0, 0.0]))
+    np.testing.assert_allclose(np.linalg.norm(safe), flight.node.safety.limits.max_speed_mps)
+    assert "capped" in why
+    near_edge = np.array([hi[0] - 0.1, lo[1] + 0.1, 1.0])
+    safe, why = flight.node.safety.safe_velocity(near_edge, np.array([0.5, -0.5, 0.2]))
+    np.testing.assert_allclose(safe, [0.0, 0.0, 0.2])
+    safe, _ = flight.node.safety.safe_velocity(near_edge, np.array([-0.5, 0.5, 0.0]))  # inward: kept
+    np.testing.assert_allclose(safe, [-0.5, 0.5, 0.0])
+
+
+def test_a_measured_pose_outside_the_arena_holds_inside_then_lands() -> None:
+    """Whatever put it there (wind, a bad estimator, a backend bug), a drone measured outside is brought in."""
+    flight = Flight()
+    flight.take_off()
+    i = flight.node.drones.index["cf2"]
+    hi = np.array(flight.scenario.arena.max)
+    flight.node.drones.position[i, 0] = hi[0] + 0.4  # pushed out by something no rule controls
+    flight.step(0.3)
+    assert flight.node.drones.state(i) == "flying"
+    assert flight.node.drones.reference[i, 0] <= hi[0]  # holding at the nearest point inside
+    reasons = flight.reasons("cf2")
+    assert any("outside the arena, holding inside" in r for r in reasons), reasons
+    flight.step(1.0)
+    assert flight.node.drones.state(i) in ("landing", "landed")
+    assert any("left the arena, landing" in r for r in flight.reasons("cf2"))
+    assert all(flight.node.drones.state(j) == "flying" for j in range(4) if j != i)
+
+
+def test_stale_and_future_poses_do_not_feed_the_mocap_watchdog() -> None:
+    flight = Flight()
+    flight.take_off()
+
+    def old_poses() -> None:  # replayed mocap a second old: the drone has no fresh pose
+        for d in flight.node.drones.ids:
+            flight.send(f"swarm/drone/{d}/pose", m.Pose, stamp_ns=flight.t_ns - 10**9, position=(0.0, 0.0, 1.0),
+                        orientation=(0.0, 0.0, 0.0, 1.0))
+
+    flight.mocap = old_poses  # type: ignore[method-assign]
+    flight.step(0.5)
+    assert all(flight.node.drones.state(i) == "landing" for i in range(4))
+    assert any("mocap lost" in r for r in flight.reasons("cf1"))
+    assert flight.ctx.counters.stale_inputs >= 4 * 25
+
+
+def test_an_oversized_command_is_refused_unread_and_counted() -> None:
+    """Finding 3: one 20 MB Command froze the bridge's 100 Hz loop for 511 ms."""
+    flight = Flight()
+    huge = m.encode(m.Command(stamp_ns=flight.t_ns, seq=0, command="takeoff", drones=())) + b"\x00" * 20_000_000
+    started = time.perf_counter()
+    flight.bus.put("swarm/cmd", huge)
+    flight.step(0.01)
+    assert time.perf_counter() - started < 0.1
+    assert flight.ctx.status(0).bad_inputs == 1
+    assert flight.node.drones.state(0) == "landed"
+
+
+def test_old_commands_are_not_acted_on() -> None:
+    flight = Flight()
+    flight.send("swarm/cmd", m.Command, stamp_ns=flight.t_ns - 60 * 10**9, command="takeoff", drones=())
+    flight.step(0.5)
+    assert flight.node.drones.state(0) == "landed" and flight.ctx.counters.stale_inputs == 1
+
+
+def test_stopping_lands_the_drones_first() -> None:
+    """Finding 7: told to stop, the bridge must not leave drones in the air."""
+    flight = Flight()
+    flight.take_off()
+    assert flight.node._land_all_before_stopping()
+    flight.send("swarm/cmd", m.Command, command="takeoff", drones=())  # ignored while stopping
+    flight.step(8.0)
+    assert not flight.node.drones.airborne().any()
+    assert all("radio bridge stopping, landing" in flight.reasons(d)[-1] or flight.reasons(d)[-1] == ""
+               for d in flight.node.drones.ids)
+    assert any("radio bridge stopping" in r for r in flight.reasons("cf1"))
