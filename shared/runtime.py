@@ -30,6 +30,7 @@ from typing import Protocol, TypeVar
 import zenoh
 
 from shared import messages as m
+from shared.freshness import FreshnessRule
 from shared.keys import Keys
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
@@ -210,6 +211,17 @@ class ServiceContext:
             self._bad_log.warning(f"dropped bad {cls.TYPE} on {key[:120]}", str(exc))
             return None
         self.counters.msgs_in += 1
+        return msg
+
+    def decode_fresh(self, cls: type[M], payload: bytes, key: str, rule: FreshnessRule, now_ns: int) -> M | None:
+        """:meth:`decode`, then drop (counted, logged) a message whose stamp ``rule`` refuses at ``now_ns``."""
+        msg = self.decode(cls, payload, key)
+        if msg is None:
+            return None
+        problem = rule.problem(msg.stamp_ns, now_ns)
+        if problem is not None:
+            self.drop_stale(cls.TYPE, key, problem)
+            return None
         return msg
 
     def drop_stale(self, what: str, key: str, reason: str) -> None:

@@ -23,6 +23,13 @@ DRONE_RADIUS_M = 0.06
 """A Crazyflie with propellers, treated as a disc of this radius [m]."""
 
 
+COORDINATE_LIMIT_M = 1000.0
+"""No position in a scenario is further than this from the origin on any axis [m]."""
+MAX_OBSTACLES = 1000
+MAX_FILE_BYTES = 1024 * 1024
+"""A scenario file (or one stored in a recording) longer than this is refused unread."""
+
+
 class ScenarioError(ValueError):
     """A scenario file that cannot be flown; the message names the file and the field."""
 
@@ -55,6 +62,8 @@ class PlannerParams:
     repulsion: str = "paper"
 
     choices = {"repulsion": REPULSION_LAWS}
+    bounds = {"k_att": (1e-3, 1e3), "k_rep": (1e-3, 1e3), "speed": (0.01, 3.0), "goal_threshold": (0.01, 10.0),
+              "rate_hz": (10.0, 500.0)}
 
     def __post_init__(self) -> None:
         if self.repulsion not in REPULSION_LAWS:
@@ -68,6 +77,8 @@ class ImpedanceParams:
     mass: float = 1.9
     damping: float = 12.6
     stiffness: float = 20.88
+
+    bounds = {"mass": (1e-3, 1e3), "damping": (1e-3, 1e4), "stiffness": (1e-3, 1e4)}
 
 
 @dataclass(frozen=True)
@@ -84,6 +95,9 @@ class FollowerParams:
     max_spread: float = 1.35
     deflection_lead_s: float = 0.25
 
+    bounds = {"trail_gain": (1e-3, 1e3), "max_speed": (0.01, 3.0), "min_separation": (1e-3, 5.0),
+              "max_spread": (0.1, 100.0), "deflection_lead_s": (1e-3, 10.0)}
+
 
 @dataclass(frozen=True)
 class MocapParams:
@@ -96,6 +110,9 @@ class MocapParams:
     dropout_prob: float = 0.0
     dropout_burst: int = 1
     seed: int = 0
+
+    bounds = {"rate_hz": (1.0, 1000.0), "noise_m": (0.0, 1.0), "latency_s": (0.0, 1.0), "dropout_prob": (0.0, 1.0),
+              "dropout_burst": (1, 10_000), "seed": (0, 2**32 - 1)}
 
     def __post_init__(self) -> None:
         if not 0 < self.rate_hz <= 1000:
@@ -120,6 +137,8 @@ class Formation:
 
     radius: float = 0.6
     rotation_deg: float = 0.0
+
+    bounds = {"radius": (-50.0, 50.0), "rotation_deg": (-360.0, 360.0)}
 
 
 @dataclass(frozen=True)
@@ -187,13 +206,22 @@ class _Reader:
     def fail(self, path: str, problem: str) -> ScenarioError:
         return ScenarioError(f"{self.source}: {path}: {problem}")
 
-    def number(self, path: str, value: Any, positive: bool = False, minimum: float | None = None) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    def number(self, path: str, value: Any, positive: bool = False, minimum: float | None = None,
+               maximum: float = COORDINATE_LIMIT_M) -> float:
+        """A finite number, positive if asked, within ``[minimum, maximum]`` (default ``±COORDINATE_LIMIT_M``)."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(path, f"expected a finite number, got {_short(value)}")
+        if isinstance(value, int) and abs(value) > 10**15:
+            raise self.fail(path, f"number out of range, got {_short(value)}")
+        if not math.isfinite(value):
             raise self.fail(path, f"expected a finite number, got {value!r}")
         if positive and value <= 0:
             raise self.fail(path, f"must be positive, got {value!r}")
-        if minimum is not None and value < minimum:
-            raise self.fail(path, f"must be at least {minimum}, got {value!r}")
+        lowest = -COORDINATE_LIMIT_M if minimum is None else minimum
+        if value < lowest:
+            raise self.fail(path, f"must be at least {lowest:g}, got {value!r}")
+        if value > maximum:
+            raise self.fail(path, f"must be at most {maximum:g}, got {value!r}")
         return float(value)
 
     def vector(self, path: str, value: Any, size: int) -> tuple[float, ...]:
@@ -207,8 +235,8 @@ class _Reader:
         return value
 
     def choice(self, path: str, value: Any, allowed: tuple[str, ...]) -> str:
-        if value not in allowed:
-            raise self.fail(path, f"expected one of {', '.join(allowed)}, got {value!r}")
+        if not isinstance(value, str) or value not in allowed:
+            raise self.fail(path, f"expected one of {', '.join(allowed)}, got {_short(value)}")
         return value
 
     def params(self, path: str, value: Any, cls: type, positive: bool = True) -> Any:
@@ -217,27 +245,69 @@ class _Reader:
         raw = self.mapping(path, value)
         known = {f for f in cls.__dataclass_fields__}
         choices: dict[str, tuple[str, ...]] = getattr(cls, "choices", {})
+        bounds: dict[str, tuple[float, float]] = getattr(cls, "bounds", {})
         for key in raw:
             if key not in known:
-                raise self.fail(f"{path}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
-        return cls(**{k: self.choice(f"{path}.{k}", v, choices[k]) if k in choices
-                      else self.number(f"{path}.{k}", v, positive=positive) for k, v in raw.items()})
+                raise self.fail(f"{path}.{_key(key)}", f"unknown key (known: {', '.join(sorted(known))})")
+
+        def read(k: str, v: Any) -> Any:
+            if k in choices:
+                return self.choice(f"{path}.{k}", v, choices[k])
+            lo, hi = bounds.get(k, (None, COORDINATE_LIMIT_M))
+            return self.number(f"{path}.{k}", v, positive=positive, minimum=lo, maximum=hi)
+
+        return cls(**{k: read(k, v) for k, v in raw.items()})
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a 400-digit number or a huge list stays one line)."""
+    try:
+        text = repr(value) if not isinstance(value, int) or abs(value) < 10**40 else "a number of more than 40 digits"
+    except (ValueError, RecursionError):  # int too large for repr, or a self-referencing structure
+        text = f"a {type(value).__name__}"
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _key(key: Any) -> str:
+    """A mapping key as it appears in a field path, cut to 60 characters."""
+    return key[:60] if isinstance(key, str) else _short(key)
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate the scenario file at ``path``."""
     source = str(path)
     try:
-        text = Path(path).read_text()
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read ({exc.strerror or exc})") from None
+    return scenario_from_text(data, source)
+
+
+def scenario_from_text(data: bytes | str, source: str) -> Scenario:
+    """Parse and validate scenario YAML from ``source`` (a file, or a recording's metadata): every problem,
+    whatever it is, is a one-line :class:`ScenarioError`."""
+    if len(data) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{source}: longer than {MAX_FILE_BYTES} bytes, not a scenario")
     try:
+        text = data.decode() if isinstance(data, bytes) else data
         raw = yaml.safe_load(text)
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{source}: not UTF-8 text") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
         raise ScenarioError(f"{source}: not valid YAML{where}") from None
-    return parse_scenario(raw, source)
+    except RecursionError:
+        raise ScenarioError(f"{source}: nested too deeply") from None
+    try:
+        return parse_scenario(raw, source)
+    except ScenarioError:
+        raise
+    except RecursionError:
+        raise ScenarioError(f"{source}: nested too deeply") from None
+    except (ValueError, TypeError, OverflowError, MemoryError) as exc:  # anything a check above missed
+        raise ScenarioError(f"{source}: {type(exc).__name__}: {_short(str(exc), 120)}") from None
 
 
 def load_scenario_or_report(path: str | Path, prog: str) -> Scenario | None:
@@ -255,18 +325,16 @@ def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
     raw = r.mapping("(top level)", raw)
     for key in raw:
         if key not in _TOP_KEYS:
-            raise r.fail(str(key), f"unknown top-level key (known: {', '.join(sorted(_TOP_KEYS))})")
+            raise r.fail(_key(key), f"unknown top-level key (known: {', '.join(sorted(_TOP_KEYS))})")
     for key in _REQUIRED:
         if key not in raw:
             raise r.fail(key, "missing")
 
     name = raw["name"]
-    if not isinstance(name, str) or not name:
-        raise r.fail("name", f"expected a non-empty string, got {name!r}")
+    if not isinstance(name, str) or not name or len(name) > 200:
+        raise r.fail("name", f"expected a non-empty string of at most 200 characters, got {_short(name)}")
     drone_ids = _drone_ids(r, raw["drones"])
-    altitude = r.number("altitude", raw["altitude"], positive=True)
-    if altitude > 10:
-        raise r.fail("altitude", f"{altitude} m is above the 10 m ceiling")
+    altitude = r.number("altitude", raw["altitude"], positive=True, maximum=10.0)
     start = r.vector("start", raw["start"], 2)
     goal = r.vector("goal", raw["goal"], 2)
 
@@ -296,8 +364,9 @@ def _mocap(r: _Reader, value: Any) -> MocapParams:
     values: dict[str, Any] = {}
     for key, v in raw.items():
         if key not in known:
-            raise r.fail(f"mocap.{key}", f"unknown key (known: {', '.join(sorted(known))})")
-        number = r.number(f"mocap.{key}", v)
+            raise r.fail(f"mocap.{_key(key)}", f"unknown key (known: {', '.join(sorted(known))})")
+        lo, hi = MocapParams.bounds[key]
+        number = r.number(f"mocap.{key}", v, minimum=lo, maximum=hi)
         if key in ("dropout_burst", "seed"):
             if number != int(number):
                 raise r.fail(f"mocap.{key}", f"expected a whole number, got {v!r}")
@@ -316,7 +385,7 @@ def _drone_ids(r: _Reader, value: Any) -> tuple[str, ...]:
         if not 1 <= value <= 500:
             raise r.fail("drones", f"count must be 1..500, got {value}")
         return tuple(f"cf{i + 1}" for i in range(value))
-    if isinstance(value, list) and value:
+    if isinstance(value, list) and 0 < len(value) <= 500:
         ids = []
         for i, item in enumerate(value):
             if not isinstance(item, str):
@@ -334,6 +403,8 @@ def _drone_ids(r: _Reader, value: Any) -> tuple[str, ...]:
 def _obstacles(r: _Reader, value: Any) -> tuple[Obstacle, ...]:
     if not isinstance(value, list):
         raise r.fail("obstacles", f"expected a list, got {type(value).__name__}")
+    if len(value) > MAX_OBSTACLES:
+        raise r.fail("obstacles", f"more than {MAX_OBSTACLES} obstacles")
     result: list[Obstacle] = []
     names: set[str] = set()
     for i, item in enumerate(value):
@@ -342,9 +413,9 @@ def _obstacles(r: _Reader, value: Any) -> tuple[Obstacle, ...]:
         for key in ("name", "center", "radius", "r_apf", "r_imp"):
             if key not in item:
                 raise r.fail(f"{path}.{key}", "missing")
-        extra = set(item) - {"name", "center", "radius", "r_apf", "r_imp"}
+        extra = [k for k in item if k not in ("name", "center", "radius", "r_apf", "r_imp")]
         if extra:
-            raise r.fail(f"{path}.{sorted(extra)[0]}", "unknown key")
+            raise r.fail(f"{path}.{_key(extra[0])}", "unknown key")
         name = item["name"]
         try:
             check_name("obstacle name", name if isinstance(name, str) else "")
@@ -353,9 +424,9 @@ def _obstacles(r: _Reader, value: Any) -> tuple[Obstacle, ...]:
         if name in names:
             raise r.fail(f"{path}.name", f"duplicate obstacle name {name!r}")
         names.add(name)
-        radius = r.number(f"{path}.radius", item["radius"], positive=True)
-        r_apf = r.number(f"{path}.r_apf", item["r_apf"], positive=True)
-        r_imp = r.number(f"{path}.r_imp", item["r_imp"], positive=True)
+        radius = r.number(f"{path}.radius", item["radius"], positive=True, maximum=100.0)
+        r_apf = r.number(f"{path}.r_apf", item["r_apf"], positive=True, maximum=100.0)
+        r_imp = r.number(f"{path}.r_imp", item["r_imp"], positive=True, maximum=100.0)
         if r_apf <= radius:
             raise r.fail(f"{path}.r_apf", f"must exceed the radius {radius}")
         if r_imp <= radius:
@@ -374,7 +445,7 @@ def _arena(r: _Reader, value: Any, start: tuple[float, ...], goal: tuple[float, 
     raw = r.mapping("arena", value)
     for key in raw:
         if key not in ("min", "max"):
-            raise r.fail(f"arena.{key}", "unknown key (known: max, min)")
+            raise r.fail(f"arena.{_key(key)}", "unknown key (known: max, min)")
     for key in ("min", "max"):
         if key not in raw:
             raise r.fail(f"arena.{key}", "missing")

@@ -18,6 +18,9 @@ from shared.keys import DEFAULT_NAMESPACE
 
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 MODES = ("peer", "client", "router")
+MAX_MESSAGE_BYTES = 2 * 1024 * 1024
+"""Zenoh's own limit on a message it will reassemble [bytes] (its default is 1 GiB): above the largest
+valid SwarmPath message (``max(MAX_BYTES)`` in shared/messages.py), far below what would hurt a host."""
 
 
 class ZenohConfigError(ValueError):
@@ -33,6 +36,9 @@ def add_zenoh_args(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--mode", choices=MODES, help="Zenoh session mode (default peer)")
     group.add_argument("--zenoh-config", metavar="FILE.json5", help="Zenoh configuration file loaded first")
     group.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="key expression prefix (default %(default)s)")
+
+
+_ZENOH_DEFAULT_MAX = 1 << 30
 
 
 def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = None, mode: str | None = None,
@@ -51,6 +57,8 @@ def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = No
         if connect is None and mode != "router":
             connect = [DEFAULT_ROUTER]
     try:
+        if not config_file or conf.get_json("transport/link/rx/max_message_size") == str(_ZENOH_DEFAULT_MAX):
+            conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
         if mode or not config_file:
             conf.insert_json5("mode", json.dumps(mode or "peer"))
         if connect:

@@ -18,10 +18,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from shared.mcap_reader import SCENARIO_METADATA, RecordingError, read_metadata
-from shared.scenario import Scenario, ScenarioError, load_scenario, parse_scenario
+from shared.scenario import Scenario, ScenarioError, load_scenario, scenario_from_text
 from swarmpath.summary import Trajectories, format_summary, load_mission, summarize
 
 
@@ -33,7 +32,7 @@ def scenario_of(path: Path, override: str | None) -> tuple[Scenario, str]:
         return load_scenario(override), namespace
     if "yaml" not in meta:
         raise ScenarioError(f"{path}: no scenario stored in the recording; pass --scenario FILE.yaml")
-    return parse_scenario(yaml.safe_load(meta["yaml"]), f"{path} (stored scenario)"), namespace
+    return scenario_from_text(meta["yaml"], f"{path} (stored scenario)"), namespace
 
 
 def ape(flight: Trajectories, reference: Trajectories) -> dict[str, Any]:

@@ -79,3 +79,65 @@ def test_json_schema_lists_every_field_with_its_unit() -> None:
     assert set(schema["required"]) == {"v", "stamp_ns", "seq", "position", "velocity", "yaw"}
     assert "[m, world]" in schema["properties"]["position"]["description"]
     assert m.json_schema(m.DroneStatus)["properties"]["state"]["enum"] == list(m.DRONE_STATES)
+
+
+def test_an_oversized_payload_is_refused_before_it_is_unpacked() -> None:
+    """Finding 3: a valid Setpoint padded with a 50 MB array was accepted (2 s, 836 MB peak)."""
+    import time
+    import tracemalloc
+
+    body = {"v": 1, "stamp_ns": 0, "seq": 0, "position": [0.0, 0.0, 1.0], "velocity": [0.0, 0.0, 0.0], "yaw": 0.0,
+            "padding": list(range(5_000_000))}
+    payload = msgpack.packb(body)
+    assert len(payload) > 20_000_000
+    tracemalloc.start()
+    started = time.perf_counter()
+    with pytest.raises(m.OversizeError, match="more than the 1024"):
+        m.decode(m.Setpoint, payload)
+    elapsed = time.perf_counter() - started
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert elapsed < 0.01 and peak < 100_000, (elapsed, peak)
+
+
+def test_unknown_fields_are_rejected() -> None:
+    with pytest.raises(m.DecodeError, match="unknown field 'extra'"):
+        m.decode(m.Pose, msgpack.packb(pose(extra=1)))
+
+
+def test_msgpack_limits_bound_what_is_inside_a_payload_under_the_size_limit() -> None:
+    nested = b"\x91" * 900 + b"\x90"  # 900 nested one-element arrays: under 1 KB, deep
+    with pytest.raises(m.DecodeError):
+        m.decode(m.Pose, nested)
+    many_keys = msgpack.packb({str(k): 0 for k in range(100)})
+    with pytest.raises(m.DecodeError, match="not msgpack"):
+        m.decode(m.Pose, many_keys)
+    with pytest.raises(m.DecodeError, match="not msgpack"):
+        m.decode(m.Pose, msgpack.packb(pose(position=b"\x00" * 10)))  # binary is never a field
+
+
+@pytest.mark.parametrize("cls", m.ALL_TYPES)
+def test_every_type_s_largest_valid_message_fits_its_byte_limit(cls: type[m.Message]) -> None:
+    """The limits refuse only what no valid message can be: the biggest valid one of each type fits."""
+    import dataclasses
+
+    big: dict = {}
+    for f in dataclasses.fields(cls):
+        kind = f.metadata["kind"]
+        big[f.name] = {
+            "uint": m.MAX_INT, "float": -1e300 if f.metadata["limit"] is None else -f.metadata["limit"],
+            "vec3": (-f.metadata["limit"] or 1.0,) * 3 if f.metadata["limit"] else (-1e300,) * 3,
+            "quat": (-1.0,) * 4, "str": "é" * m.MAX_STRING,
+            "enum": max(f.metadata["choices"] or ("",), key=len),
+        }.get(kind)
+    count = 500 if cls is not m.LeaderPath else 400  # the most drones a scenario has; path preview points
+    for f in dataclasses.fields(cls):
+        if f.metadata["kind"] == "str_list":
+            big[f.name] = tuple("c" * 64 for _ in range(count))
+        elif f.metadata["kind"] == "vec3_list":
+            big[f.name] = tuple((-f.metadata["limit"] * 0.999,) * 3 for _ in range(count))
+    if cls is m.Command:
+        big["command"] = "takeoff"
+    msg = cls(**big)
+    assert len(m.encode(msg)) <= cls.MAX_BYTES, (cls.TYPE, len(m.encode(msg)))
+    assert m.decode(cls, m.encode(msg)) == msg

@@ -108,3 +108,43 @@ def test_planner_repulsion_law_is_read_and_defaults_to_the_papers(tmp_path: Path
     assert load_scenario(write(tmp_path, GOOD)).planner.repulsion == "paper"
     chosen = load_scenario(write(tmp_path, {**GOOD, "planner": {"repulsion": "goal_scaled", "k_rep": 0.5}}))
     assert chosen.planner.repulsion == "goal_scaled" and chosen.planner.k_rep == 0.5
+
+
+@pytest.mark.parametrize(("text", "problem"), [
+    ("name: x\ndrones: 4\naltitude: " + "9" * 400 + "\nstart: [0, 0]\ngoal: [1, 1]\n", "altitude: number out of range"),
+    ("name: x\ndrones: 4\naltitude: 1\nstart: [0, 0]\ngoal: [1, 1]\nextra: " + "[" * 5000 + "]" * 5000 + "\n",
+     "nested too deeply"),
+    ("name: x\ndrones: 4\naltitude: 1\nstart: [0, 0]\ngoal: [1, 1]\nplanner: {rate_hz: 1.0e-300}\n",
+     "planner.rate_hz: must be at least 10"),
+    ("name: x\ndrones: 4\naltitude: 1\nstart: [0, 0]\ngoal: [1, 1]\nimpedance: {stiffness: 1.0e+300}\n",
+     "impedance.stiffness: must be at most"),
+    ("name: x\ndrones: 4\naltitude: 1\nstart: [1.0e+300, 0]\ngoal: [1, 1]\n", "start[0]: must be at most 1000"),
+    ("name: x\ndrones: 4\naltitude: 1\nstart: [0, 0]\ngoal: [1, 1]\nmocap: {seed: " + "1" * 30 + "}\n",
+     "mocap.seed: number out of range"),
+    (b"\xff\xfe not text", "not UTF-8"),
+])
+def test_hostile_files_get_one_line_naming_the_problem(tmp_path: Path, text: str | bytes, problem: str) -> None:
+    """Finding 6: a 400-digit integer or a deeply nested scenario raised OverflowError / RecursionError;
+    rate_hz 1e-300 was accepted."""
+    path = tmp_path / "s.yaml"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    message = str(err.value)
+    assert problem in message and "\n" not in message and len(message) < 400, message
+
+
+def test_a_hostile_scenario_stored_in_a_recording_gets_one_line_from_report(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    from tests.conftest import run_cli
+
+    path = tmp_path / "r.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        writer.add_metadata("swarmpath.scenario", {"yaml": "name: x\ndrones: " + "[" * 5000, "namespace": "swarm"})
+        writer.finish()
+    result = run_cli("report", str(path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr

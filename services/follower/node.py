@@ -71,13 +71,8 @@ class FollowerNode:
                 if drone not in self.others:
                     continue
                 if topic == "pose":
-                    pose = self.ctx.decode(m.Pose, payload, key)
-                    if pose is None:
-                        continue
-                    problem = self.pose_rule.problem(pose.stamp_ns, now)
-                    if problem is not None:
-                        self.ctx.drop_stale("pose", key, problem)
-                    else:
+                    pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now)
+                    if pose is not None:
                         self.other_positions[drone] = pose.position
                 elif topic == "status":
                     status = self.ctx.decode(m.DroneStatus, payload, key)

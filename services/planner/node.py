@@ -42,14 +42,9 @@ class PlannerNode:
             else:
                 self.leader.move_obstacle(key.split("/")[-2], pose.position[:2])
         for key, payload in queued:
-            cmd = self.ctx.decode(m.Command, payload, key)
-            if cmd is None:
-                continue
-            problem = self.command_rule.problem(cmd.stamp_ns, now)
-            if problem is not None:
-                self.ctx.drop_stale(f"command {cmd.command}", key, problem)
-                continue
-            self.leader.command(cmd.command)
+            cmd = self.ctx.decode_fresh(m.Command, payload, key, self.command_rule, now)
+            if cmd is not None:
+                self.leader.command(cmd.command)
         if self.leader.phase != before:
             self.ctx.log.info("phase %s -> %s", before, self.leader.phase)
             return True

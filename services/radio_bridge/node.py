@@ -50,12 +50,8 @@ class RadioNode:
     def _apply_inputs(self, now_s: float, now_ns: int) -> None:
         latest, queued = self.ctx.mailbox.take()
         for key, payload in queued:
-            cmd = self.ctx.decode(m.Command, payload, key)
+            cmd = self.ctx.decode_fresh(m.Command, payload, key, self.command_rule, now_ns)
             if cmd is None:
-                continue
-            problem = self.command_rule.problem(cmd.stamp_ns, now_ns)
-            if problem is not None:
-                self.ctx.drop_stale(f"command {cmd.command}", key, problem)
                 continue
             if self.stopping and cmd.command != "estop":
                 continue  # landing before exit: only an emergency stop may still change that
@@ -68,14 +64,9 @@ class RadioNode:
             drone_id, topic = parsed
             i = self.drones.index[drone_id]
             if topic == "pose":
-                pose = self.ctx.decode(m.Pose, payload, key)
-                if pose is None:
-                    continue
-                problem = self.pose_rule.problem(pose.stamp_ns, now_ns)
-                if problem is not None:
-                    self.ctx.drop_stale("pose", key, problem)  # not fresh: the mocap watchdog keeps counting
-                    continue
-                self.safety.pose_seen(i, now_s, np.array(pose.position))
+                pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now_ns)
+                if pose is not None:  # a stale pose is not seen: the mocap watchdog keeps counting
+                    self.safety.pose_seen(i, now_s, np.array(pose.position))
             elif topic == "setpoint":
                 sp = self.ctx.decode(m.Setpoint, payload, key)
                 if sp is None:
