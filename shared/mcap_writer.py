@@ -24,13 +24,14 @@ class McapRecorder:
     """Writes samples to ``path``; one writer thread only (the dashboard's ingest thread)."""
 
     def __init__(self, path: Path, keys: Keys, flush_period_s: float = 0.5,
-                 metadata: dict[str, dict[str, str]] | None = None) -> None:
-        """``metadata``: named string maps written first (e.g. the scenario the run flew)."""
+                 metadata: dict[str, dict[str, str]] | None = None, overwrite: bool = False) -> None:
+        """``metadata``: named string maps written first (e.g. the scenario the run flew). Unless ``overwrite``
+        (an output file the user named), the file is created exclusively: ``FileExistsError`` if it exists."""
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.keys = keys
         self.flush_period_s = flush_period_s
-        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
+        self._file: IO[bytes] = open(path, "wb" if overwrite else "xb")  # noqa: SIM115 - closed in close()
         self._writer = Writer(self._file, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
         self._writer.start(profile="", library="swarmpath")
         for name, data in (metadata or {}).items():
@@ -87,6 +88,21 @@ class McapRecorder:
         self._closed = True
         self._writer.finish()
         self._file.close()
+
+    def abandon(self) -> None:
+        """Stop writing after a failed write (a full disk): try to finish the file, never raise. What reached
+        the disk before stays readable (every complete chunk)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()
+        except Exception:  # the disk is still full: the chunks already written are what we keep
+            pass
+        try:
+            self._file.close()
+        except OSError:
+            pass
 
     def __enter__(self) -> McapRecorder:
         return self

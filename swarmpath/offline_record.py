@@ -33,7 +33,7 @@ class FrameRecorder:
         # what the scenario file does not say: how this run was flown
         metadata[OFFLINE_METADATA] = {"method": batch.method, "model": batch.model,
                                       "repulsion": scenario.planner.repulsion}
-        self.recorder = McapRecorder(path, self.keys, flush_period_s=1e9, metadata=metadata)
+        self.recorder = McapRecorder(path, self.keys, flush_period_s=1e9, metadata=metadata, overwrite=True)
         self._seq: dict[str, int] = {}
         self._ticks = 0
         self._links = np.full(len(self.ids), -2)

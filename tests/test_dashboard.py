@@ -35,7 +35,7 @@ def test_api_reports_latest_drone_state_and_services() -> None:
     state.set_alive("swarm/alive/planner/main", True)
     state.set_alive("swarm/alive/follower/cf1", True)
     state.set_alive("swarm/alive/follower/cf1", False)
-    client = TestClient(create_app(state))
+    client = TestClient(create_app(state), base_url="http://127.0.0.1")
 
     health = client.get("/api/health").json()
     assert health["status"] == "ok" and health["samples"] == 2 and health["bad_inputs"] == 1

@@ -30,7 +30,7 @@ def setup(tmp_path: Path):
     sent: list[tuple[str, tuple[str, ...]]] = []
     app = create_app(state, DashboardSettings(token=TOKEN, record_dir=tmp_path), recordings,
                      lambda c, d: sent.append((c, d)), scenario_view(load_scenario(SCENARIOS / "gate.yaml")))
-    return TestClient(app), state, recordings, sent
+    return TestClient(app, base_url="http://127.0.0.1"), state, recordings, sent
 
 
 def test_commands_need_the_token(setup) -> None:
@@ -91,7 +91,7 @@ def test_websocket_streams_the_latest_state(setup) -> None:
     client, state, _, _ = setup
     state.ingest("swarm/drone/cf1/pose", m.encode(m.Pose(stamp_ns=1, seq=0, position=(1.0, 2.0, 1.0),
                                                          orientation=(0.0, 0.0, 0.0, 1.0))), time.time_ns())
-    with client.websocket_connect("/ws") as ws:
+    with client.websocket_connect("ws://127.0.0.1/ws") as ws:
         first = ws.receive_json()
         assert first["drones"]["cf1"]["pose"]["position"] == [1.0, 2.0, 1.0]
         state.ingest("swarm/drone/cf1/pose", m.encode(m.Pose(stamp_ns=2, seq=1, position=(1.5, 2.0, 1.0),

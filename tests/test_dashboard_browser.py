@@ -83,3 +83,49 @@ def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path)
             browser.close()
     finally:
         procs.stop()
+
+
+def test_the_page_survives_hostile_drone_ids(router: str, tmp_path: Path) -> None:
+    """Finding 5: one pose on ``swarm/drone/__proto__/pose`` threw in the page on every frame and froze the
+    live view. A dashboard without a scenario shows whatever ids it sees (up to 500): the page must cope."""
+    import time
+
+    from playwright.sync_api import sync_playwright
+
+    from shared import messages as m
+
+    port = free_port()
+    procs = ProcessGroup()
+    procs.start("dashboard", [sys.executable, "-m", "services.dashboard", "--connect", router, "--port", str(port),
+                              "--token", TOKEN, "--record-dir", str(tmp_path)])
+    errors: list[str] = []
+    try:
+        with open_session(router) as session:
+            assert Liveliness(session).wait("swarm/alive/dashboard/main")
+            ids = ("__proto__", "constructor", "hasOwnProperty", "cf1")
+            pubs = {d: session.declare_publisher(f"swarm/drone/{d}/pose") for d in ids}
+
+            def publish(x: float) -> None:
+                for k, (d, pub) in enumerate(pubs.items()):
+                    pub.put(m.encode(m.Pose(stamp_ns=time.time_ns(), seq=0, position=(x, float(k), 1.0),
+                                            orientation=(0.0, 0.0, 0.0, 1.0))))
+
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[
+                    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                    "--disable-component-update", "--disable-sync", "--no-first-run"])
+                page = browser.new_page()
+                page.on("pageerror", lambda exc: errors.append(str(exc)))
+                page.goto(f"http://127.0.0.1:{port}/")
+                for step in range(40):  # 2 s of frames while the page draws
+                    publish(0.01 * step)
+                    time.sleep(0.05)
+                page.wait_for_selector("#drones tbody tr[data-drone='__proto__']")
+                page.wait_for_selector("#drones tbody tr[data-drone='cf1']")
+                assert page.locator("#drones tbody tr").count() == 4
+                browser.close()
+            for pub in pubs.values():
+                pub.undeclare()
+    finally:
+        procs.stop()
+    assert errors == [], errors

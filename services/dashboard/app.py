@@ -1,4 +1,4 @@
-"""``create_app``: the FastAPI application over the dashboard's state."""
+"""``create_app``: the FastAPI application over the dashboard's state, behind its :class:`Guard`."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from typing import Any
 from fastapi import FastAPI
 
 from services.dashboard.api import cmd, health, live, page, recordings, swarm
+from services.dashboard.guard import DoorCounters, Guard, allowed_hosts
 from services.dashboard.recordings import Recordings
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
@@ -27,4 +28,7 @@ def create_app(state: SwarmState, settings: DashboardSettings | None = None, rec
     app.state.send_command = send_command
     for module in (health, swarm, cmd, recordings, live, page):
         app.include_router(module.router)
+    app.state.door = DoorCounters()
+    app.add_middleware(Guard, token=settings.token, hosts=allowed_hosts(settings.host, settings.allowed_hosts),
+                       counters=app.state.door, max_ws_clients=settings.max_ws_clients)
     return app

@@ -13,15 +13,18 @@ import uvicorn
 import zenoh
 
 from services.dashboard.app import create_app
-from services.dashboard.recordings import Recordings
+from services.dashboard.recordings import RecordingError, Recordings
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
 from shared import messages as m
 from shared.mcap_reader import scenario_metadata
 from shared.runtime import ServiceContext
 from shared.scenario import Scenario
+from shared.zenoh_config import MAX_MESSAGE_BYTES
 
 MAX_BACKLOG = 500_000
+MAX_BACKLOG_BYTES = 256 * 1024 * 1024
+"""Most payload bytes waiting for the ingest thread; past it (or ``MAX_BACKLOG`` samples) new ones are dropped."""
 WAIT_S = 0.1
 SERVER_START_TIMEOUT_S = 10.0
 
@@ -32,15 +35,22 @@ class SampleQueue:
     def __init__(self) -> None:
         self._items: collections.deque[tuple[str, bytes, int]] = collections.deque()
         self._lock = threading.Lock()
+        self._bytes = 0
         self.arrived = threading.Event()
         self.dropped = 0
+        self.oversize = 0
 
     def put(self, sample: zenoh.Sample) -> None:
+        size = len(sample.payload)
+        if size > MAX_MESSAGE_BYTES:  # no contract message is this long: refused before it is copied
+            self.oversize += 1
+            return
         item = (str(sample.key_expr), sample.payload.to_bytes(), time.time_ns())
         with self._lock:
-            if len(self._items) >= MAX_BACKLOG:
+            if len(self._items) >= MAX_BACKLOG or self._bytes + size > MAX_BACKLOG_BYTES:
                 self.dropped += 1
                 return
+            self._bytes += size
             self._items.append(item)
         self.arrived.set()
 
@@ -49,6 +59,7 @@ class SampleQueue:
             self.arrived.clear()
             items = list(self._items)
             self._items.clear()
+            self._bytes = 0
         return items
 
 
@@ -66,10 +77,11 @@ class DashboardNode:
 
     def __init__(self, ctx: ServiceContext, settings: DashboardSettings) -> None:
         self.ctx, self.settings = ctx, settings
-        self.state = SwarmState(ctx.keys)
+        self.state = SwarmState(ctx.keys, ctx.scenario.drone_ids if ctx.scenario else None,
+                                1.0 / settings.update_hz)
         metadata = scenario_metadata(ctx.scenario.source, ctx.keys.ns) if ctx.scenario else {}
         self.recordings = Recordings(settings.record_dir, ctx.keys, settings.flush_period_s, settings.rotate_bytes,
-                                     metadata)
+                                     metadata, settings.storage)
         self.samples = SampleQueue()
         self._cmd_lock = threading.Lock()
         self._cmd_seq = 0
@@ -77,7 +89,11 @@ class DashboardNode:
         ctx.track(ctx.session.declare_subscriber(ctx.keys.all, self.samples.put))
         ctx.track(ctx.session.liveliness().declare_subscriber(ctx.keys.alive_all, self._on_alive, history=True))
         if settings.record_path:
-            self.recordings.start(settings.record_path)
+            try:
+                self.recordings.start(settings.record_path)
+            except RecordingError as exc:  # serve and command anyway: the page and /api/health say why
+                self.recordings.error = str(exc)
+                ctx.log.error("%s; serving without a recording", exc)
         app = create_app(self.state, settings, self.recordings, self.send_command,
                          scenario_view(ctx.scenario) if ctx.scenario else None)
         config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning", access_log=False,
@@ -91,7 +107,9 @@ class DashboardNode:
                 self.recordings.stop()
                 raise ValueError(f"cannot serve HTTP on {settings.host}:{settings.port}")
             time.sleep(0.01)
-        ctx.log.info("dashboard at http://%s:%d (control token %s)", settings.host, settings.port, settings.token)
+        # a token from --token or $SWARMPATH_TOKEN is the operator's secret: never written to a log
+        shown = f"control token {settings.token}" if settings.token_generated else "control token as given"
+        ctx.log.info("dashboard at http://%s:%d (%s)", settings.host, settings.port, shown)
         if self.recordings.current:
             ctx.log.info("recording to %s", self.recordings.current.path)
 
@@ -110,9 +128,9 @@ class DashboardNode:
     def _ingest(self) -> None:
         for key, payload, recv_ns in self.samples.drain():
             self.ctx.counters.msgs_in += 1
-            self.recordings.write(key, payload, recv_ns)
-            self.state.ingest(key, payload, recv_ns)
-        self.ctx.counters.bad_inputs = self.state.bad_inputs
+            if self.state.ingest(key, payload, recv_ns):  # only valid contract messages are recorded
+                self.recordings.write(key, payload, recv_ns)
+        self.ctx.counters.bad_inputs = self.state.bad_inputs + self.samples.oversize
         self.recordings.dropped = self.samples.dropped
         self.recordings.tick()
 

@@ -6,17 +6,25 @@ import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from services.dashboard.recordings import StorageLimits
+
 
 @dataclass(frozen=True)
 class DashboardSettings:
-    """Where to serve (host, port), the control token, where recordings go and which one starts at once
-    (None: none until asked), and how often recordings are flushed [s] and rotated [bytes]."""
+    """Where to serve (host, port) and under which other names (``allowed_hosts``, besides loopback and the
+    bound address), the control token and whether we made it up (then it is printed), where recordings go
+    and which one starts at once (None: none until asked), how often recordings are flushed [s] and rotated
+    [bytes], their storage limits, the page's update rate [Hz] and how many live clients may watch."""
 
     host: str = "127.0.0.1"
     port: int = 8080
     token: str = field(default_factory=lambda: secrets.token_urlsafe(16))
+    token_generated: bool = True
+    allowed_hosts: tuple[str, ...] = ()
     record_dir: Path = Path("runs")
     record_path: Path | None = None
     flush_period_s: float = 0.5
     rotate_bytes: int = 512 * 1024 * 1024
+    storage: StorageLimits = field(default_factory=StorageLimits)
     update_hz: float = 25.0
+    max_ws_clients: int = 16

@@ -1,21 +1,40 @@
-"""The dashboard's picture of the swarm: latest message per drone and topic, leader, liveliness."""
+"""The dashboard's picture of the swarm: latest message per drone and topic, leader, liveliness.
+
+Only the scenario's drones are kept (or, with no scenario, the first ``MAX_DRONES`` ids seen): forged ids
+cannot grow the state or the page. One JSON snapshot is built per update period, however many clients ask.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import threading
 import time
+from collections.abc import Iterable
 from typing import Any
 
 from shared import messages as m
 from shared.keys import Keys
 
+MAX_DRONES = 500
+"""Most drones a dashboard without a scenario keeps (a scenario's own limit)."""
+MAX_SERVICES = 1000
+"""Most service instances listed (liveliness tokens beyond it are not shown)."""
+
 
 class SwarmState:
     """Fed from the ingest thread (samples) and the liveliness callback; read by HTTP handlers."""
 
-    def __init__(self, keys: Keys) -> None:
+    def __init__(self, keys: Keys, drone_ids: Iterable[str] | None = None, snapshot_period_s: float = 0.04) -> None:
+        """``drone_ids``: the only drones to keep (None: the first ``MAX_DRONES`` seen); ``snapshot_period_s``:
+        how long one JSON snapshot is served before the next is built [s]."""
         self.keys = keys
+        self.drone_ids = frozenset(drone_ids) if drone_ids is not None else None
+        self.snapshot_period_s = snapshot_period_s
+        self._snapshot: tuple[float, str] | None = None
+        self._snapshot_lock = threading.Lock()
+        self.ignored = 0
+        """Valid samples not kept: drone ids outside the scenario, or past ``MAX_DRONES``."""
         self._lock = threading.Lock()
         self._drones: dict[str, dict[str, tuple[m.Message, int]]] = {}
         self._leader: m.LeaderState | None = None
@@ -26,19 +45,30 @@ class SwarmState:
         self.bad_inputs = 0
         self.samples = 0
 
-    def ingest(self, key: str, payload: bytes, recv_ns: int) -> None:
-        """Decode one sample into the state; a bad payload is counted and ignored."""
+    def _drone_known(self, drone_id: str) -> bool:
+        if self.drone_ids is not None:
+            return drone_id in self.drone_ids
+        return drone_id in self._drones or len(self._drones) < MAX_DRONES
+
+    def ingest(self, key: str, payload: bytes, recv_ns: int) -> bool:
+        """Decode one sample into the state; True if it was a valid contract message kept (the recorder
+        records only those). A bad payload is counted in ``bad_inputs``, a drone not flown in ``ignored``."""
         cls = self.keys.message_type(key)
         if cls is None:
-            return
+            with self._lock:
+                self.ignored += 1
+            return False
         try:
             msg = m.decode(cls, payload)
         except m.DecodeError:
             with self._lock:
                 self.bad_inputs += 1
-            return
+            return False
         parsed = self.keys.drone_topic(key)
         with self._lock:
+            if parsed is not None and not self._drone_known(parsed[0]):
+                self.ignored += 1
+                return False
             self.samples += 1
             if parsed is not None:
                 self._drones.setdefault(parsed[0], {})[parsed[1]] = (msg, recv_ns)
@@ -50,12 +80,14 @@ class SwarmState:
                 self._last_command = msg.command
                 if msg.command == "start" and self._started_ns is None:
                     self._started_ns = recv_ns
+        return True
 
     def set_alive(self, key: str, alive: bool) -> None:
         parts = self.keys.alive_parts(key)
         if parts is not None:
             with self._lock:
-                self._alive[parts] = alive
+                if parts in self._alive or len(self._alive) < MAX_SERVICES:
+                    self._alive[parts] = alive
 
     def services(self) -> list[dict[str, Any]]:
         with self._lock:
@@ -78,3 +110,11 @@ class SwarmState:
             mission = {"last_command": self._last_command, "phase": leader["phase"] if leader else None,
                        "elapsed_s": (now - self._started_ns) / 1e9 if self._started_ns else None}
         return {"drones": drones, "leader": leader, "path": path, "mission": mission, "services": self.services()}
+
+    def snapshot_json(self, now_s: float | None = None) -> str:
+        """:meth:`swarm` as JSON, built at most once per ``snapshot_period_s`` and shared by every client."""
+        now_s = time.monotonic() if now_s is None else now_s
+        with self._snapshot_lock:
+            if self._snapshot is None or now_s - self._snapshot[0] >= self.snapshot_period_s:
+                self._snapshot = (now_s, json.dumps(self.swarm()))
+            return self._snapshot[1]

@@ -1,9 +1,9 @@
-"""``/ws``: the swarm snapshot pushed at ``update_hz``; always the latest state, never a backlog."""
+"""``/ws``: the swarm snapshot pushed at ``update_hz``; always the latest state, never a backlog. Every
+client gets the same JSON text, built once per period however many are connected."""
 
 from __future__ import annotations
 
 import asyncio
-import json
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
@@ -16,8 +16,7 @@ async def live(websocket: WebSocket) -> None:
     period = 1.0 / websocket.app.state.update_hz
     try:
         while True:
-            # build the snapshot just before sending: a slow client gets fewer, never stale, frames
-            await websocket.send_text(json.dumps(websocket.app.state.swarm.swarm()))
+            await websocket.send_text(websocket.app.state.swarm.snapshot_json())
             await asyncio.sleep(period)
     except (WebSocketDisconnect, RuntimeError):
         return

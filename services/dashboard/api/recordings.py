@@ -8,7 +8,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import FileResponse
 
 from services.dashboard.api.auth import require_token
-from services.dashboard.recordings import RecordingError
+from services.dashboard.recordings import RecordingError, RecordingUnavailable
 
 router = APIRouter(tags=["recordings"])
 
@@ -42,6 +42,8 @@ def download(request: Request, name: str) -> FileResponse:
 def start(request: Request) -> dict[str, str]:
     try:
         path = _recordings(request).start()
+    except RecordingUnavailable as exc:
+        raise HTTPException(503, str(exc)) from None
     except RecordingError as exc:
         raise HTTPException(409, str(exc)) from None
     return {"recording": path.name}
