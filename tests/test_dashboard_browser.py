@@ -106,7 +106,7 @@ def test_the_page_survives_hostile_drone_ids(router: str, tmp_path: Path) -> Non
             pubs = {d: session.declare_publisher(f"swarm/drone/{d}/pose") for d in ids}
 
             def publish(x: float) -> None:
-                for k, (d, pub) in enumerate(pubs.items()):
+                for k, pub in enumerate(pubs.values()):
                     pub.put(m.encode(m.Pose(stamp_ns=time.time_ns(), seq=0, position=(x, float(k), 1.0),
                                             orientation=(0.0, 0.0, 0.0, 1.0))))
 
