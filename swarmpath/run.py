@@ -22,6 +22,7 @@ import zenoh
 
 from services.radio_bridge.node import STOP_LANDING_TIMEOUT_S
 from shared import messages as m
+from shared.freshness import FreshnessRule
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
@@ -43,6 +44,7 @@ LAND_TIMEOUT_S = 30.0
 SETTLE_TOLERANCE_M = 0.05
 AUTO_GROUPING_ABOVE = 8
 AUTO_GROUP_SIZE = 10
+FRESH = FreshnessRule()
 
 
 class RunError(RuntimeError):
@@ -96,12 +98,15 @@ class MissionWatch:
         """Wait up to ``timeout_s`` for news, then decode what arrived."""
         self.mailbox.arrived.wait(timeout_s)
         latest, _ = self.mailbox.take()
+        now = time.time_ns()
         for key, payload in latest.items():
             cls = self.keys.message_type(key)
             try:
                 msg = m.decode(cls, payload) if cls else None
             except m.DecodeError:
                 continue
+            if msg is None or FRESH.problem(msg.stamp_ns, now) is not None:
+                continue  # a stale or future-stamped status must not make the run think drones are down
             parsed = self.keys.drone_topic(key)
             if isinstance(msg, m.LeaderState):
                 self.leader = msg

@@ -151,3 +151,17 @@ def test_stopping_lands_the_drones_first() -> None:
     assert all("radio bridge stopping, landing" in flight.reasons(d)[-1] or flight.reasons(d)[-1] == ""
                for d in flight.node.drones.ids)
     assert any("radio bridge stopping" in r for r in flight.reasons("cf1"))
+
+
+def test_stale_and_future_setpoints_are_not_flown() -> None:
+    flight = Flight()
+    flight.take_off()
+    i = flight.node.drones.index["cf3"]
+    here = tuple(float(v) for v in flight.node.drones.position[i])
+    there = (here[0] + 0.3, here[1], here[2])
+    for offset_s in (-5.0, +5.0):
+        flight.send("swarm/drone/cf3/setpoint", m.Setpoint, stamp_ns=flight.t_ns + int(offset_s * 1e9),
+                    position=there, velocity=(0.0, 0.0, 0.0), yaw=0.0)
+        flight.step(0.02)
+    assert abs(flight.node.drones.reference[i, 0] - here[0]) < 1e-9
+    assert flight.ctx.counters.stale_inputs == 2

@@ -25,6 +25,7 @@ class FollowerNode:
         self.obstacle_names = [o.name for o in ctx.scenario.obstacles]
         self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, time.time_ns())
         self.pose_rule = FreshnessRule()
+        """Poses and statuses of the other drones: acted on only while fresh."""
         ctx.subscribe_queued(ctx.keys.leader_state, m.LeaderState)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status", m.DroneStatus)
@@ -75,7 +76,7 @@ class FollowerNode:
                     if pose is not None:
                         self.other_positions[drone] = pose.position
                 elif topic == "status":
-                    status = self.ctx.decode(m.DroneStatus, payload, key)
+                    status = self.ctx.decode_fresh(m.DroneStatus, payload, key, self.pose_rule, now)
                     if status is not None:
                         (self.other_flying.add if status.state == "flying" else self.other_flying.discard)(drone)
             else:

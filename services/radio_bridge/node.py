@@ -37,6 +37,7 @@ class RadioNode:
         self.safety = SafetyMonitor(len(sc.drone_ids), SafetyLimits(arena=sc.arena))
         self.pose_rule = FreshnessRule(max_age_s=self.safety.limits.pose_stale_s)
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
+        self.setpoint_rule = FreshnessRule()
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint", m.Setpoint)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
         ctx.subscribe_queued(ctx.keys.cmd, m.Command)
@@ -68,8 +69,8 @@ class RadioNode:
                 if pose is not None:  # a stale pose is not seen: the mocap watchdog keeps counting
                     self.safety.pose_seen(i, now_s, np.array(pose.position))
             elif topic == "setpoint":
-                sp = self.ctx.decode(m.Setpoint, payload, key)
-                if sp is None:
+                sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
+                if sp is None:  # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
                     continue
                 position, event = self.safety.filter_setpoint(i, np.array(sp.position), now_s)
                 if event is not None:
