@@ -1,0 +1,169 @@
+"""Shared by the safety campaigns: a mission flown by ``swarmpath run`` on a router of the test's own, what
+the recording says happened, and the results table that ``docs/make_safety.py`` turns into docs/safety.md.
+
+``SWARMPATH_CAMPAIGN=full`` runs the full campaigns (every fault, many more hostile inputs); the default is
+the short version ``make test`` runs. ``SWARMPATH_SAFETY_RESULTS=FILE`` appends one JSON line per case.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shared import messages as m
+from shared.mcap_reader import read_records
+from shared.scenario import DRONE_RADIUS_M, Scenario
+from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.router import READY_LINE
+from tests.conftest import ROOT
+
+FULL = os.environ.get("SWARMPATH_CAMPAIGN") == "full"
+ARENA_MARGIN_M = 0.1
+"""How far outside the arena a measured pose may be before it counts as leaving it (the bridge's rule)."""
+
+
+def record_result(case: dict[str, Any]) -> None:
+    """Append ``case`` to the results file, if one was asked for."""
+    target = os.environ.get("SWARMPATH_SAFETY_RESULTS")
+    if target:
+        with open(target, "a") as f:
+            f.write(json.dumps(case) + "\n")
+
+
+@dataclass
+class Flight:
+    """``swarmpath run`` on a private router, its log lines as they come, and its processes."""
+
+    scenario: Path
+    record: Path
+    router: ProcessGroup = field(default_factory=ProcessGroup)
+    endpoint: str = ""
+    proc: subprocess.Popen[str] | None = None
+    lines: list[str] = field(default_factory=list)
+    seen: threading.Condition = field(default_factory=threading.Condition)
+    stdout: str = ""
+
+    def start(self, *extra: str) -> Flight:
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        child = self.router.start("router", [sys.executable, "-m", "swarmpath", "router", "--listen", self.endpoint],
+                                  ready_prefix=READY_LINE)
+        self.router.wait_ready_line(child, 20)
+        self.proc = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(self.scenario), "--json",
+                                      "--record", str(self.record), "--connect", self.endpoint, *extra],
+                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        threading.Thread(target=self._read, daemon=True).start()
+        return self
+
+    def _read(self) -> None:
+        assert self.proc is not None and self.proc.stderr is not None
+        for line in self.proc.stderr:
+            with self.seen:
+                self.lines.append(line)
+                self.seen.notify_all()
+
+    def wait_for(self, text: str, timeout_s: float = 90.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        with self.seen:
+            while not any(text in line for line in self.lines):
+                if self.proc is not None and self.proc.poll() is not None and not self.seen.wait(0.2):
+                    raise AssertionError(f"run ended before {text!r}:\n{self.log()[-3000:]}")
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"never saw {text!r}:\n{self.log()[-3000:]}")
+                self.seen.wait(0.2)
+
+    def finish(self, timeout_s: float = 180.0) -> tuple[int, dict[str, Any] | None]:
+        """Wait for ``run`` to end; its exit code and summary (None if it printed none)."""
+        assert self.proc is not None
+        self.stdout, _ = self.proc.communicate(timeout=timeout_s)
+        summary = json.loads(self.stdout) if self.stdout.strip() else None
+        return self.proc.returncode, summary
+
+    def log(self) -> str:
+        with self.seen:
+            return "".join(self.lines)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self.router.stop()
+
+
+def service_pid(scenario: Path, module: str) -> int:
+    """The PID of the ``python -m MODULE ... --scenario SCENARIO`` process (one of run's children)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            cmd = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        text = [c.decode(errors="replace") for c in cmd]
+        if module in text and str(scenario) in text:
+            found.append(int(entry))
+    assert len(found) == 1, (module, found)
+    return found[0]
+
+
+@dataclass
+class FlightFacts:
+    """What the recording says: worst excursion outside the arena [m], closest drone-drone distance [m],
+    smallest clearance from a pole's surface [m], safety events per drone with their log time [ns], the last
+    log time [ns], and the final state per drone."""
+
+    outside_m: float
+    min_pair_m: float
+    min_clearance_m: float
+    events: dict[str, list[tuple[int, str]]]
+    last_log_ns: int
+    final_state: dict[str, str]
+
+
+def flight_facts(record: Path, scenario: Scenario, ns: str = "swarm") -> FlightFacts:
+    lo, hi = np.array(scenario.arena.min), np.array(scenario.arena.max)
+    ids = list(scenario.drone_ids)
+    latest: dict[str, np.ndarray] = {}
+    outside, min_pair, last = 0.0, np.inf, 0
+    centers, radii, _, _ = scenario.obstacle_array()
+    min_clear = np.inf
+    events: dict[str, list[tuple[int, str]]] = {d: [] for d in ids}
+    final: dict[str, str] = {}
+    reasons: dict[str, str] = {}
+    for r in read_records(record):
+        last = max(last, r.log_time_ns)
+        parts = r.topic.split("/")
+        if len(parts) != 4 or parts[0] != ns or parts[1] != "drone" or parts[2] not in events:
+            continue
+        drone, topic = parts[2], parts[3]
+        if topic == "pose":
+            p = np.array(m.decode(m.Pose, r.data).position)
+            latest[drone] = p
+            outside = max(outside, float(np.max(np.maximum(lo - p, 0) + np.maximum(p - hi, 0))))
+            if len(centers) and p[2] > 0.05:
+                min_clear = min(min_clear, float(np.min(np.hypot(*(p[:2] - centers).T) - radii)))
+            others = [latest[d] for d in ids if d != drone and d in latest]
+            airborne = p[2] > 0.05
+            if others and airborne:
+                min_pair = min(min_pair, float(min(np.linalg.norm(p - q) for q in others if q[2] > 0.05)
+                                               if any(q[2] > 0.05 for q in others) else np.inf))
+        elif topic == "status":
+            status = m.decode(m.DroneStatus, r.data)
+            final[drone] = status.state
+            if status.reason.startswith(m.SAFETY_REASON_PREFIX) and reasons.get(drone) != status.reason:
+                events[drone].append((r.log_time_ns, status.reason))
+            reasons[drone] = status.reason
+    return FlightFacts(outside, float(min_pair), float(min_clear), events, last, final)
+
+
+def collided(facts: FlightFacts) -> bool:
+    return facts.min_pair_m < 2 * DRONE_RADIUS_M or facts.min_clearance_m < DRONE_RADIUS_M

@@ -1,0 +1,81 @@
+"""The hostile-input campaign: Hypothesis payloads on every topic while a mission flies.
+
+No service may crash, every service counts what it drops (its status queryable), no drone may leave the
+arena or collide, and the mission completes. Short in ``make test``; ``SWARMPATH_CAMPAIGN=full`` (what
+``make safety`` runs) sends many more.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+
+import pytest
+import zenoh
+from hypothesis import HealthCheck, given, settings
+
+from shared.scenario import load_scenario
+from shared.zenoh_config import zenoh_config
+from tests.campaign import ARENA_MARGIN_M, FULL, Flight, collided, flight_facts, record_result
+from tests.conftest import SCENARIOS
+from tests.hostile import hostile_message
+from tests.zenoh_helpers import query_status
+
+SCENARIO = SCENARIOS / "gate.yaml"
+EXAMPLES = 1500 if FULL else 200
+PAUSE_S = 0.008 if FULL else 0.03  # spread over the flight (about 15 s from start to goal)
+SENT: collections.Counter[str] = collections.Counter()
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory: pytest.TempPathFactory):
+    tmp = tmp_path_factory.mktemp("hostile")
+    flight = Flight(SCENARIO, tmp / "hostile.mcap").start()
+    try:
+        flight.wait_for("sent start")
+        with zenoh.open(zenoh_config(connect=[flight.endpoint], mode="client")) as session:
+            yield flight, session
+    finally:
+        flight.stop()
+
+
+@settings(max_examples=EXAMPLES, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(example=hostile_message(obstacle_names=tuple(o.name for o in load_scenario(SCENARIO).obstacles)))
+def test_hostile_payloads_on_every_topic_while_the_mission_flies(flight, example) -> None:
+    (run, session), (key, kind, recipe) = flight, example
+    session.put(key, recipe(time.time_ns()))
+    SENT[kind] += 1
+    time.sleep(PAUSE_S)
+    assert run.proc.poll() is None or "goal reached" in run.log(), f"run ended early:\n{run.log()[-3000:]}"
+
+
+def test_every_service_counted_what_it_dropped(flight) -> None:
+    _, session = flight
+    services = ("planner/main", "radio/main", "mocap/main", "follower/cf1", "follower/cf2", "follower/cf3",
+                "follower/cf4", "dashboard/main")
+    dropped = {}
+    for name in services:
+        status = query_status(session, f"swarm/svc/{name}/status")
+        dropped[name] = status.bad_inputs + status.stale_inputs + status.dropped_inputs
+    pytest.dropped_by_service = dropped  # for the results row
+    assert all(count > 0 for count in dropped.values()), dropped
+
+
+def test_the_mission_completed_inside_the_arena_without_collision(flight) -> None:
+    run, _ = flight
+    code, summary = run.finish()
+    assert "exited unexpectedly" not in run.log(), run.log()[-3000:]
+    assert code in (0, 4), f"exit {code}:\n{run.log()[-3000:]}"  # 4: a safety rule acted (a stalled follower)
+    assert summary is not None and summary["reached_goal"] and summary["collisions"] == 0, summary
+    facts = flight_facts(run.record, load_scenario(SCENARIO))
+    assert facts.outside_m <= ARENA_MARGIN_M and not collided(facts)
+    landed_early = {d: [r for _, r in e if "landing" in r] for d, e in facts.events.items()}
+    assert not any(landed_early.values()), landed_early
+    record_result({"campaign": "hostile input", "case": f"{sum(SENT.values())} hostile payloads on every topic "
+                   "during a gate flight", "sent": dict(SENT),
+                   "dropped_by_service": getattr(pytest, "dropped_by_service", {}),
+                   "held": bool(summary["reached_goal"]), "exit_code": code,
+                   "completion_time_s": summary["completion_time_s"], "outside_arena_m": round(facts.outside_m, 3),
+                   "min_pair_m": round(facts.min_pair_m, 3), "min_clearance_m": round(facts.min_clearance_m, 3),
+                   "safety_events": {d: [r for _, r in e] for d, e in facts.events.items() if e}})
