@@ -164,7 +164,8 @@ class Mission:
         self.record = Path(args.record or f"runs/{scenario.name}-{stamp}.mcap")
         self.expected: dict[str, str] = {}  # liveliness key -> process name
         self.airborne = False
-        self.lost: list[str] = []  # processes that died mid-flight
+        self.ready = False
+        self.lost: list[str] = []  # processes that died (or went out of reach) mid-flight
 
     def _check_processes(self) -> None:
         for name, code in self.procs.dead():
@@ -177,11 +178,28 @@ class Mission:
                 continue
             raise RunError(f"{name} exited unexpectedly with code {code}", EXIT_PROCESS_FAILED)
 
+    def _check_presence(self, watch: MissionWatch) -> None:
+        """Once every service was ready: a liveliness token gone means the service is gone, or out of reach
+        (the router died, the network split) even if its process lives on where we cannot see it."""
+        if not self.ready:
+            return
+        for key in sorted(watch.missing_tokens(set(self.expected))):
+            name = self.expected[key]
+            if name in self.lost:
+                continue
+            if self.airborne and name.split("/")[0] in SURVIVABLE:
+                log.warning("lost sight of %s mid-flight; its drones are left to the radio bridge's safety rules",
+                            name)
+                self.lost.append(name)
+                continue
+            raise RunError(f"lost sight of {name}: its liveliness token is gone", EXIT_PROCESS_FAILED)
+
     def _wait(self, watch: MissionWatch, done: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s
         while True:
             watch.refresh(0.05)
             self._check_processes()
+            self._check_presence(watch)
             if done():
                 return
             if time.monotonic() > deadline:
@@ -244,6 +262,7 @@ class Mission:
                         raise RunError(f"{exc}: not ready: {', '.join(missing)}", EXIT_PROCESS_FAILED) from None
                     raise
                 log.info("all %d services ready", len(self.expected))
+                self.ready = True
                 send("takeoff")
                 self.airborne = True
                 self._wait(watch, watch.took_off, TAKEOFF_TIMEOUT_S, "take-off")

@@ -51,16 +51,23 @@ class Flight:
     lines: list[str] = field(default_factory=list)
     seen: threading.Condition = field(default_factory=threading.Condition)
     stdout: str = ""
+    own_router: bool = False
+    """Let run start its own router (as a user's ``swarmpath run`` does) instead of joining the test's."""
+    _reader: threading.Thread | None = None
 
     def start(self, *extra: str) -> Flight:
-        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
-        child = self.router.start("router", [sys.executable, "-m", "swarmpath", "router", "--listen", self.endpoint],
-                                  ready_prefix=READY_LINE)
-        self.router.wait_ready_line(child, 20)
+        join: list[str] = []
+        if not self.own_router:
+            self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+            child = self.router.start("router", [sys.executable, "-m", "swarmpath", "router", "--listen",
+                                                 self.endpoint], ready_prefix=READY_LINE)
+            self.router.wait_ready_line(child, 20)
+            join = ["--connect", self.endpoint]
         self.proc = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(self.scenario), "--json",
-                                      "--record", str(self.record), "--connect", self.endpoint, *extra],
+                                      "--record", str(self.record), *join, *extra],
                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        threading.Thread(target=self._read, daemon=True).start()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
         return self
 
     def _read(self) -> None:
@@ -82,10 +89,20 @@ class Flight:
 
     def finish(self, timeout_s: float = 180.0) -> tuple[int, dict[str, Any] | None]:
         """Wait for ``run`` to end; its exit code and summary (None if it printed none)."""
-        assert self.proc is not None
-        self.stdout, _ = self.proc.communicate(timeout=timeout_s)
+        assert self.proc is not None and self.proc.stdout is not None
+        self.proc.wait(timeout=timeout_s)  # stderr is the reader thread's: communicate() would steal lines
+        self.stdout = self.proc.stdout.read()
+        self._reader.join(timeout=5)
         summary = json.loads(self.stdout) if self.stdout.strip() else None
         return self.proc.returncode, summary
+
+    def own_router_pid(self) -> int:
+        """The router ``run`` started (its child running ``swarmpath router``)."""
+        assert self.proc is not None
+        for pid in Path(f"/proc/{self.proc.pid}/task/{self.proc.pid}/children").read_text().split():
+            if b"router" in Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0"):
+                return int(pid)
+        raise AssertionError("run has no router child")
 
     def log(self) -> str:
         with self.seen:
@@ -98,8 +115,9 @@ class Flight:
         self.router.stop()
 
 
-def service_pid(scenario: Path, module: str) -> int:
-    """The PID of the ``python -m MODULE ... --scenario SCENARIO`` process (one of run's children)."""
+def service_pid(scenario: Path, module: str, argv_has: tuple[str, ...] = ()) -> int:
+    """The PID of the ``python -m MODULE ... --scenario SCENARIO`` process (one of run's children) whose
+    arguments also hold ``argv_has`` in that order."""
     found = []
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
@@ -109,7 +127,8 @@ def service_pid(scenario: Path, module: str) -> int:
         except OSError:
             continue
         text = [c.decode(errors="replace") for c in cmd]
-        if module in text and str(scenario) in text:
+        joined = "\0".join(text)
+        if module in text and str(scenario) in text and "\0".join(argv_has) in joined:
             found.append(int(entry))
     assert len(found) == 1, (module, found)
     return found[0]
