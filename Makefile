@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint setup clean browser
+.PHONY: demo test lint setup clean browser safety
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,10 @@ browser:
 test: $(STAMP) browser
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
+
+# The safety campaigns in full (every fault, many hostile inputs; about 10 minutes) -> docs/safety.md
+safety: $(STAMP) browser
+	$(BIN)/python docs/make_safety.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

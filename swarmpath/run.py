@@ -317,6 +317,9 @@ def run(args: argparse.Namespace) -> int:
     if args.timeout <= 0:
         print("swarmpath run: --timeout must be positive", file=sys.stderr)
         return EXIT_USAGE
+    if args.record and Path(args.record).exists():
+        print(f"swarmpath run: --record {args.record} exists; recordings are never overwritten", file=sys.stderr)
+        return EXIT_USAGE
 
     def interrupted(signum: int, _frame: object) -> None:
         raise KeyboardInterrupt

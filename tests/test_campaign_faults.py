@@ -39,6 +39,14 @@ class Fault:
     own_router: bool = False  # the router run starts itself (else a router the test runs, which run joins)
 
     @property
+    def case_id(self) -> str:
+        """A test id: ``follower-cf2-SIGSTOP``, ``own-router-SIGKILL``."""
+        who = self.target.replace("services.", "").replace("_bridge", "")
+        if self.target == "router":
+            who = "own-router" if self.own_router else "lab-router"
+        return "-".join([who, *self.argv_has[-1:], self.signal.name])
+
+    @property
     def name(self) -> str:
         who = self.target.replace("services.", "") + (f" ({self.argv_has[-1]})" if self.argv_has else "")
         if self.target == "router":
@@ -72,7 +80,7 @@ def _pid(flight: Flight, fault: Fault) -> int:
     return service_pid(SCENARIO, fault.target, fault.argv_has)
 
 
-@pytest.mark.parametrize("fault", CASES + (FULL_ONLY if FULL else []), ids=lambda f: f.name.replace(" ", "-"))
+@pytest.mark.parametrize("fault", CASES + (FULL_ONLY if FULL else []), ids=lambda f: f.case_id)
 def test_a_fault_mid_flight(tmp_path, fault: Fault) -> None:
     scenario = load_scenario(SCENARIO)
     flight = Flight(SCENARIO, tmp_path / "fault.mcap", own_router=fault.own_router).start()

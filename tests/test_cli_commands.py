@@ -48,3 +48,13 @@ def test_cmd_without_listeners_says_so(router: str) -> None:
     result = run_cli("cmd", "land", "--connect", router)
     assert result.returncode == 1
     assert "no service listens on swarm/cmd" in result.stderr
+
+
+def test_run_refuses_to_overwrite_a_recording(tmp_path) -> None:
+    from tests.conftest import SCENARIOS, run_cli
+
+    existing = tmp_path / "old.mcap"
+    existing.write_bytes(b"keep me")
+    result = run_cli("run", str(SCENARIOS / "gate.yaml"), "--record", str(existing))
+    assert result.returncode == 2 and "never overwritten" in result.stderr
+    assert existing.read_bytes() == b"keep me"

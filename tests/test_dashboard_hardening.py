@@ -280,3 +280,24 @@ def test_a_full_disk_stops_recording_and_the_dashboard_keeps_serving_and_command
         codes = procs.stop()
     assert codes["dashboard"] == 0
     assert len(list(read_records(small_disk / "r.mcap"))) > 100  # the part on disk stays readable
+
+
+def test_a_token_given_is_never_logged_a_generated_one_is_printed(router: str) -> None:
+    """The token was logged even when it came from $SWARMPATH_TOKEN."""
+    secret = "operator-secret-token-42"
+    logs = {}
+    for label, env in (("given", {"SWARMPATH_TOKEN": secret}), ("generated", {})):
+        procs = ProcessGroup()
+        child_env = {k: v for k, v in os.environ.items() if k != "SWARMPATH_TOKEN"} | env
+        proc = subprocess.Popen([sys.executable, "-m", "services.dashboard", "--connect", router, "--port",
+                                 str(free_port()), "--namespace", f"tok{label}"], env=child_env,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            with open_session(router) as session:
+                assert Liveliness(session, f"tok{label}").wait(f"tok{label}/alive/dashboard/main")
+        finally:
+            proc.terminate()
+            _, logs[label] = proc.communicate(timeout=10)
+            procs.stop()
+    assert secret not in logs["given"] and "control token as given" in logs["given"]
+    assert "control token " in logs["generated"] and "as given" not in logs["generated"]
