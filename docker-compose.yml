@@ -35,6 +35,6 @@ services:
   dashboard:
     <<: *service
     command: ["swarmpath-dashboard", "--connect", "tcp/router:7447", "--host", "0.0.0.0", "--port", "8080",
-              "--record", "/runs/flight.mcap"]
+              "--record-dir", "/runs", "--record-now"]
     ports: ["127.0.0.1:8080:8080"]
     volumes: ["./runs:/runs"]

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from shared import messages as m
+from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
 from shared.keys import Keys
 from shared.mcap_reader import read_records
 from shared.scenario import DRONE_RADIUS_M, Scenario
@@ -45,6 +46,16 @@ class Trajectories:
 SafetyEvents = dict[str, list[dict[str, Any]]]
 
 
+COMMAND_RULE = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
+MESSAGE_RULE = FreshnessRule()
+
+
+def acted_on(msg: m.Message, log_time_ns: int, rule: FreshnessRule = MESSAGE_RULE) -> bool:
+    """Whether a receiver would have acted on ``msg``, recorded at ``log_time_ns``: a recording keeps what
+    was on the bus, stale and future-stamped messages too, and the summary reads only what counted."""
+    return rule.problem(msg.stamp_ns, log_time_ns) is None
+
+
 def load_mission(path: str | Path, scenario: Scenario,
                  namespace: str = "swarm") -> tuple[Trajectories, int | None, SafetyEvents]:
     """Trajectories in the mission window, the start command's stamp [ns] (None if never started),
@@ -60,6 +71,8 @@ def load_mission(path: str | Path, scenario: Scenario,
                 cmd = m.decode(m.Command, rec.data)
             except m.DecodeError:
                 continue
+            if not acted_on(cmd, rec.log_time_ns, COMMAND_RULE):
+                continue
             if cmd.command == "start" and start_ns is None:
                 start_ns = cmd.stamp_ns
             elif cmd.command in ("land", "estop") and start_ns is not None and land_ns is None:
@@ -71,6 +84,8 @@ def load_mission(path: str | Path, scenario: Scenario,
                 status = m.decode(m.DroneStatus, rec.data)
             except m.DecodeError:
                 continue
+            if not acted_on(status, rec.log_time_ns):
+                continue
             seen = reasons[parsed[0]]
             if status.reason.startswith(m.SAFETY_REASON_PREFIX) and (not seen or seen[-1][1] != status.reason):
                 seen.append((status.stamp_ns, status.reason))
@@ -81,7 +96,8 @@ def load_mission(path: str | Path, scenario: Scenario,
             pose = m.decode(m.Pose, rec.data)
         except m.DecodeError:
             continue
-        frames[pose.stamp_ns][parsed[0]] = pose.position
+        if acted_on(pose, rec.log_time_ns):
+            frames[pose.stamp_ns][parsed[0]] = pose.position
     ids = list(scenario.drone_ids)
     stamps = sorted(s for s, frame in frames.items() if all(d in frame for d in ids))
     if start_ns is not None:

@@ -24,6 +24,7 @@ from shared.mcap_reader import read_records
 from shared.scenario import DRONE_RADIUS_M, Scenario
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.router import READY_LINE
+from swarmpath.summary import acted_on
 from tests.conftest import ROOT
 
 FULL = os.environ.get("SWARMPATH_CAMPAIGN") == "full"
@@ -165,7 +166,10 @@ def flight_facts(record: Path, scenario: Scenario, ns: str = "swarm") -> FlightF
             continue
         drone, topic = parts[2], parts[3]
         if topic == "pose":
-            p = np.array(m.decode(m.Pose, r.data).position)
+            pose = m.decode(m.Pose, r.data)
+            if not acted_on(pose, r.log_time_ns):
+                continue  # a hostile stale or future pose: recorded, but no receiver acted on it
+            p = np.array(pose.position)
             latest[drone] = p
             outside = max(outside, float(np.max(np.maximum(lo - p, 0) + np.maximum(p - hi, 0))))
             if len(centers) and p[2] > 0.05:
@@ -177,6 +181,8 @@ def flight_facts(record: Path, scenario: Scenario, ns: str = "swarm") -> FlightF
                                                if any(q[2] > 0.05 for q in others) else np.inf))
         elif topic == "status":
             status = m.decode(m.DroneStatus, r.data)
+            if not acted_on(status, r.log_time_ns):
+                continue
             final[drone] = status.state
             if status.reason.startswith(m.SAFETY_REASON_PREFIX) and reasons.get(drone) != status.reason:
                 events[drone].append((r.log_time_ns, status.reason))

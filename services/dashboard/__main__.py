@@ -22,6 +22,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="another Host name the dashboard answers to, repeatable (loopback names and the "
                              "--host address always are); browsers' Origin must name one of them too")
     parser.add_argument("--record", metavar="FILE.mcap", help="start recording to this (new) file at once")
+    parser.add_argument("--record-now", action="store_true",
+                        help="start recording at once, to a new uniquely named file in --record-dir")
     parser.add_argument("--record-dir", default="runs", help="where recordings go (default %(default)s)")
     parser.add_argument("--rotate-mb", type=float, default=512, help="start a new file past this size [MB]")
     parser.add_argument("--max-total-mb", type=float, default=8192,
@@ -40,12 +42,15 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--{flag.replace('_', '-')} must be positive")
     if args.min_free_mb < 0:
         parser.error("--min-free-mb must not be negative")
+    if args.record and args.record_now:
+        parser.error("--record FILE and --record-now exclude each other")
     if args.token is not None and len(args.token) < 16:
         parser.error("--token (or $SWARMPATH_TOKEN) must be at least 16 characters")
     extra = {"token": args.token, "token_generated": False} if args.token else {}
     settings = DashboardSettings(host=args.host, port=args.port, allowed_hosts=tuple(args.allowed_host),
                                  record_dir=Path(args.record_dir),
                                  record_path=Path(args.record) if args.record else None,
+                                 record_now=args.record_now,
                                  rotate_bytes=int(args.rotate_mb * MB), max_ws_clients=args.max_clients,
                                  storage=StorageLimits(int(args.max_total_mb * MB), int(args.min_free_mb * MB)),
                                  **extra)

@@ -88,7 +88,7 @@ class DashboardNode:
         self.cmd_out = ctx.track(ctx.session.declare_publisher(ctx.keys.cmd))
         ctx.track(ctx.session.declare_subscriber(ctx.keys.all, self.samples.put))
         ctx.track(ctx.session.liveliness().declare_subscriber(ctx.keys.alive_all, self._on_alive, history=True))
-        if settings.record_path:
+        if settings.record_path or settings.record_now:
             try:
                 self.recordings.start(settings.record_path)
             except RecordingError as exc:  # serve and command anyway: the page and /api/health say why

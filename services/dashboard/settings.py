@@ -13,8 +13,9 @@ from services.dashboard.recordings import StorageLimits
 class DashboardSettings:
     """Where to serve (host, port) and under which other names (``allowed_hosts``, besides loopback and the
     bound address), the control token and whether we made it up (then it is printed), where recordings go
-    and which one starts at once (None: none until asked), how often recordings are flushed [s] and rotated
-    [bytes], their storage limits, the page's update rate [Hz] and how many live clients may watch."""
+    and which one starts at once (``record_path``, or with ``record_now`` a new one in the directory; else
+    none until asked), how often recordings are flushed [s] and rotated [bytes], their storage limits, the
+    page's update rate [Hz] and how many live clients may watch."""
 
     host: str = "127.0.0.1"
     port: int = 8080
@@ -23,6 +24,7 @@ class DashboardSettings:
     allowed_hosts: tuple[str, ...] = ()
     record_dir: Path = Path("runs")
     record_path: Path | None = None
+    record_now: bool = False
     flush_period_s: float = 0.5
     rotate_bytes: int = 512 * 1024 * 1024
     storage: StorageLimits = field(default_factory=StorageLimits)

@@ -91,13 +91,14 @@ class SafetyMonitor:
 
     def safe_velocity(self, position: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, str | None]:
         """``velocity`` [m/s, world] capped at ``max_speed_mps``, without its outward part on any axis
-        where ``position`` [m, world] is within ``edge_margin_m`` of the arena's face; and why it changed."""
+        where ``position`` [m, world] is within ``edge_margin_m`` of the arena's face; and why it changed
+        (a fixed text: a stream of varying attacks makes one status change and one log line, not one each)."""
         safe = np.asarray(velocity, dtype=float).copy()
         reason = None
         speed = float(np.linalg.norm(safe))
         if speed > self.limits.max_speed_mps:
             safe *= self.limits.max_speed_mps / speed
-            reason = f"{REASON_PREFIX}setpoint velocity {speed:.2f} m/s capped at {self.limits.max_speed_mps:g} m/s"
+            reason = f"{REASON_PREFIX}setpoint velocity capped at {self.limits.max_speed_mps:g} m/s"
         margin = self.limits.edge_margin_m
         outward = ((position >= self.hi - margin) & (safe > 0)) | ((position <= self.lo + margin) & (safe < 0))
         if outward.any():
