@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from services.radio_bridge.node import RadioNode
+from services.radio_bridge.sim_backend import SimBackend, SimDrones
 from shared import messages as m
 from shared.scenario import load_scenario
 from tests.conftest import SCENARIOS
@@ -18,10 +19,13 @@ DT = 0.01
 class Flight:
     """A radio node on a fake bus with a clock of our own; the test plays the mocap and the followers."""
 
-    def __init__(self) -> None:
+    def __init__(self, backend: type[SimBackend] = SimBackend) -> None:
         self.scenario = load_scenario(SCENARIOS / "gate.yaml")
         self.ctx, self.bus = fake_context("radio", self.scenario)
-        self.node = RadioNode(self.ctx)
+        sc = self.scenario
+        self.sim = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude)
+        self.backend = backend(self.sim)
+        self.node = RadioNode(self.ctx, self.backend)
         self.t_s, self.t_ns = 0.0, time.time_ns()
         self.seq = 0
 
@@ -32,8 +36,8 @@ class Flight:
 
     def mocap(self) -> None:
         """Every drone's true position as a fresh pose (a perfect motion-capture system)."""
-        for i, d in enumerate(self.node.drones.ids):
-            self.send(f"swarm/drone/{d}/pose", m.Pose, position=tuple(self.node.drones.position[i]),
+        for i, d in enumerate(self.sim.ids):
+            self.send(f"swarm/drone/{d}/pose", m.Pose, position=tuple(self.sim.position[i]),
                       orientation=(0.0, 0.0, 0.0, 1.0))
 
     def step(self, seconds: float, each=None) -> None:
@@ -48,7 +52,7 @@ class Flight:
     def take_off(self) -> None:
         self.send("swarm/cmd", m.Command, command="takeoff", drones=())
         self.step(5.0)
-        assert all(self.node.drones.state(i) == "flying" for i in range(4))
+        assert all(self.sim.state(i) == "flying" for i in range(4))
 
     def reasons(self, drone: str) -> list[str]:
         return [s.reason for s in self.bus.messages(f"swarm/drone/{drone}/status", m.DroneStatus)]
@@ -58,9 +62,9 @@ def test_a_fast_velocity_feed_forward_cannot_fly_a_drone_out_of_the_arena() -> N
     """Finding 1: position inside the arena, velocity 50 m/s toward the edge: the drone left the arena."""
     flight = Flight()
     flight.take_off()
-    i = flight.node.drones.index["cf1"]
+    i = flight.sim.index["cf1"]
     hi = np.array(flight.scenario.arena.max)
-    inside = tuple(float(v) for v in flight.node.drones.position[i])
+    inside = tuple(float(v) for v in flight.sim.position[i])
 
     def attack() -> None:
         flight.send("swarm/drone/cf1/setpoint", m.Setpoint, position=inside, velocity=(50.0, 0.0, 0.0), yaw=0.0)
@@ -68,7 +72,7 @@ def test_a_fast_velocity_feed_forward_cannot_fly_a_drone_out_of_the_arena() -> N
     track = []
     for _ in range(60):  # 6 s of the attack, as it was demonstrated
         flight.step(0.1, attack)
-        track.append(flight.node.drones.position[i].copy())
+        track.append(flight.sim.position[i].copy())
     track = np.array(track)
     assert track[:, 0].max() <= hi[0], f"flew to x = {track[:, 0].max():.2f} m, the arena ends at {hi[0]}"
     assert any("velocity" in r and "capped" in r for r in flight.reasons("cf1"))
@@ -91,18 +95,18 @@ def test_a_measured_pose_outside_the_arena_holds_inside_then_lands() -> None:
     """Whatever put it there (wind, a bad estimator, a backend bug), a drone measured outside is brought in."""
     flight = Flight()
     flight.take_off()
-    i = flight.node.drones.index["cf2"]
+    i = flight.sim.index["cf2"]
     hi = np.array(flight.scenario.arena.max)
-    flight.node.drones.position[i, 0] = hi[0] + 0.4  # pushed out by something no rule controls
+    flight.sim.position[i, 0] = hi[0] + 0.4  # pushed out by something no rule controls
     flight.step(0.3)
-    assert flight.node.drones.state(i) == "flying"
-    assert flight.node.drones.reference[i, 0] <= hi[0]  # holding at the nearest point inside
+    assert flight.sim.state(i) == "flying"
+    assert flight.sim.reference[i, 0] <= hi[0]  # holding at the nearest point inside
     reasons = flight.reasons("cf2")
     assert any("outside the arena, holding inside" in r for r in reasons), reasons
     flight.step(1.0)
-    assert flight.node.drones.state(i) in ("landing", "landed")
+    assert flight.sim.state(i) in ("landing", "landed")
     assert any("left the arena, landing" in r for r in flight.reasons("cf2"))
-    assert all(flight.node.drones.state(j) == "flying" for j in range(4) if j != i)
+    assert all(flight.sim.state(j) == "flying" for j in range(4) if j != i)
 
 
 def test_stale_and_future_poses_do_not_feed_the_mocap_watchdog() -> None:
@@ -110,13 +114,13 @@ def test_stale_and_future_poses_do_not_feed_the_mocap_watchdog() -> None:
     flight.take_off()
 
     def old_poses() -> None:  # replayed mocap a second old: the drone has no fresh pose
-        for d in flight.node.drones.ids:
+        for d in flight.sim.ids:
             flight.send(f"swarm/drone/{d}/pose", m.Pose, stamp_ns=flight.t_ns - 10**9, position=(0.0, 0.0, 1.0),
                         orientation=(0.0, 0.0, 0.0, 1.0))
 
     flight.mocap = old_poses  # type: ignore[method-assign]
     flight.step(0.5)
-    assert all(flight.node.drones.state(i) == "landing" for i in range(4))
+    assert all(flight.sim.state(i) == "landing" for i in range(4))
     assert any("mocap lost" in r for r in flight.reasons("cf1"))
     assert flight.ctx.counters.stale_inputs >= 4 * 25
 
@@ -130,14 +134,14 @@ def test_an_oversized_command_is_refused_unread_and_counted() -> None:
     flight.step(0.01)
     assert time.perf_counter() - started < 0.1
     assert flight.ctx.status(0).bad_inputs == 1
-    assert flight.node.drones.state(0) == "landed"
+    assert flight.sim.state(0) == "landed"
 
 
 def test_old_commands_are_not_acted_on() -> None:
     flight = Flight()
     flight.send("swarm/cmd", m.Command, stamp_ns=flight.t_ns - 60 * 10**9, command="takeoff", drones=())
     flight.step(0.5)
-    assert flight.node.drones.state(0) == "landed" and flight.ctx.counters.stale_inputs == 1
+    assert flight.sim.state(0) == "landed" and flight.ctx.counters.stale_inputs == 1
 
 
 def test_stopping_lands_the_drones_first() -> None:
@@ -147,21 +151,47 @@ def test_stopping_lands_the_drones_first() -> None:
     assert flight.node._land_all_before_stopping()
     flight.send("swarm/cmd", m.Command, command="takeoff", drones=())  # ignored while stopping
     flight.step(8.0)
-    assert not flight.node.drones.airborne().any()
+    assert not flight.sim.airborne().any()
     assert all("radio bridge stopping, landing" in flight.reasons(d)[-1] or flight.reasons(d)[-1] == ""
-               for d in flight.node.drones.ids)
+               for d in flight.sim.ids)
     assert any("radio bridge stopping" in r for r in flight.reasons("cf1"))
 
 
 def test_stale_and_future_setpoints_are_not_flown() -> None:
     flight = Flight()
     flight.take_off()
-    i = flight.node.drones.index["cf3"]
-    here = tuple(float(v) for v in flight.node.drones.position[i])
+    i = flight.sim.index["cf3"]
+    here = tuple(float(v) for v in flight.sim.position[i])
     there = (here[0] + 0.3, here[1], here[2])
     for offset_s in (-5.0, +5.0):
         flight.send("swarm/drone/cf3/setpoint", m.Setpoint, stamp_ns=flight.t_ns + int(offset_s * 1e9),
                     position=there, velocity=(0.0, 0.0, 0.0), yaw=0.0)
         flight.step(0.02)
-    assert abs(flight.node.drones.reference[i, 0] - here[0]) < 1e-9
+    assert abs(flight.sim.reference[i, 0] - here[0]) < 1e-9
     assert flight.ctx.counters.stale_inputs == 2
+
+
+class HardwareLike(SimBackend):
+    """A backend with no ground truth, as a radio backend is: it receives the mocap poses instead."""
+
+    def __init__(self, drones: SimDrones) -> None:
+        super().__init__(drones)
+        self.forwarded: list[tuple[str, tuple[float, ...]]] = []
+
+    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
+        self.forwarded.append((drone_id, tuple(position)))
+
+    def truth(self):
+        return None
+
+
+def test_only_a_simulating_backend_publishes_truth_and_fresh_poses_reach_the_backend() -> None:
+    flight = Flight()
+    flight.step(0.02)
+    assert len(flight.bus.published["swarm/sim/truth"]) == 2, "the sim backend publishes its truth"
+    other = Flight(HardwareLike)
+    other.step(0.1)
+    assert "swarm/sim/truth" not in other.bus.published
+    forwarded = other.backend.forwarded
+    assert len(forwarded) == 4 * 10 and {d for d, _ in forwarded} == set(other.sim.ids)
+    assert len(other.bus.messages("swarm/drone/cf1/status", m.DroneStatus)) >= 1

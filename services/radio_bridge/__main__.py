@@ -5,21 +5,27 @@ from __future__ import annotations
 import sys
 
 from services.radio_bridge.node import RadioNode
+from services.radio_bridge.registry import BACKENDS
 from services.radio_bridge.sim_backend import MODELS
 from shared.runtime import run_service, service_parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = service_parser("SwarmPath radio bridge")
-    parser.add_argument("--backend", choices=("sim",), default="sim", help="drone backend (default %(default)s)")
+    parser.add_argument("--backend", choices=sorted(BACKENDS), default="sim",
+                        help="drone backend (default %(default)s)")
     parser.add_argument("--model", choices=MODELS, default="point",
                         help="simulated drone model: point (second-order tracking) or quadrotor (identified "
                              "Crazyflie 2.x dynamics under a firmware-like controller) (default %(default)s)")
     parser.add_argument("--rate", type=float, default=100.0, help="backend loop rate [Hz] (default %(default)s)")
     args = parser.parse_args(argv)
-    if args.rate <= 0:
-        parser.error("--rate must be positive")
-    return run_service("radio", args, lambda ctx: RadioNode(ctx, args.rate, args.model))
+    if not 1.0 <= args.rate <= 1000.0:
+        parser.error("--rate must be within 1..1000 Hz")
+
+    def make(ctx):
+        return RadioNode(ctx, BACKENDS[args.backend](ctx.scenario, args), args.rate)
+
+    return run_service("radio", args, make)
 
 
 if __name__ == "__main__":

@@ -12,28 +12,27 @@ import time
 
 import numpy as np
 
+from services.radio_bridge.backend import DroneBackend, DroneSnapshot
 from services.radio_bridge.safety import HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
-from services.radio_bridge.sim_backend import SimDrones
 from shared import messages as m
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
 from shared.runtime import RateLoop, ServiceContext
 
 STATUS_PERIOD_S = 0.1
-FULL_BATTERY_V = 4.15
-BATTERY_DRAIN_V_PER_S = 0.0015
 STOP_LANDING_TIMEOUT_S = 20.0
 """Longest the bridge keeps landing its drones after a stop signal [s] (a landing from 2 m takes ~8 s)."""
 STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
 
 
 class RadioNode:
-    """Runs the backend at ``rate_hz``; the simulator's dt is the loop's measured period."""
+    """Runs the backend at ``rate_hz``; its dt is the loop's measured period. Publishes ground truth only
+    if the backend has one (a simulator)."""
 
-    def __init__(self, ctx: ServiceContext, rate_hz: float = 100.0, model: str = "point") -> None:
+    def __init__(self, ctx: ServiceContext, backend: DroneBackend, rate_hz: float = 100.0) -> None:
         assert ctx.scenario is not None
         self.ctx, self.rate_hz = ctx, rate_hz
         sc = ctx.scenario
-        self.drones = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude, model=model)
+        self.drones = backend
         self.safety = SafetyMonitor(len(sc.drone_ids), SafetyLimits(arena=sc.arena))
         self.pose_rule = FreshnessRule(max_age_s=self.safety.limits.pose_stale_s)
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
@@ -41,12 +40,11 @@ class RadioNode:
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint", m.Setpoint)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
         ctx.subscribe_queued(ctx.keys.cmd, m.Command)
-        self.truth_out = ctx.outlet(ctx.keys.sim_truth)
+        self.truth_out = ctx.outlet(ctx.keys.sim_truth) if backend.truth() is not None else None
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
         self.stopping = False
-        self._started = time.monotonic()
         self._last_status = -1e9
-        self._previous = (self.drones.mode.copy(), list(self.drones.reason))
+        self._previous = self._state_and_reason()
 
     def _apply_inputs(self, now_s: float, now_ns: int) -> None:
         latest, queued = self.ctx.mailbox.take()
@@ -68,6 +66,7 @@ class RadioNode:
                 pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now_ns)
                 if pose is not None:  # a stale pose is not seen: the mocap watchdog keeps counting
                     self.safety.pose_seen(i, now_s, np.array(pose.position))
+                    self.drones.forward_pose(drone_id, np.array(pose.position), np.array(pose.orientation))
             elif topic == "setpoint":
                 sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
                 if sp is None:  # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
@@ -84,7 +83,7 @@ class RadioNode:
 
     def _report(self, event: SafetyEvent) -> None:
         drone_id = self.drones.ids[event.drone]
-        if self.drones.reason[event.drone] != event.reason:
+        if self.drones.snapshot(event.drone).reason != event.reason:
             self.ctx.log.warning("%s: %s", drone_id, event.reason)
         if event.action == HOLD:
             self.drones.hold(drone_id, event.reason)
@@ -93,7 +92,7 @@ class RadioNode:
         elif event.action == LAND:
             self.drones.command("land", [drone_id], event.reason)
         else:
-            self.drones.reason[event.drone] = event.reason
+            self.drones.set_reason(event.drone, event.reason)
 
     def _watch(self, now_s: float) -> None:
         for i, up in enumerate(self.drones.airborne()):
@@ -101,17 +100,22 @@ class RadioNode:
         for event in self.safety.check(now_s):
             self._report(event)
 
-    def _publish_status(self, stamp: int, elapsed_s: float) -> None:
-        battery = FULL_BATTERY_V - BATTERY_DRAIN_V_PER_S * elapsed_s
-        for i, drone_id in enumerate(self.drones.ids):
-            self.status_out[drone_id].publish(m.DroneStatus, stamp, state=self.drones.state(i), battery_v=battery,
-                                              link_quality=1.0, reason=self.drones.reason[i])
+    def _snapshots(self) -> list[DroneSnapshot]:
+        return [self.drones.snapshot(i) for i in range(len(self.drones.ids))]
+
+    def _state_and_reason(self) -> list[tuple[str, str]]:
+        return [(s.state, s.reason) for s in self._snapshots()]
+
+    def _publish_status(self, stamp: int, snapshots: list[DroneSnapshot]) -> None:
+        for drone_id, snap in zip(self.drones.ids, snapshots, strict=True):
+            self.status_out[drone_id].publish(m.DroneStatus, stamp, state=snap.state, battery_v=snap.battery_v,
+                                              link_quality=snap.link_quality, reason=snap.reason)
 
     def _land_all_before_stopping(self) -> bool:
         """Called once stopping: land every drone still up; True if there are any."""
         self.stopping = True
         up = [d for i, d in enumerate(self.drones.ids) if self.drones.airborne()[i]
-              and self.drones.state(i) != "landing"]
+              and self.drones.snapshot(i).state != "landing"]
         if up:
             self.ctx.log.warning("stopping with %d drone(s) in the air: landing them first "
                                  "(signal again to stop at once)", len(up))
@@ -124,16 +128,17 @@ class RadioNode:
         self._apply_inputs(now_s, now_ns)
         self._watch(now_s)
         self.drones.step(dt)
-        self.truth_out.publish(
-            m.SimTruth, now_ns, ids=tuple(self.drones.ids),
-            positions=tuple(map(tuple, self.drones.position.tolist())),
-            velocities=tuple(map(tuple, self.drones.velocity.tolist())),
-        )
-        changed = not np.array_equal(self._previous[0], self.drones.mode) or self._previous[1] != self.drones.reason
-        if changed or now_s - self._last_status >= STATUS_PERIOD_S:
-            self._publish_status(now_ns, now_s - self._started)
+        truth = self.drones.truth()
+        if truth is not None and self.truth_out is not None:
+            self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids,
+                                   positions=tuple(map(tuple, truth.positions.tolist())),
+                                   velocities=tuple(map(tuple, truth.velocities.tolist())))
+        snapshots = self._snapshots()
+        now_state = [(s.state, s.reason) for s in snapshots]
+        if now_state != self._previous or now_s - self._last_status >= STATUS_PERIOD_S:
+            self._publish_status(now_ns, snapshots)
             self._last_status = now_s
-            self._previous = (self.drones.mode.copy(), list(self.drones.reason))
+            self._previous = now_state
 
     def run(self) -> None:
         loop = RateLoop(self.rate_hz, self.ctx)
@@ -156,3 +161,4 @@ class RadioNode:
             now = time.monotonic()
             self.tick(now, time.time_ns(), now - last)
             last = now
+        self.drones.close()

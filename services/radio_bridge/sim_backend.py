@@ -11,13 +11,17 @@ height reference along a smooth (smoothstep) profile, so the commanded height ne
 
 from __future__ import annotations
 
+import argparse
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from services.radio_bridge.backend import DroneSnapshot, Truth
 from services.radio_bridge.quadrotor import QuadrotorParams, position_control, so_rpy_derivatives
 from shared.messages import DRONE_STATES
 from shared.numeric import cap_norm
+from shared.scenario import Scenario
 
 MODELS = ("point", "quadrotor")
 
@@ -231,3 +235,56 @@ class SimDrones:
         self.position[done_down, 2] = 0.0
         self.velocity[done_down] = 0.0
         self.mode[done_down] = LANDED
+
+
+FULL_BATTERY_V = 4.15
+BATTERY_DRAIN_V_PER_S = 0.0015
+"""A simulated battery: full at start, drained linearly with time in the air or not [V, V/s]."""
+
+
+class SimBackend:
+    """The ``sim`` adapter of :class:`~services.radio_bridge.backend.DroneBackend`: :class:`SimDrones` with a
+    simulated battery and a perfect link; the only backend with ground truth to publish."""
+
+    def __init__(self, drones: SimDrones) -> None:
+        self.sim = drones
+        self.ids, self.index = drones.ids, drones.index
+        self.elapsed_s = 0.0
+
+    def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
+        self.sim.command(name, tuple(drones), reason)
+
+    def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
+        self.sim.hold(drone_id, reason, at)
+
+    def set_setpoint(self, drone_id: str, position: np.ndarray, velocity: np.ndarray) -> bool:
+        return self.sim.set_setpoint(drone_id, position, velocity)
+
+    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
+        """A simulated drone knows where it is: mocap poses are not needed on board."""
+
+    def set_reason(self, i: int, reason: str) -> None:
+        self.sim.reason[i] = reason
+
+    def airborne(self) -> np.ndarray:
+        return self.sim.airborne()
+
+    def step(self, dt: float) -> None:
+        self.sim.step(dt)
+        self.elapsed_s += dt
+
+    def snapshot(self, i: int) -> DroneSnapshot:
+        return DroneSnapshot(self.sim.state(i), FULL_BATTERY_V - BATTERY_DRAIN_V_PER_S * self.elapsed_s, 1.0,
+                             self.sim.reason[i])
+
+    def truth(self) -> Truth:
+        return Truth(tuple(self.ids), self.sim.position, self.sim.velocity)
+
+    def close(self) -> None:
+        pass
+
+
+def make_sim_backend(scenario: Scenario, args: argparse.Namespace) -> SimBackend:
+    """``--backend sim [--model point|quadrotor]``: the scenario's drones on the ground at their start slots."""
+    model = getattr(args, "model", "point")
+    return SimBackend(SimDrones(list(scenario.drone_ids), scenario.start_slots(), scenario.altitude, model=model))

@@ -1,0 +1,77 @@
+"""The radio bridge's port to the drones: a small protocol every backend implements, and the registry
+``--backend`` picks from (the way Crazyswarm2's server swaps its ``sim`` and ``cflib`` backends).
+
+The node speaks to drones only through this: commands, setpoints, forwarding mocap poses, stepping, and
+a snapshot per drone. The safety rules sit in front of it, whatever the backend.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from shared.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class DroneSnapshot:
+    """One drone as its backend reports it: flight state (one of ``DRONE_STATES``), battery [V], radio link
+    quality [0..1] and why its state last changed (empty if commanded normally)."""
+
+    state: str
+    battery_v: float
+    link_quality: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth of simulated drones (only a simulator has it): positions [m, world], velocities [m/s, world]."""
+
+    ids: tuple[str, ...]
+    positions: np.ndarray
+    velocities: np.ndarray
+
+
+class DroneBackend(Protocol):
+    """Drones ``ids`` (the scenario's, in order), commanded and reported by index or id."""
+
+    ids: list[str]
+    index: dict[str, int]
+
+    def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
+        """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty); ``reason`` into their status.
+        ``start`` and ``pause`` are the planner's and change nothing here."""
+
+    def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
+        """Hold where it is, or at ``at`` [m, world], until further setpoints (or a landing)."""
+
+    def set_setpoint(self, drone_id: str, position: np.ndarray, velocity: np.ndarray) -> bool:
+        """Track ``position`` [m, world] with ``velocity`` [m/s, world] feed-forward; False if not flying."""
+
+    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
+        """A fresh mocap pose [m, world; quaternion x, y, z, w] for the drone's own estimator."""
+
+    def set_reason(self, i: int, reason: str) -> None:
+        """Record why drone ``i`` is doing what it does (a safety event), for its status."""
+
+    def airborne(self) -> np.ndarray:
+        """(N,) bool: in the air under control (taking off, flying or landing)."""
+
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` [s]: a simulator integrates, a radio backend flushes and polls its links."""
+
+    def snapshot(self, i: int) -> DroneSnapshot: ...
+
+    def truth(self) -> Truth | None:
+        """Ground truth if the backend simulates the drones, else None (nothing is published)."""
+
+    def close(self) -> None: ...
+
+
+BackendFactory = Callable[[Scenario, argparse.Namespace], DroneBackend]
+"""Builds a backend for a scenario's drones from the bridge's parsed flags (``registry.BACKENDS`` lists them)."""
