@@ -1,18 +1,27 @@
-"""``swarmpath-mocap``: motion-capture ingest (``--source sim``: the simulator's truth, with effects)."""
+"""``swarmpath-mocap``: motion-capture ingest (``--source sim``: the simulator's truth, with effects;
+``--source motioncapture --type T --hostname H``: a real system through libmotioncapture)."""
 
 from __future__ import annotations
 
 import dataclasses
 import sys
 
+from services.mocap_bridge.motioncapture_source import TYPES
 from services.mocap_bridge.node import MocapNode
+from services.mocap_bridge.registry import SOURCES
+from services.mocap_bridge.source import SourceError
 from shared.keys import check_name, group_instance
 from shared.runtime import run_service, service_parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = service_parser("SwarmPath motion-capture bridge (effects default to the scenario's mocap options)")
-    parser.add_argument("--source", choices=("sim",), default="sim", help="pose source (default %(default)s)")
+    parser.add_argument("--source", choices=sorted(SOURCES), default="sim", help="pose source (default %(default)s)")
+    parser.add_argument("--type", choices=TYPES, help="motion-capture system (with --source motioncapture)")
+    parser.add_argument("--hostname", help="motion-capture server address (with --source motioncapture)")
+    parser.add_argument("--mocap-option", action="append", default=[], metavar="KEY=VALUE",
+                        help="extra libmotioncapture setting, repeatable (e.g. for --type mock: "
+                             "rigid_bodies='cf1(0,0,0,1,0,0,0)' frequency=100)")
     parser.add_argument("--drones", metavar="ID[,ID...]", help="drones to track (default: all)")
     parser.add_argument("--rate", type=float, dest="rate_hz", help="frame rate [Hz] (default 100)")
     parser.add_argument("--noise", type=float, dest="noise_m", help="position noise, 1 sigma [m] (default 0.0005)")
@@ -37,7 +46,11 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"drones {', '.join(sorted(unknown))} are not in the scenario")
         if args.instance == "main" and drones:
             ctx.instance = group_instance(ids)
-        return MocapNode(ctx, ids, effects)
+        try:
+            source = SOURCES[args.source](ctx.scenario, ids, effects, args)
+        except SourceError as exc:
+            raise ValueError(str(exc)) from None  # one line, exit 2
+        return MocapNode(ctx, ids, source)
 
     return run_service("mocap", args, make)
 

@@ -1,45 +1,80 @@
-"""Zenoh wiring of the mocap bridge: ground truth in, ``{ns}/drone/{id}/pose`` out."""
+"""Zenoh wiring of the mocap bridge: frames from a pose source out as ``{ns}/drone/{id}/pose`` and
+``{ns}/obstacle/{name}/pose``. A pose's stamp is its frame's (capture time, or arrival for real systems).
+
+Bodies are matched by name: a tracked drone's id, or a scenario pole's name (published with the pole's
+radius); any other body is ignored. A body not seen for ``VANISHED_AFTER_S`` is reported (logged, rate-
+limited) and nothing is published for it: its drone's watchdog on the radio bridge lands it, never a
+silently held pose.
+"""
 
 from __future__ import annotations
 
 import time
 
-from services.mocap_bridge.core import IDENTITY_QUATERNION, SimMocap
+from services.mocap_bridge.source import Frame, PoseSource, SourceError
 from shared import messages as m
 from shared.freshness import FreshnessRule
 from shared.runtime import ServiceContext
-from shared.scenario import MocapParams
 
-IDLE_WAIT_S = 0.05
 TRUTH_RULE = FreshnessRule(max_age_s=0.1, max_future_s=0.02)
 """The simulator's truth comes from the radio bridge on this host: a stamp 20 ms ahead is already a lie (it
 would hold back the capture grid and starve the drones of poses), one 100 ms old is no longer the truth."""
+VANISHED_AFTER_S = 0.1
 
 
 class MocapNode:
-    """Captures each new truth sample, publishes frames once their latency has passed; a pose's
-    stamp is its capture time."""
+    """Publishes each frame's bodies as they become ready; reports bodies that vanish."""
 
-    def __init__(self, ctx: ServiceContext, drone_ids: list[str], effects: MocapParams) -> None:
-        self.ctx = ctx
-        self.source = SimMocap(drone_ids, effects)
-        ctx.subscribe_latest(ctx.keys.sim_truth, m.SimTruth)
+    def __init__(self, ctx: ServiceContext, drone_ids: list[str], source: PoseSource) -> None:
+        assert ctx.scenario is not None
+        self.ctx, self.source = ctx, source
+        if source.needs_truth:
+            ctx.subscribe_latest(ctx.keys.sim_truth, m.SimTruth)
         self.pose_out = {d: ctx.outlet(ctx.keys.pose(d)) for d in drone_ids}
+        self.poles = {o.name: o for o in ctx.scenario.obstacles}
+        self.pole_out = {name: ctx.outlet(ctx.keys.obstacle_pose(name)) for name in self.poles}
+        self.last_seen_ns: dict[str, int] = {}
+        self.vanished: set[str] = set()
 
-    def _publish_due(self) -> None:
-        for stamp, frame in self.source.due(time.time_ns()):
-            for drone_id, position in frame:
-                self.pose_out[drone_id].publish(m.Pose, stamp, position=position, orientation=IDENTITY_QUATERNION)
+    def _publish(self, frame: Frame) -> None:
+        for body in frame.bodies:
+            if body.name in self.pose_out:
+                self.pose_out[body.name].publish(m.Pose, frame.stamp_ns, position=body.position,
+                                                 orientation=body.orientation)
+            elif body.name in self.pole_out:
+                self.pole_out[body.name].publish(m.ObstaclePose, frame.stamp_ns, position=body.position,
+                                                 radius=self.poles[body.name].radius)
+            else:
+                continue
+            self.last_seen_ns[body.name] = frame.stamp_ns
+            if body.name in self.vanished:
+                self.vanished.discard(body.name)
+                self.ctx.log.info("body %s is back", body.name)
+
+    def _report_vanished(self, now_ns: int) -> None:
+        for name, seen in self.last_seen_ns.items():
+            if name not in self.vanished and now_ns - seen > VANISHED_AFTER_S * 1e9:
+                self.vanished.add(name)
+                self.ctx.log.warning("body %s vanished: not seen for %.2f s", name, (now_ns - seen) / 1e9)
+
+    def step(self, now_ns: int) -> None:
+        """Feed the source what arrived, publish what is ready at ``now_ns`` [ns, wall clock]."""
+        latest, _ = self.ctx.mailbox.take()
+        for key, payload in latest.items():
+            truth = self.ctx.decode_fresh(m.SimTruth, payload, key, TRUTH_RULE, now_ns)
+            if truth is not None:
+                self.source.capture(truth.stamp_ns, truth.ids, truth.positions)
+        for frame in self.source.frames(now_ns):
+            self._publish(frame)
+        self._report_vanished(now_ns)
 
     def run(self) -> None:
-        while not self.ctx.stop.is_set():
-            release = self.source.next_release_ns()
-            wait = IDLE_WAIT_S if release is None else max(0.0, (release - time.time_ns()) / 1e9)
-            self.ctx.mailbox.arrived.wait(min(wait, IDLE_WAIT_S))
-            latest, _ = self.ctx.mailbox.take()
-            now = time.time_ns()
-            for key, payload in latest.items():
-                truth = self.ctx.decode_fresh(m.SimTruth, payload, key, TRUTH_RULE, now)
-                if truth is not None:
-                    self.source.capture(truth.stamp_ns, truth.ids, truth.positions)
-            self._publish_due()
+        try:
+            while not self.ctx.stop.is_set():
+                self.ctx.mailbox.arrived.wait(self.source.wait_s(time.time_ns()))
+                self.step(time.time_ns())
+        except SourceError as exc:
+            self.ctx.log.error("%s; stopping (the radio bridge lands drones without poses)", exc)
+            raise SystemExit(1) from None
+        finally:
+            self.source.close()

@@ -1,0 +1,38 @@
+"""``--source sim``: the simulator's ground truth through :class:`SimMocap`'s real-system effects."""
+
+from __future__ import annotations
+
+import argparse
+
+from services.mocap_bridge.core import SimMocap
+from services.mocap_bridge.source import Body, Frame, Vec3
+from shared.scenario import MocapParams, Scenario
+
+IDLE_WAIT_S = 0.05
+
+
+class SimSource:
+    """Frames from truth samples, released after the simulated latency, stamped with their capture time."""
+
+    needs_truth = True
+
+    def __init__(self, drone_ids: list[str], effects: MocapParams) -> None:
+        self.core = SimMocap(drone_ids, effects)
+
+    def capture(self, stamp_ns: int, ids: tuple[str, ...], positions: tuple[Vec3, ...]) -> None:
+        self.core.capture(stamp_ns, ids, positions)
+
+    def frames(self, now_ns: int) -> list[Frame]:
+        return [Frame(stamp, tuple(Body(d, p) for d, p in bodies)) for stamp, bodies in self.core.due(now_ns)]
+
+    def wait_s(self, now_ns: int) -> float:
+        release = self.core.next_release_ns()
+        return IDLE_WAIT_S if release is None else min(IDLE_WAIT_S, max(0.0, (release - now_ns) / 1e9))
+
+    def close(self) -> None:
+        pass
+
+
+def make_sim_source(scenario: Scenario, drone_ids: list[str], effects: MocapParams,
+                    args: argparse.Namespace) -> SimSource:
+    return SimSource(drone_ids, effects)

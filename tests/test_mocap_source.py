@@ -1,0 +1,129 @@
+"""The motion-capture port: libmotioncapture's real ``mock`` system, a scripted source for moving and
+vanishing bodies, and an unreachable VICON that must end in one line within 10 s."""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from services.mocap_bridge.motioncapture_source import MotionCaptureSource
+from services.mocap_bridge.node import MocapNode
+from services.mocap_bridge.source import Body, Frame, SourceError
+from shared import messages as m
+from shared.scenario import load_scenario
+from swarmpath.processes import ProcessGroup, free_port
+from tests.conftest import ROOT, SCENARIOS
+from tests.fake_context import fake_context
+from tests.zenoh_helpers import Liveliness, open_session, wait_until
+
+MOCK_BODIES = "cf1(-3.6,1.5,0.0,1,0,0,0);gate_left(-0.12,0.65,0.0,0.7071068,0,0,0.7071068);stray(9,9,9,1,0,0,0)"
+
+
+def test_the_real_mock_system_gives_frames_of_its_bodies_stamped_on_arrival() -> None:
+    source = MotionCaptureSource("mock", "", {"rigid_bodies": MOCK_BODIES, "frequency": "100"})
+    try:
+        frames: list[Frame] = []
+        deadline = time.monotonic() + 5
+        while len(frames) < 5 and time.monotonic() < deadline:
+            frames += source.frames(time.time_ns())
+            time.sleep(0.02)
+    finally:
+        source.close()
+    assert len(frames) >= 5
+    bodies = {b.name: b for b in frames[-1].bodies}
+    assert bodies["cf1"].position == pytest.approx((-3.6, 1.5, 0.0))
+    assert bodies["gate_left"].orientation == pytest.approx((0.0, 0.0, 0.7071068, 0.7071068))  # x, y, z, w
+    assert abs(frames[-1].stamp_ns - time.time_ns()) < 1e9
+    assert all(a.stamp_ns <= b.stamp_ns for a, b in itertools.pairwise(frames))
+
+
+def test_a_bad_system_type_or_config_is_one_clear_error() -> None:
+    with pytest.raises(SourceError, match="unknown motion-capture type"):
+        MotionCaptureSource("kinect", "")
+    with pytest.raises(SourceError, match="cannot connect to qualisys"):
+        MotionCaptureSource("qualisys", "127.0.0.1", connect_timeout_s=8)
+
+
+def test_an_unreachable_vicon_ends_the_bridge_with_one_line_within_10_s() -> None:
+    started = time.monotonic()
+    result = subprocess.run([sys.executable, "-m", "services.mocap_bridge", "--scenario",
+                             str(SCENARIOS / "gate.yaml"), "--connect", "tcp/127.0.0.1:9", "--source",
+                             "motioncapture", "--type", "vicon", "--hostname", f"127.0.0.1:{free_port()}"],
+                            cwd=ROOT, capture_output=True, text=True, timeout=30)
+    elapsed = time.monotonic() - started
+    assert result.returncode != 0 and elapsed < 10.0, (result.returncode, elapsed)
+    problem = [line for line in result.stderr.splitlines() if "vicon" in line]
+    assert problem and "Traceback" not in result.stderr, result.stderr
+
+
+class ScriptedSource:
+    """A pose source at the same interface, playing a script of frames: bodies that move and vanish."""
+
+    needs_truth = False
+
+    def __init__(self, script: list[tuple[float, list[Body]]], start_ns: int) -> None:
+        self.script = [(start_ns + int(t * 1e9), bodies) for t, bodies in script]
+
+    def capture(self, *_: object) -> None:
+        pass
+
+    def frames(self, now_ns: int) -> list[Frame]:
+        due = [Frame(t, tuple(b)) for t, b in self.script if t <= now_ns]
+        self.script = [(t, b) for t, b in self.script if t > now_ns]
+        return due
+
+    def wait_s(self, now_ns: int) -> float:
+        return 0.01
+
+    def close(self) -> None:
+        pass
+
+
+def test_moving_poles_are_published_and_a_vanished_body_is_reported_not_held(caplog) -> None:
+    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    ctx, bus = fake_context("mocap", scenario)
+    t0 = time.time_ns()
+    script = [(k * 0.01, [Body("cf1", (-3.6 + 0.001 * k, 1.5, 0.0)), Body("gate_left", (-0.12 + 0.001 * k, 0.65, 0.0)),
+                          *([Body("cf2", (-3.0, 2.1, 0.0))] if k < 10 else []), Body("unknown", (0.0, 0.0, 0.0))])
+              for k in range(40)]
+    node = MocapNode(ctx, ["cf1", "cf2"], ScriptedSource(script, t0))
+    with caplog.at_level(logging.WARNING):
+        for k in range(41):
+            node.step(t0 + int(k * 0.01e9))
+    cf2 = bus.messages("swarm/drone/cf2/pose", m.Pose)
+    assert len(cf2) == 10, "nothing is published for a body once it vanished"
+    pole = bus.messages("swarm/obstacle/gate_left/pose", m.ObstaclePose)
+    assert len(pole) == 40 and pole[-1].position[0] == pytest.approx(-0.12 + 0.039)
+    assert pole[-1].radius == scenario.obstacles[0].radius
+    assert any("body cf2 vanished" in r.message for r in caplog.records)
+    assert "swarm/drone/unknown/pose" not in bus.published
+
+
+def test_the_bridge_streams_the_mock_system_onto_the_bus(router: str) -> None:
+    procs = ProcessGroup()
+    procs.start("mocap", [sys.executable, "-m", "services.mocap_bridge", "--connect", router, "--scenario",
+                          str(SCENARIOS / "gate.yaml"), "--source", "motioncapture", "--type", "mock",
+                          "--mocap-option", f"rigid_bodies={MOCK_BODIES}", "--mocap-option", "frequency=100"])
+    got: dict[str, list] = {"pose": [], "pole": []}
+    arrived = threading.Event()
+    try:
+        with open_session(router) as session:
+            assert Liveliness(session).wait("swarm/alive/mocap/main")
+            subs = [session.declare_subscriber("swarm/drone/cf1/pose", lambda s: (got["pose"].append(
+                        m.decode(m.Pose, s.payload.to_bytes())), arrived.set())),
+                    session.declare_subscriber("swarm/obstacle/gate_left/pose", lambda s: got["pole"].append(
+                        m.decode(m.ObstaclePose, s.payload.to_bytes())))]
+            assert wait_until(lambda: len(got["pose"]) >= 20 and len(got["pole"]) >= 20, 10, arrived)
+            for sub in subs:
+                sub.undeclare()
+    finally:
+        codes = procs.stop()
+    assert codes["mocap"] == 0
+    assert got["pose"][-1].position == pytest.approx((-3.6, 1.5, 0.0))
+    assert abs(got["pose"][-1].stamp_ns - time.time_ns()) < 2e9
