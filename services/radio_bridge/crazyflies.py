@@ -1,0 +1,210 @@
+"""The fleet file of a real flight: Crazyswarm2's ``crazyflies.yaml`` shape, checked against a scenario.
+
+    fileversion: 3
+    robots:
+      cf1: {enabled: true, uri: radio://0/80/2M/E7E7E7E701, initial_position: [-3.6, 1.5, 0.0], type: cf21}
+    robot_types:
+      cf21: {battery: {voltage_warning: 3.8, voltage_critical: 3.7}}
+    all:
+      firmware_params: {stabilizer: {estimator: 2}, commander: {enHighLevel: 1}}
+
+Validated with pydantic (unknown keys are errors), then against the scenario: every scenario drone present
+and enabled; on each Crazyradio one channel and data rate (a dongle listens on one at a time); no address
+twice; each drone's initial position within ``MAX_START_OFFSET_M`` of its start slot. Every problem is one
+line naming the file and the field. :func:`radio_budget` says how many packets per second each dongle
+must carry at the planned rates.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from shared.scenario import Scenario
+
+FILE_VERSION = 3
+MAX_START_OFFSET_M = 0.3
+"""How far a drone's ``initial_position`` may be from its scenario start slot (x, y) [m]."""
+PACKETS_PER_S_PER_RADIO = 1000.0
+"""What one Crazyradio carries, roughly (Bitcraze: at least 500 each way; labs report about 1000)."""
+MAX_FILE_BYTES = 1024 * 1024
+_RADIO_URI = re.compile(r"radio://(\d+)/(\d+)/(250K|1M|2M)/([0-9A-Fa-f]{10})")
+_UDP_URI = re.compile(r"udp://[A-Za-z0-9.\-]+:\d{1,5}")
+
+
+class FleetError(ValueError):
+    """A fleet file that cannot be flown; one line naming the file and the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Battery(_Strict):
+    voltage_warning: float = Field(3.8, gt=2.5, lt=5.0, description="no take-off below this [V]")
+    voltage_critical: float = Field(3.7, gt=2.5, lt=5.0, description="land after 2 s below this [V]")
+
+
+class RobotType(_Strict):
+    battery: Battery = Battery()
+    motion_capture: dict[str, Any] = Field(default_factory=dict)
+
+
+class Robot(_Strict):
+    enabled: bool = True
+    uri: str
+    initial_position: tuple[float, float, float]
+    type: str = "cf21"
+
+    @field_validator("uri")
+    @classmethod
+    def _known_link(cls, uri: str) -> str:
+        if not (_RADIO_URI.fullmatch(uri) or _UDP_URI.fullmatch(uri)):
+            raise ValueError("expected radio://DONGLE/CHANNEL/250K|1M|2M/ADDRESS (10 hex digits) or udp://HOST:PORT")
+        return uri
+
+    @field_validator("initial_position")
+    @classmethod
+    def _finite(cls, p: tuple[float, float, float]) -> tuple[float, float, float]:
+        if not all(math.isfinite(v) and abs(v) <= 1000.0 for v in p):
+            raise ValueError("coordinates must be finite and within 1 km")
+        return p
+
+
+class AllRobots(_Strict):
+    firmware_params: dict[str, dict[str, float | int]] = Field(default_factory=dict)
+    broadcasts: dict[str, Any] = Field(default_factory=dict)
+
+
+class FleetFile(_Strict):
+    fileversion: int
+    robots: dict[str, Robot]
+    robot_types: dict[str, RobotType] = Field(default_factory=lambda: {"cf21": RobotType()})
+    all: AllRobots = AllRobots()
+
+
+@dataclass(frozen=True)
+class Drone:
+    """One drone to fly: id, link URI, where it stands [m, world], its battery thresholds [V]."""
+
+    id: str
+    uri: str
+    initial_position: tuple[float, float, float]
+    voltage_warning: float
+    voltage_critical: float
+
+    @property
+    def dongle(self) -> str:
+        """Which radio carries it: ``radio://0`` for Crazyradio 0, the URI itself for UDP."""
+        match = _RADIO_URI.fullmatch(self.uri)
+        return f"radio://{match.group(1)}" if match else self.uri
+
+
+@dataclass(frozen=True)
+class Fleet:
+    drones: tuple[Drone, ...]
+    firmware_params: dict[str, dict[str, float | int]]
+
+
+def load_fleet(path: str | Path, scenario: Scenario) -> Fleet:
+    """Read ``path`` and check it against ``scenario``; :class:`FleetError` (one line) for anything wrong."""
+    source = str(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise FleetError(f"{source}: cannot read ({exc.strerror or exc})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise FleetError(f"{source}: longer than {MAX_FILE_BYTES} bytes, not a fleet file")
+    try:
+        raw = yaml.safe_load(data.decode())
+    except (yaml.YAMLError, UnicodeDecodeError, RecursionError):
+        raise FleetError(f"{source}: not valid YAML") from None
+    try:
+        parsed = FleetFile.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        raise FleetError(f"{source}: {where}: {first['msg']}") from None
+    if parsed.fileversion != FILE_VERSION:
+        raise FleetError(f"{source}: fileversion: expected {FILE_VERSION}, got {parsed.fileversion}")
+    return _check(parsed, scenario, source)
+
+
+def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
+    slots = dict(zip(scenario.drone_ids, scenario.start_slots(), strict=True))
+    drones = []
+    for drone_id in scenario.drone_ids:
+        robot = parsed.robots.get(drone_id)
+        if robot is None:
+            raise FleetError(f"{source}: robots.{drone_id}: missing (scenario {scenario.name!r} flies it)")
+        if not robot.enabled:
+            raise FleetError(f"{source}: robots.{drone_id}: disabled, but scenario {scenario.name!r} flies it")
+        kind = parsed.robot_types.get(robot.type)
+        if kind is None:
+            raise FleetError(f"{source}: robots.{drone_id}.type: no robot type {robot.type!r} in robot_types")
+        if kind.battery.voltage_critical >= kind.battery.voltage_warning:
+            raise FleetError(f"{source}: robot_types.{robot.type}.battery: voltage_critical must be below "
+                             "voltage_warning")
+        offset = math.dist(robot.initial_position[:2], slots[drone_id][:2])
+        if offset > MAX_START_OFFSET_M:
+            raise FleetError(f"{source}: robots.{drone_id}.initial_position: {offset:.2f} m from its start slot "
+                             f"({slots[drone_id][0]:.2f}, {slots[drone_id][1]:.2f}); at most {MAX_START_OFFSET_M} m")
+        drones.append(Drone(drone_id, robot.uri, robot.initial_position, kind.battery.voltage_warning,
+                            kind.battery.voltage_critical))
+    _check_links(drones, source)
+    return Fleet(tuple(drones), parsed.all.firmware_params)
+
+
+def _check_links(drones: list[Drone], source: str) -> None:
+    seen: dict[str, str] = {}
+    band: dict[str, tuple[str, str, str]] = {}
+    for d in drones:
+        match = _RADIO_URI.fullmatch(d.uri)
+        key = f"{match.group(1)}/{match.group(4).upper()}" if match else d.uri
+        if key in seen:
+            raise FleetError(f"{source}: robots.{d.id}.uri: same link as {seen[key]} ({d.uri})")
+        seen[key] = d.id
+        if match:
+            tuned = (match.group(2), match.group(3), d.id)
+            first = band.setdefault(match.group(1), tuned)
+            if first[:2] != tuned[:2]:
+                raise FleetError(f"{source}: robots.{d.id}.uri: Crazyradio {match.group(1)} is on channel "
+                                 f"{first[0]} at {first[1]} for {first[2]}; one dongle cannot listen on "
+                                 f"channel {tuned[0]} at {tuned[1]} too")
+
+
+@dataclass(frozen=True)
+class RadioLoad:
+    """Packets per second one radio must carry, against what it can [packets/s]."""
+
+    dongle: str
+    drones: tuple[str, ...]
+    packets_per_s: float
+    capacity_per_s: float
+
+    @property
+    def over(self) -> bool:
+        return self.packets_per_s > self.capacity_per_s
+
+
+def radio_budget(fleet: Fleet, setpoint_hz: float, pose_hz: float) -> list[RadioLoad]:
+    """Each dongle's load: one setpoint and one external pose per drone per period (unicast, no packing)."""
+    per_dongle: dict[str, list[str]] = defaultdict(list)
+    for d in fleet.drones:
+        per_dongle[d.dongle].append(d.id)
+    return [RadioLoad(dongle, tuple(ids), len(ids) * (setpoint_hz + pose_hz), PACKETS_PER_S_PER_RADIO)
+            for dongle, ids in sorted(per_dongle.items())]
+
+
+def format_budget(loads: list[RadioLoad]) -> str:
+    """The radio budget as the lines the bridge prints at start."""
+    return "\n".join(f"{r.dongle}: {len(r.drones)} drone(s) ({', '.join(r.drones)}), {r.packets_per_s:.0f} of "
+                     f"{r.capacity_per_s:.0f} packets/s" + (" OVER BUDGET" if r.over else "") for r in loads)
