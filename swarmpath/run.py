@@ -66,6 +66,12 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
                              f"else {AUTO_GROUP_SIZE})")
     parser.add_argument("--model", choices=("point", "quadrotor"), default="point",
                         help="simulated drone model of the radio bridge (default %(default)s)")
+    parser.add_argument("--backend", choices=("sim", "cflib"), default="sim",
+                        help="drones: simulated, or real Crazyflies through cflib (default %(default)s)")
+    parser.add_argument("--crazyflies", metavar="FILE.yaml", help="the fleet file, with --backend cflib")
+    parser.add_argument("--mocap", choices=("sim", "vicon", "optitrack", "qualisys", "vrpn", "mock"), default="sim",
+                        help="pose source: the simulator's truth, or a motion-capture system (default sim)")
+    parser.add_argument("--mocap-host", metavar="HOST", help="the motion-capture server, with --mocap TYPE")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     add_zenoh_args(parser)
 
@@ -222,8 +228,8 @@ class Mission:
         port = self.args.dashboard_port or free_port()
         services: list[tuple[str, str, str, list[str]]] = [
             ("planner", "main", "services.planner", []),
-            ("radio", "main", "services.radio_bridge", ["--backend", "sim", "--model", self.args.model]),
-            ("mocap", "main", "services.mocap_bridge", ["--source", "sim"]),
+            ("radio", "main", "services.radio_bridge", self._radio_args()),
+            ("mocap", "main", "services.mocap_bridge", self._mocap_args()),
             ("dashboard", "main", "services.dashboard", ["--port", str(port), "--record", str(self.record)]),
         ]
         for group in follower_groups(self.scenario.drone_ids, self.args.drones_per_follower):
@@ -238,6 +244,17 @@ class Mission:
         if not self.args.json:
             print(f"dashboard: http://127.0.0.1:{port}", flush=True)
         return connect
+
+    def _radio_args(self) -> list[str]:
+        if self.args.backend == "cflib":
+            return ["--backend", "cflib", "--crazyflies", self.args.crazyflies]
+        return ["--backend", "sim", "--model", self.args.model]
+
+    def _mocap_args(self) -> list[str]:
+        if self.args.mocap == "sim":
+            return ["--source", "sim"]
+        return ["--source", "motioncapture", "--type", self.args.mocap,
+                *(["--hostname", self.args.mocap_host] if self.args.mocap_host else [])]
 
     def fly(self, connect: list[str]) -> None:
         """Wait for readiness, take off, start, reach the goal, land."""
@@ -316,6 +333,9 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.timeout <= 0:
         print("swarmpath run: --timeout must be positive", file=sys.stderr)
+        return EXIT_USAGE
+    if args.backend == "cflib" and not args.crazyflies:
+        print("swarmpath run: --backend cflib needs --crazyflies FILE.yaml", file=sys.stderr)
         return EXIT_USAGE
     if args.record and Path(args.record).exists():
         print(f"swarmpath run: --record {args.record} exists; recordings are never overwritten", file=sys.stderr)

@@ -1,4 +1,5 @@
-"""``swarmpath-radio``: the Crazyradio bridge (``--backend sim``: simulated drones)."""
+"""``swarmpath-radio``: the Crazyradio bridge (``--backend sim``: simulated drones; ``--backend cflib
+--crazyflies FILE``: real Crazyflies through cflib)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--model", choices=MODELS, default="point",
                         help="simulated drone model: point (second-order tracking) or quadrotor (identified "
                              "Crazyflie 2.x dynamics under a firmware-like controller) (default %(default)s)")
+    parser.add_argument("--crazyflies", metavar="FILE.yaml",
+                        help="the fleet (Crazyswarm2's crazyflies.yaml shape), with --backend cflib")
+    parser.add_argument("--force", action="store_true", help="fly even above a Crazyradio's packet budget")
     parser.add_argument("--rate", type=float, default=100.0, help="backend loop rate [Hz] (default %(default)s)")
     args = parser.parse_args(argv)
     if not 1.0 <= args.rate <= 1000.0:

@@ -1,0 +1,258 @@
+"""``--backend cflib --crazyflies FILE``: real Crazyflies through Bitcraze's ``cflib``.
+
+Per drone, in parallel: connect, set the firmware parameters (Kalman estimator, high-level commander on,
+external-pose standard deviations, then the fleet file's own), start a log block (battery, supervisor
+state) and reset the estimator; the bridge is ready only once every drone is. Take-off and landing use the
+high-level commander; in between the follower's setpoints stream as full-state setpoints (rates in rad/s),
+and a held drone keeps receiving its hold point so the firmware's streaming watchdog never trips. Before
+any high-level command after streaming, a notify-stop (without it the supervisor locks: crazyflie-firmware
+#1297). An emergency stop goes through the supervisor, repeated. Each fresh mocap pose is forwarded as the
+drone's external pose. Take-off is refused below the fleet file's warning voltage; a drone below its
+critical voltage for 2 s lands. A lost link is that drone's ``safety: link lost``; the others fly on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from services.radio_bridge.backend import DroneSnapshot, Truth
+from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, radio_budget
+from shared.messages import SAFETY_REASON_PREFIX
+from shared.scenario import Scenario
+
+log = logging.getLogger("swarmpath.radio.cflib")
+
+CONNECT_TIMEOUT_S = 15.0
+TAKEOFF_SPEED_MPS = 0.5
+LAND_SPEED_MPS = 0.4
+CRITICAL_FOR_S = 2.0
+ESTOP_REPEATS = 3
+SETPOINT_HZ = POSE_HZ = 100.0
+BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
+               "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
+TOC_CACHE = Path.home() / ".cache" / "swarmpath" / "cflib-toc"
+"""cflib's cache of log and parameter tables (a reconnect skips downloading them)."""
+LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = "landed", "taking_off", "flying", "landing", "emergency"
+
+
+@dataclass
+class _Link:
+    """One Crazyflie: its cflib object, its state as we command it, and what its log says."""
+
+    drone: Drone
+    cf: object
+    state: str = LANDED
+    reason: str = ""
+    battery_v: float = float("nan")
+    connected: threading.Event = field(default_factory=threading.Event)
+    failed: str | None = None
+    lost: bool = False
+    streaming: bool = False
+    reference: tuple[np.ndarray, np.ndarray] | None = None
+    fresh_setpoint: bool = False
+    phase_ends_s: float = 0.0
+    low_since_s: float | None = None
+
+
+class CflibBackend:
+    """The :class:`~services.radio_bridge.backend.DroneBackend` of real Crazyflies."""
+
+    def __init__(self, fleet: Fleet, altitude: float, connect_timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+        import cflib.crtp
+        from cflib.crazyflie import Crazyflie
+
+        if any(d.uri.startswith("radio://") for d in fleet.drones):
+            status = cflib.crtp.get_interfaces_status().get("radio", "")
+            if "not found" in str(status).lower():
+                raise ValueError("no Crazyradio found (cflib says: Crazyradio not found): plug one in, or check "
+                                 "its USB permissions")
+        cflib.crtp.init_drivers()
+        logging.getLogger("cflib").setLevel(logging.ERROR)  # its link errors are ours to report, once
+        TOC_CACHE.mkdir(parents=True, exist_ok=True)
+        self.fleet, self.altitude = fleet, altitude
+        self.ids = [d.id for d in fleet.drones]
+        self.index = {d: i for i, d in enumerate(self.ids)}
+        self.links = [_Link(d, Crazyflie(rw_cache=str(TOC_CACHE))) for d in fleet.drones]
+        self.now_s = 0.0
+        for link in self.links:
+            self._wire(link)
+            link.cf.open_link(link.drone.uri)
+        deadline = time.monotonic() + connect_timeout_s
+        for link in self.links:
+            link.connected.wait(max(0.0, deadline - time.monotonic()))
+        problems = [f"{k.drone.id} at {k.drone.uri}: {k.failed or 'no answer'}" for k in self.links
+                    if not k.connected.is_set() or k.failed]
+        if problems:
+            self.close()
+            raise ValueError("cannot connect to " + "; ".join(problems))
+        for link in self.links:
+            self._configure(link)
+
+    def _wire(self, link: _Link) -> None:
+        cf = link.cf
+
+        def connected(_uri: str) -> None:
+            link.connected.set()
+
+        def failed(_uri: str, message: str) -> None:
+            link.failed = str(message).splitlines()[0][:200] if message else "connection failed"
+            link.connected.set()
+
+        def lost(_uri: str, message: str) -> None:
+            link.lost = True
+            log.warning("%s: link lost (%s)", link.drone.id, str(message).splitlines()[0][:200] if message else "")
+
+        cf.fully_connected.add_callback(connected)
+        cf.connection_failed.add_callback(failed)
+        cf.connection_lost.add_callback(lost)
+
+    def _configure(self, link: _Link) -> None:
+        from cflib.crazyflie.log import LogConfig
+
+        cf = link.cf
+        params = {g: dict(v) for g, v in BASE_PARAMS.items()}
+        for group, values in self.fleet.firmware_params.items():
+            params.setdefault(group, {}).update(values)
+        for group, values in params.items():
+            for name, value in values.items():
+                cf.param.set_value(f"{group}.{name}", value)
+        cf.param.set_value("kalman.resetEstimation", 1)
+        cf.param.set_value("kalman.resetEstimation", 0)
+        conf = LogConfig(name="status", period_in_ms=100)
+        conf.add_variable("pm.vbat", "float")
+        conf.add_variable("supervisor.info", "uint16_t")
+
+        def on_log(_timestamp: int, data: dict, _conf: object) -> None:
+            link.battery_v = float(data["pm.vbat"])
+
+        conf.data_received_cb.add_callback(on_log)
+        cf.log.add_config(conf)
+        conf.start()
+
+    # ---- DroneBackend ----
+
+    def _select(self, drones: Sequence[str]) -> list[_Link]:
+        return [self.links[self.index[d]] for d in drones if d in self.index] if drones else list(self.links)
+
+    def _usable(self, link: _Link) -> bool:
+        return not link.lost and link.state != EMERGENCY
+
+    def _stop_streaming(self, link: _Link) -> None:
+        if link.streaming:
+            link.cf.commander.send_notify_setpoint_stop()
+            link.streaming = False
+        link.reference = None
+
+    def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
+        for link in self._select(drones):
+            if not self._usable(link):
+                continue
+            if name == "takeoff" and link.state == LANDED:
+                warning = link.drone.voltage_warning
+                if not link.battery_v >= warning:
+                    link.reason = (f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below {warning:.2f} V, "
+                                   "take-off refused")
+                    continue
+                duration = max(1.5 * self.altitude / TAKEOFF_SPEED_MPS, 1.0)  # as the simulator climbs
+                link.cf.high_level_commander.takeoff(self.altitude, duration)
+                link.state, link.reason, link.phase_ends_s = TAKING_OFF, reason, self.now_s + duration + 0.5
+            elif name == "land" and link.state in (TAKING_OFF, FLYING):
+                self._stop_streaming(link)
+                duration = max(1.5 * self.altitude / LAND_SPEED_MPS, 1.0)
+                link.cf.high_level_commander.land(0.0, duration)
+                link.state, link.reason, link.phase_ends_s = LANDING, reason, self.now_s + duration + 0.5
+            elif name == "estop":
+                for _ in range(ESTOP_REPEATS):
+                    link.cf.supervisor.send_emergency_stop()
+                link.state, link.reason, link.streaming = EMERGENCY, reason or "emergency stop", False
+
+    def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
+        link = self.links[self.index[drone_id]]
+        if link.state == FLYING and self._usable(link):
+            here = at if at is not None else (link.reference[0] if link.reference is not None else None)
+            if here is not None:
+                link.reference, link.fresh_setpoint = (np.asarray(here, dtype=float), np.zeros(3)), True
+            link.reason = reason
+
+    def set_setpoint(self, drone_id: str, position: np.ndarray, velocity: np.ndarray) -> bool:
+        link = self.links[self.index[drone_id]]
+        if link.state != FLYING or not self._usable(link):
+            return False
+        link.reference, link.fresh_setpoint = (np.asarray(position, dtype=float), np.asarray(velocity, float)), True
+        return True
+
+    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
+        link = self.links[self.index[drone_id]]
+        if not link.lost:
+            link.cf.extpos.send_extpose(*map(float, position), *map(float, orientation))
+
+    def set_reason(self, i: int, reason: str) -> None:
+        self.links[i].reason = reason
+
+    def airborne(self) -> np.ndarray:
+        return np.array([k.state in (TAKING_OFF, FLYING, LANDING) and not k.lost for k in self.links])
+
+    def step(self, dt: float) -> None:
+        self.now_s += dt
+        for link in self.links:
+            if link.lost:
+                if link.state != EMERGENCY:
+                    link.state, link.reason = EMERGENCY, f"{SAFETY_REASON_PREFIX}link lost"
+                continue
+            if link.state == TAKING_OFF and self.now_s >= link.phase_ends_s:
+                link.state = FLYING
+            elif link.state == LANDING and self.now_s >= link.phase_ends_s:
+                link.state = LANDED
+            if link.state == FLYING and link.reference is not None:
+                position, velocity = link.reference  # streamed every tick: a held drone keeps its hold point
+                link.cf.commander.send_full_state_setpoint(tuple(position), tuple(velocity), (0.0, 0.0, 0.0),
+                                                           IDENTITY, 0.0, 0.0, 0.0)
+                link.streaming, link.fresh_setpoint = True, False
+            self._watch_battery(link)
+
+    def _watch_battery(self, link: _Link) -> None:
+        if link.state not in (TAKING_OFF, FLYING) or not link.battery_v < link.drone.voltage_critical:
+            link.low_since_s = None
+            return
+        link.low_since_s = self.now_s if link.low_since_s is None else link.low_since_s
+        if self.now_s - link.low_since_s >= CRITICAL_FOR_S:
+            self.command("land", [link.drone.id], f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below "
+                                                  f"{link.drone.voltage_critical:.2f} V for 2 s, landing")
+
+    def snapshot(self, i: int) -> DroneSnapshot:
+        link = self.links[i]
+        battery = link.battery_v if np.isfinite(link.battery_v) else 0.0
+        return DroneSnapshot(link.state, min(max(battery, 0.0), 20.0), 0.0 if link.lost else 1.0, link.reason)
+
+    def truth(self) -> Truth | None:
+        return None
+
+    def close(self) -> None:
+        for link in self.links:
+            try:
+                link.cf.close_link()
+            except Exception:  # a link already gone
+                pass
+
+
+def make_cflib_backend(scenario: Scenario, args: argparse.Namespace) -> CflibBackend:
+    """``--backend cflib --crazyflies FILE [--force]``: the fleet file checked, the radio budget printed."""
+    if not getattr(args, "crazyflies", None):
+        raise ValueError("--backend cflib needs --crazyflies FILE (Crazyswarm2's crazyflies.yaml shape)")
+    fleet = load_fleet(args.crazyflies, scenario)
+    loads = radio_budget(fleet, SETPOINT_HZ, POSE_HZ)
+    log.info("radio budget:\n%s", format_budget(loads))
+    over = [r.dongle for r in loads if r.over]
+    if over and not getattr(args, "force", False):
+        raise ValueError(f"{', '.join(over)} over its radio budget ({format_budget(loads).splitlines()[0]}); "
+                         "add a Crazyradio or pass --force")
+    return CflibBackend(fleet, scenario.altitude)
