@@ -40,6 +40,7 @@ COMMANDS = {
     "forest": ("swarmpath.forest", "add_forest_args", "forest", "write a random pole-forest scenario"),
     "cmd": ("swarmpath.commands", "add_cmd_args", "send_command", "send a mission command"),
     "status": ("swarmpath.commands", "add_status_args", "show_status", "show every service's counters"),
+    "check": ("swarmpath.check", "add_check_args", "check", "preflight: every Crazyflie and the mocap, not flying"),
 }
 
 

@@ -52,6 +52,8 @@ class Flight:
     lines: list[str] = field(default_factory=list)
     seen: threading.Condition = field(default_factory=threading.Condition)
     stdout: str = ""
+    before_run: Any = None
+    """Called with the router's endpoint before run starts (to start what run's services will need)."""
     own_router: bool = False
     """Let run start its own router (as a user's ``swarmpath run`` does) instead of joining the test's."""
     _reader: threading.Thread | None = None
@@ -64,6 +66,8 @@ class Flight:
                                                  self.endpoint], ready_prefix=READY_LINE)
             self.router.wait_ready_line(child, 20)
             join = ["--connect", self.endpoint]
+            if self.before_run is not None:
+                self.before_run(self.endpoint)
         self.proc = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(self.scenario), "--json",
                                       "--record", str(self.record), *join, *extra],
                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

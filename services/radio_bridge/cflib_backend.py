@@ -34,6 +34,8 @@ CONNECT_TIMEOUT_S = 15.0
 TAKEOFF_SPEED_MPS = 0.5
 LAND_SPEED_MPS = 0.4
 CRITICAL_FOR_S = 2.0
+LINK_SILENT_S = 1.0
+"""A drone whose 10 Hz log block has not arrived for this long has lost its link [s]."""
 ESTOP_REPEATS = 3
 SETPOINT_HZ = POSE_HZ = 100.0
 BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
@@ -61,22 +63,29 @@ class _Link:
     fresh_setpoint: bool = False
     phase_ends_s: float = 0.0
     low_since_s: float | None = None
+    supervisor: int | None = None
+    """The supervisor's state bits (``supervisor.info``: can be armed, is armed, ..., tumbled, locked)."""
+    last_heard_s: float | None = None
+    """When its log block last arrived [s, monotonic]: the link's heartbeat (UDP and broadcast have no acks)."""
 
 
 class CflibBackend:
     """The :class:`~services.radio_bridge.backend.DroneBackend` of real Crazyflies."""
 
-    def __init__(self, fleet: Fleet, altitude: float, connect_timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    def __init__(self, fleet: Fleet, altitude: float, connect_timeout_s: float = CONNECT_TIMEOUT_S,
+                 require_all: bool = True) -> None:
+        """Connect to every drone of ``fleet``; with ``require_all`` (flight) one that does not answer within
+        ``connect_timeout_s`` is an error naming it, else (a preflight check) it is kept as lost."""
         import cflib.crtp
         from cflib.crazyflie import Crazyflie
 
+        logging.getLogger("cflib").setLevel(logging.CRITICAL)  # its link errors are ours to report, in one line
+        cflib.crtp.init_drivers()
         if any(d.uri.startswith("radio://") for d in fleet.drones):
             status = cflib.crtp.get_interfaces_status().get("radio", "")
             if "not found" in str(status).lower():
                 raise ValueError("no Crazyradio found (cflib says: Crazyradio not found): plug one in, or check "
                                  "its USB permissions")
-        cflib.crtp.init_drivers()
-        logging.getLogger("cflib").setLevel(logging.ERROR)  # its link errors are ours to report, once
         TOC_CACHE.mkdir(parents=True, exist_ok=True)
         self.fleet, self.altitude = fleet, altitude
         self.ids = [d.id for d in fleet.drones]
@@ -91,11 +100,14 @@ class CflibBackend:
             link.connected.wait(max(0.0, deadline - time.monotonic()))
         problems = [f"{k.drone.id} at {k.drone.uri}: {k.failed or 'no answer'}" for k in self.links
                     if not k.connected.is_set() or k.failed]
-        if problems:
+        if problems and require_all:
             self.close()
             raise ValueError("cannot connect to " + "; ".join(problems))
         for link in self.links:
-            self._configure(link)
+            if link.connected.is_set() and not link.failed:
+                self._configure(link)
+            else:
+                link.lost, link.failed = True, link.failed or "no answer"
 
     def _wire(self, link: _Link) -> None:
         cf = link.cf
@@ -133,10 +145,13 @@ class CflibBackend:
 
         def on_log(_timestamp: int, data: dict, _conf: object) -> None:
             link.battery_v = float(data["pm.vbat"])
+            link.supervisor = int(data["supervisor.info"])
+            link.last_heard_s = time.monotonic()
 
         conf.data_received_cb.add_callback(on_log)
         cf.log.add_config(conf)
         conf.start()
+        link.last_heard_s = time.monotonic()
 
     # ---- DroneBackend ----
 
@@ -203,7 +218,11 @@ class CflibBackend:
 
     def step(self, dt: float) -> None:
         self.now_s += dt
+        now = time.monotonic()
         for link in self.links:
+            if not link.lost and link.last_heard_s is not None and now - link.last_heard_s > LINK_SILENT_S:
+                link.lost = True
+                log.warning("%s: link lost (no log data for %.1f s)", link.drone.id, now - link.last_heard_s)
             if link.lost:
                 if link.state != EMERGENCY:
                     link.state, link.reason = EMERGENCY, f"{SAFETY_REASON_PREFIX}link lost"

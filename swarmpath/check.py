@@ -1,0 +1,128 @@
+"""``swarmpath check SCENARIO --crazyflies FILE [--mocap TYPE --mocap-host H] [--json]``: a preflight.
+
+Connects to every Crazyflie of the fleet file (without arming or flying) and, if asked, to the motion-
+capture system; prints per drone: connected, battery [V], link quality, supervisor state, its mocap body
+seen and at what rate, its distance from its start slot, and what is wrong. Exit 0 only when every drone
+is ready; 1 when one is not; 2 for a bad file or flag (one line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any
+
+from services.mocap_bridge.motioncapture_source import TYPES, MotionCaptureSource, parse_options
+from services.mocap_bridge.source import SourceError
+from services.radio_bridge.cflib_backend import CflibBackend
+from services.radio_bridge.crazyflies import MAX_START_OFFSET_M, FleetError, load_fleet
+from shared.scenario import load_scenario_or_report
+
+LISTEN_S = 2.0
+"""How long the check listens to the drones' logs and the mocap system [s]."""
+MIN_MOCAP_HZ = 50.0
+SUPERVISOR_BITS = {0: "can be armed", 1: "armed", 2: "auto-arm", 3: "can fly", 4: "flying", 5: "tumbled",
+                   6: "locked", 7: "crashed"}
+BAD_BITS = (5, 6, 7)
+
+
+def add_check_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", metavar="SCENARIO.yaml")
+    parser.add_argument("--crazyflies", required=True, metavar="FILE.yaml", help="the fleet file")
+    parser.add_argument("--mocap", choices=TYPES, help="motion-capture system to check too")
+    parser.add_argument("--mocap-host", metavar="HOST", help="its server")
+    parser.add_argument("--mocap-option", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _mocap_bodies(args: argparse.Namespace) -> tuple[dict[str, tuple[int, tuple[float, ...]]], str | None]:
+    """Per body name: frames seen in ``LISTEN_S`` and the last position; or why the system cannot be read."""
+    try:
+        source = MotionCaptureSource(args.mocap, args.mocap_host or "", parse_options(args.mocap_option))
+    except (SourceError, ValueError) as exc:
+        return {}, str(exc)
+    seen: dict[str, tuple[int, tuple[float, ...]]] = {}
+    try:
+        deadline = time.monotonic() + LISTEN_S
+        while time.monotonic() < deadline:
+            for frame in source.frames(time.time_ns()):
+                for body in frame.bodies:
+                    seen[body.name] = (seen.get(body.name, (0, ()))[0] + 1, body.position)
+            time.sleep(0.01)
+    except SourceError as exc:
+        return seen, str(exc)
+    finally:
+        source.close()
+    return seen, None
+
+
+def check(args: argparse.Namespace) -> int:
+    scenario = load_scenario_or_report(args.scenario, "swarmpath check")
+    if scenario is None:
+        return 2
+    try:
+        fleet = load_fleet(args.crazyflies, scenario)
+    except FleetError as exc:
+        print(f"swarmpath check: {exc}", file=sys.stderr)
+        return 2
+    try:
+        backend = CflibBackend(fleet, scenario.altitude, require_all=False)
+    except ValueError as exc:  # no Crazyradio at all
+        print(f"swarmpath check: {exc}", file=sys.stderr)
+        return 1
+    try:
+        bodies, mocap_problem = _mocap_bodies(args) if args.mocap else ({}, None)
+        if not args.mocap:
+            time.sleep(LISTEN_S)  # let the log blocks bring battery and supervisor state
+        backend.step(0.0)  # notices links silent since they connected
+        slots = dict(zip(scenario.drone_ids, scenario.start_slots(), strict=True))
+        result: dict[str, Any] = {"ready": True, "drones": {}, "mocap": args.mocap, "mocap_problem": mocap_problem}
+        for i, link in enumerate(backend.links):
+            d = link.drone
+            snap = backend.snapshot(i)
+            problems = []
+            if link.lost:
+                problems.append(f"not connected ({link.failed or 'link silent'})")
+            if not link.lost and not link.battery_v >= d.voltage_warning:
+                problems.append(f"battery {link.battery_v:.2f} V below {d.voltage_warning:.2f} V")
+            state = [name for bit, name in SUPERVISOR_BITS.items() if link.supervisor is not None
+                     and link.supervisor >> bit & 1]
+            problems += [f"supervisor: {SUPERVISOR_BITS[b]}" for b in BAD_BITS if link.supervisor is not None
+                         and link.supervisor >> b & 1]
+            entry: dict[str, Any] = {
+                "connected": not link.lost, "uri": d.uri,
+                "battery_v": round(link.battery_v, 3) if math.isfinite(link.battery_v) else None,
+                "link_quality": snap.link_quality, "supervisor": state}
+            if args.mocap:
+                count, position = bodies.get(d.id, (0, ()))
+                entry["mocap_rate_hz"] = round(count / LISTEN_S, 1)
+                if not count:
+                    problems.append(f"mocap body {d.id} not seen")
+                else:
+                    off = math.dist(position[:2], slots[d.id][:2])
+                    entry["from_start_slot_m"] = round(off, 3)
+                    if off > MAX_START_OFFSET_M:
+                        problems.append(f"{off:.2f} m from its start slot (at most {MAX_START_OFFSET_M} m)")
+                    if abs(position[2]) > 0.3:
+                        problems.append(f"mocap says z = {position[2]:.2f} m on the ground: is the system Z-up?")
+                    if count / LISTEN_S < MIN_MOCAP_HZ:
+                        problems.append(f"mocap rate {count / LISTEN_S:.0f} Hz, below {MIN_MOCAP_HZ:.0f} Hz")
+            if mocap_problem:
+                problems.append(f"mocap: {mocap_problem}")
+            entry["problems"] = problems
+            result["drones"][d.id] = entry
+            result["ready"] = result["ready"] and not problems
+    finally:
+        backend.close()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for drone_id, e in result["drones"].items():
+            battery = f"{e['battery_v']:.2f} V" if e["battery_v"] is not None else "-"
+            print(f"{drone_id:<8}{'connected' if e['connected'] else 'NOT CONNECTED':<15}{battery:<9}"
+                  f"link {e['link_quality']:.0%}  " + ("ok" if not e["problems"] else "; ".join(e["problems"])))
+        print("ready" if result["ready"] else "NOT READY")
+    return 0 if result["ready"] else 1

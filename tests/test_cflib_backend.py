@@ -1,0 +1,144 @@
+"""The cflib backend through unmodified cflib, over its UDP link, to fake Crazyflies of our own
+(tests/fake_crazyflie.py: our simulator behind a CRTP responder, publishing its truth for the sim mocap)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from swarmpath.processes import ProcessGroup, free_port
+from tests.campaign import Flight, flight_facts
+from tests.conftest import ROOT, SCENARIOS, run_cli
+
+GATE = SCENARIOS / "gate.yaml"
+
+
+class FakeFleet:
+    """The fake Crazyflies of the gate scenario on free UDP ports, and a fleet file pointing at them."""
+
+    def __init__(self, tmp: Path, router: str, battery: str = "", crash: str | None = None) -> None:
+        self.ports = [free_port() for _ in range(4)]
+        fleet = yaml.safe_load((SCENARIOS / "crazyflies.yaml").read_text())
+        for robot, port in zip(fleet["robots"].values(), self.ports, strict=True):
+            robot["uri"] = f"udp://127.0.0.1:{port}"
+        self.file = tmp / "crazyflies.yaml"
+        self.file.write_text(yaml.safe_dump(fleet))
+        self.report_path = tmp / "fake.json"
+        self.procs = ProcessGroup()
+        argv = [sys.executable, "-m", "tests.fake_crazyflie", "--scenario", str(GATE), "--ports",
+                ",".join(map(str, self.ports)), "--connect", router, "--report", str(self.report_path),
+                "--battery", battery, *(["--crash", crash] if crash else [])]
+        self.child = self.procs.start("fake", argv, ready_prefix="fake crazyflies ready")
+        self.procs.wait_ready_line(self.child, 20)
+
+    def report(self) -> dict:
+        self.procs.stop()
+        return json.loads(self.report_path.read_text())
+
+
+@pytest.fixture
+def flight_over_cflib(tmp_path: Path):
+    def start(battery: str = "", crash: str | None = None) -> tuple[Flight, FakeFleet]:
+        flight = Flight(GATE, tmp_path / "cflib.mcap")
+        flight.endpoint = ""
+        fleet_holder: dict = {}
+
+        def start_fake(endpoint: str) -> None:
+            fleet_holder["fleet"] = FakeFleet(tmp_path, endpoint, battery, crash)
+
+        flight.before_run = start_fake  # type: ignore[attr-defined]
+        flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"))
+        return flight, fleet_holder["fleet"]
+
+    return start
+
+
+def test_the_gate_mission_flies_through_cflib_to_fake_crazyflies(flight_over_cflib) -> None:
+    flight, fake = flight_over_cflib()
+    try:
+        code, summary = flight.finish()
+    finally:
+        flight.stop()
+    report = fake.report()
+    assert code == 0, flight.log()[-3000:]
+    assert summary["reached_goal"] and summary["collisions"] == 0
+    for drone, seen in report.items():  # checked on the drones' side
+        assert seen["takeoff"] == 1 and seen["land"] == 1, (drone, seen)
+        assert seen["full_state"] > 500 and seen["extpose"] > 500, (drone, seen)
+        assert seen["notify_setpoint_stop"] >= 1 and seen["hl_while_streaming"] == 0, (drone, seen)
+        assert seen["param stabilizer.estimator"] >= 1 and seen["param kalman.resetEstimation"] == 2
+        assert seen["final_state"] == "landed" and seen["final_z"] < 0.02, (drone, seen)
+    assert "radio budget" in flight.log()
+
+
+def test_a_crazyflie_lost_mid_flight_is_reported_and_the_others_finish(flight_over_cflib) -> None:
+    flight, fake = flight_over_cflib(crash="cf2")
+    try:
+        flight.wait_for("sent start")
+        time.sleep(3.0)  # mid-flight: the moment of the loss, chosen
+        os.kill(fake.child.proc.pid, signal.SIGUSR1)
+        code, summary = flight.finish()
+    finally:
+        flight.stop()
+    report = fake.report()
+    assert code == 4, flight.log()[-3000:]  # degraded: a safety rule acted
+    reasons = [e["reason"] for e in summary["safety_events"]["cf2"]]
+    assert "link lost" in reasons, summary["safety_events"]
+    assert report["cf2"]["crashed"]
+    for drone in ("cf1", "cf3", "cf4"):
+        assert report[drone]["final_state"] == "landed" and report[drone]["land"] == 1, report[drone]
+        assert not any("landing" in e["reason"] for e in summary["safety_events"][drone])
+    facts = flight_facts(flight.record, __import__("shared.scenario", fromlist=["x"]).load_scenario(GATE))
+    assert facts.outside_m <= 0.1
+
+
+def test_take_off_is_refused_below_the_warning_voltage(flight_over_cflib) -> None:
+    flight, fake = flight_over_cflib(battery="3.6,4.1,4.1,4.1")
+    try:
+        code, summary = flight.finish()
+    finally:
+        flight.stop()
+    report = fake.report()
+    assert report["cf1"].get("takeoff", 0) == 0 and report["cf2"]["takeoff"] == 1
+    reasons = [e["reason"] for e in summary["safety_events"]["cf1"]] if summary else []
+    assert any("below 3.80 V, take-off refused" in r for r in reasons), (code, reasons, flight.log()[-2000:])
+
+
+def test_no_crazyradio_is_one_line_and_a_non_zero_exit(tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, "-m", "services.radio_bridge", "--scenario", str(GATE), "--connect",
+                             "tcp/127.0.0.1:9", "--backend", "cflib", "--crazyflies",
+                             str(SCENARIOS / "crazyflies.yaml")], cwd=ROOT, capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode != 0
+    assert "no Crazyradio found" in result.stderr and "Traceback" not in result.stderr, result.stderr[-2000:]
+    missing = run_cli("run", str(GATE), "--backend", "cflib")
+    assert missing.returncode == 2 and "needs --crazyflies" in missing.stderr
+
+
+def test_check_reports_every_drone_and_a_low_battery(tmp_path: Path, router: str) -> None:
+    fake = FakeFleet(tmp_path, router, battery="4.1,3.5,4.1,4.1")
+    bodies = ";".join(f"{d}({x},{y},0,1,0,0,0)" for d, (x, y) in
+                      (("cf1", (-3.6, 1.5)), ("cf2", (-3.0, 2.1)), ("cf3", (-2.4, 1.5)), ("cf4", (-3.0, 1.6))))
+    try:
+        result = run_cli("check", str(GATE), "--crazyflies", str(fake.file), "--mocap", "mock", "--mocap-option",
+                         f"rigid_bodies={bodies}", "--mocap-option", "frequency=100", "--json", timeout=90)
+    finally:
+        report = fake.report()
+    assert result.returncode == 1, result.stderr[-2000:]
+    checked = json.loads(result.stdout)
+    assert checked["ready"] is False
+    drones = checked["drones"]
+    assert all(d["connected"] and d["link_quality"] == 1.0 for d in drones.values())
+    assert drones["cf1"]["problems"] == [] and drones["cf1"]["battery_v"] == pytest.approx(4.1)
+    assert drones["cf2"]["problems"] == ["battery 3.50 V below 3.80 V"]
+    assert any("0.70 m from its start slot" in p for p in drones["cf4"]["problems"]), drones["cf4"]
+    assert drones["cf1"]["mocap_rate_hz"] > 50 and drones["cf1"]["from_start_slot_m"] < 0.01
+    assert all(seen.get("takeoff", 0) == 0 and seen.get("arm", 0) == 0 for seen in report.values())
