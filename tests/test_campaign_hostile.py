@@ -8,6 +8,7 @@ arena or collide, and the mission completes. Short in ``make test``; ``SWARMPATH
 from __future__ import annotations
 
 import collections
+import threading
 import time
 
 import pytest
@@ -27,15 +28,37 @@ PAUSE_S = 0.008 if FULL else 0.03  # spread over the flight (about 15 s from sta
 SENT: collections.Counter[str] = collections.Counter()
 
 
+SERVICES = ("planner/main", "radio/main", "mocap/main", "follower/cf1", "follower/cf2", "follower/cf3",
+            "follower/cf4", "dashboard/main")
+COUNTED: dict[str, int] = {}
+"""Per service, its latest bad + stale + dropped count, polled while the mission flies."""
+
+
+def _poll_counters(session: zenoh.Session, stop: threading.Event) -> None:
+    while not stop.wait(0.5):
+        for name in SERVICES:
+            try:
+                status = query_status(session, f"swarm/svc/{name}/status", timeout=1.0)
+            except AssertionError:  # gone (the mission ended) or busy: keep the last count
+                continue
+            COUNTED[name] = status.bad_inputs + status.stale_inputs + status.dropped_inputs
+
+
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory: pytest.TempPathFactory):
     tmp = tmp_path_factory.mktemp("hostile")
     flight = Flight(SCENARIO, tmp / "hostile.mcap").start()
+    stop = threading.Event()
     try:
         flight.wait_for("sent start")
         with zenoh.open(zenoh_config(connect=[flight.endpoint], mode="client")) as session:
+            poller = threading.Thread(target=_poll_counters, args=(session, stop), daemon=True)
+            poller.start()
             yield flight, session
+            stop.set()
+            poller.join(timeout=10)
     finally:
+        stop.set()
         flight.stop()
 
 
@@ -44,6 +67,8 @@ def flight(tmp_path_factory: pytest.TempPathFactory):
 @given(example=hostile_message(obstacle_names=tuple(o.name for o in load_scenario(SCENARIO).obstacles)))
 def test_hostile_payloads_on_every_topic_while_the_mission_flies(flight, example) -> None:
     (run, session), (key, kind, recipe) = flight, example
+    if "goal reached" in run.log():
+        return  # the barrage is for a flying mission: what is sent after it proves less
     session.put(key, recipe(time.time_ns()))
     SENT[kind] += 1
     time.sleep(PAUSE_S)
@@ -51,14 +76,8 @@ def test_hostile_payloads_on_every_topic_while_the_mission_flies(flight, example
 
 
 def test_every_service_counted_what_it_dropped(flight) -> None:
-    _, session = flight
-    services = ("planner/main", "radio/main", "mocap/main", "follower/cf1", "follower/cf2", "follower/cf3",
-                "follower/cf4", "dashboard/main")
-    dropped = {}
-    for name in services:
-        status = query_status(session, f"swarm/svc/{name}/status")
-        dropped[name] = status.bad_inputs + status.stale_inputs + status.dropped_inputs
-    pytest.dropped_by_service = dropped  # for the results row
+    time.sleep(1.0)  # one more poll of every status queryable after the last payload
+    dropped = {name: COUNTED.get(name, 0) for name in SERVICES}
     assert all(count > 0 for count in dropped.values()), dropped
 
 
@@ -74,7 +93,7 @@ def test_the_mission_completed_inside_the_arena_without_collision(flight) -> Non
     assert not any(landed_early.values()), landed_early
     record_result({"campaign": "hostile input", "case": f"{sum(SENT.values())} hostile payloads on every topic "
                    "during a gate flight", "sent": dict(SENT),
-                   "dropped_by_service": getattr(pytest, "dropped_by_service", {}),
+                   "dropped_by_service": {name: COUNTED.get(name, 0) for name in SERVICES},
                    "held": bool(summary["reached_goal"]), "exit_code": code,
                    "completion_time_s": summary["completion_time_s"], "outside_arena_m": round(facts.outside_m, 3),
                    "min_pair_m": round(facts.min_pair_m, 3), "min_clearance_m": round(facts.min_clearance_m, 3),

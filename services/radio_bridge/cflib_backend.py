@@ -63,6 +63,8 @@ class _Link:
     fresh_setpoint: bool = False
     phase_ends_s: float = 0.0
     low_since_s: float | None = None
+    quality: float = 1.0
+    """The radio's link quality [0..1] from cflib's link statistics (stays 1 on links without acks)."""
     supervisor: int | None = None
     """The supervisor's state bits (``supervisor.info``: can be armed, is armed, ..., tumbled, locked)."""
     last_heard_s: float | None = None
@@ -123,6 +125,10 @@ class CflibBackend:
             link.lost = True
             log.warning("%s: link lost (%s)", link.drone.id, str(message).splitlines()[0][:200] if message else "")
 
+        def quality(percent: float) -> None:  # radio links only: UDP has no acks to count
+            link.quality = min(max(float(percent) / 100.0, 0.0), 1.0)
+
+        cf.link_statistics.link_quality_updated.add_callback(quality)
         cf.fully_connected.add_callback(connected)
         cf.connection_failed.add_callback(failed)
         cf.connection_lost.add_callback(lost)
@@ -250,7 +256,7 @@ class CflibBackend:
     def snapshot(self, i: int) -> DroneSnapshot:
         link = self.links[i]
         battery = link.battery_v if np.isfinite(link.battery_v) else 0.0
-        return DroneSnapshot(link.state, min(max(battery, 0.0), 20.0), 0.0 if link.lost else 1.0, link.reason)
+        return DroneSnapshot(link.state, min(max(battery, 0.0), 20.0), 0.0 if link.lost else link.quality, link.reason)
 
     def truth(self) -> Truth | None:
         return None
