@@ -1,8 +1,9 @@
 """``--backend cflib --crazyflies FILE``: real Crazyflies through Bitcraze's ``cflib``.
 
 Per drone, in parallel: connect, set the firmware parameters (Kalman estimator, high-level commander on,
-external-pose standard deviations, then the fleet file's own), start a log block (battery, supervisor
-state) and reset the estimator; the bridge is ready only once every drone is. Take-off and landing use the
+external-pose standard deviations, then the fleet file's own) and start a log block (battery, supervisor
+state); the bridge is ready only once every drone is. The estimator is reset once mocap is live for the
+drone (its first forwarded pose); take-off waits for that. Take-off and landing use the
 high-level commander; in between the follower's setpoints stream as full-state setpoints (rates in rad/s),
 and a held drone keeps receiving its hold point so the firmware's streaming watchdog never trips. Before
 any high-level command after streaming, a notify-stop (without it the supervisor locks: crazyflie-firmware
@@ -63,6 +64,7 @@ class _Link:
     fresh_setpoint: bool = False
     phase_ends_s: float = 0.0
     low_since_s: float | None = None
+    estimator_reset: bool = False
     quality: float = 1.0
     """The radio's link quality [0..1] from cflib's link statistics (stays 1 on links without acks)."""
     supervisor: int | None = None
@@ -143,8 +145,6 @@ class CflibBackend:
         for group, values in params.items():
             for name, value in values.items():
                 cf.param.set_value(f"{group}.{name}", value)
-        cf.param.set_value("kalman.resetEstimation", 1)
-        cf.param.set_value("kalman.resetEstimation", 0)
         conf = LogConfig(name="status", period_in_ms=100)
         conf.add_variable("pm.vbat", "float")
         conf.add_variable("supervisor.info", "uint16_t")
@@ -178,6 +178,9 @@ class CflibBackend:
             if not self._usable(link):
                 continue
             if name == "takeoff" and link.state == LANDED:
+                if not link.estimator_reset:
+                    link.reason = f"{SAFETY_REASON_PREFIX}no mocap pose yet, take-off refused"
+                    continue
                 warning = link.drone.voltage_warning
                 if not link.battery_v >= warning:
                     link.reason = (f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below {warning:.2f} V, "
@@ -212,9 +215,16 @@ class CflibBackend:
         return True
 
     def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
+        """Forward a fresh mocap pose; the first one (mocap is live for this drone) resets its estimator."""
         link = self.links[self.index[drone_id]]
-        if not link.lost:
-            link.cf.extpos.send_extpose(*map(float, position), *map(float, orientation))
+        if link.lost:
+            return
+        link.cf.extpos.send_extpose(*map(float, position), *map(float, orientation))
+        if not link.estimator_reset and link.state == LANDED:
+            link.cf.param.set_value("kalman.resetEstimation", 1)
+            link.cf.param.set_value("kalman.resetEstimation", 0)
+            link.estimator_reset = True
+            log.info("%s: mocap live, estimator reset", link.drone.id)
 
     def set_reason(self, i: int, reason: str) -> None:
         self.links[i].reason = reason
