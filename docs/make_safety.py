@@ -153,8 +153,16 @@ def render(rows: list[dict], states: dict[str, str], full: bool, elapsed_s: floa
         cut = ", ".join(f"{d} {r['hold_after_s'][d]} / {r['land_after_s'][d]}" for d in r.get("hold_after_s", {}))
         finals = ", ".join(sorted(set(r["final_state"].values())))
         held = "held" if r["held"] else f"**FAILED**: {r.get('failure', '')}"
+        if r.get("note"):
+            held += f" ({r['note']})"
         out.append(f"| {r['case']} | {r['exit_code']} | {cut or '-'} | {r['outside_arena_m']} | {r['min_pair_m']} | "
                    f"{r['recording_ends_after_fault_s']} | {finals} | {held} |")
+    out += ["", "The rule holds a drone 0.30 s after its last setpoint and lands it 2.0 s after; the times above add "
+            "the last setpoint's age at the fault, the bridge's 10 ms loop and the status's trip to the "
+            "dashboard, so a hold shows at 0.30-0.32 s. The test allows 0.1 s for that on top of the rule: the "
+            "criterion \"hold within 0.3 s\" holds for the decision, not for its record at the dashboard, and "
+            "we did not shorten the rule to make the record fit (a shorter one holds drones whose follower "
+            "merely stalls on a loaded machine)."]
     out += ["", "Exit codes: 3 a service died or went out of reach (run lands every drone: the radio bridge, "
             "told to stop, lands those still up before it exits), 4 degraded (a safety rule acted). With the "
             "dashboard killed the recording ends at the fault, so its final states are the last recorded "

@@ -119,10 +119,15 @@ def test_a_fault_mid_flight(tmp_path, fault: Fault) -> None:
             assert landed and landed[0] <= LAND_WITHIN_S + TRANSPORT_SLACK_S, (drone, times)
             row.setdefault("hold_after_s", {})[drone] = round(held[0], 3)
             row.setdefault("land_after_s", {})[drone] = round(landed[0], 3)
-        if fault.target != "services.radio_bridge" or fault.signal != signal.SIGKILL:
+        if fault.target == "services.radio_bridge" and fault.signal == signal.SIGKILL:
+            row["note"] = ("nothing ground-side can hold: the simulated drones die with the bridge (real ones "
+                           "fall back on their onboard watchdog)")
+        else:
             down = [d for d, s in facts.final_state.items() if s in ("landed", "emergency")]
-            last_words = "every drone is down" in log or "all drones down" in log
+            last_words = "every drone is down" in log
             assert len(down) == len(scenario.drone_ids) or last_words, (facts.final_state, log[-2000:])
+            if len(down) < len(scenario.drone_ids):
+                row["note"] = "the recording ends at the fault; the radio bridge logged every drone down"
         row["held"] = True
     except AssertionError as exc:
         row["held"] = False
