@@ -101,8 +101,9 @@ def show_status(args: argparse.Namespace) -> int:
     elif not statuses:
         print("no service answered")
     else:
-        print(f"{'service':<12}{'instance':<16}{'in':>9}{'out':>9}{'bad':>6}{'overruns':>10}{'uptime':>9}")
+        print(f"{'service':<12}{'instance':<16}{'in':>9}{'out':>9}{'bad':>6}{'stale':>7}{'dropped':>9}"
+              f"{'overruns':>10}{'uptime':>9}")
         for s in statuses:
-            print(f"{s.service:<12}{s.instance:<16}{s.msgs_in:>9}{s.msgs_out:>9}{s.bad_inputs:>6}"
-                  f"{s.loop_overruns:>10}{s.uptime_s:>8.0f}s")
+            print(f"{s.service:<12}{s.instance:<16}{s.msgs_in:>9}{s.msgs_out:>9}{s.bad_inputs:>6}{s.stale_inputs:>7}"
+                  f"{s.dropped_inputs:>9}{s.loop_overruns:>10}{s.uptime_s:>8.0f}s")
     return 0
