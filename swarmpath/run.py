@@ -45,6 +45,9 @@ SETTLE_TOLERANCE_M = 0.05
 AUTO_GROUPING_ABOVE = 8
 AUTO_GROUP_SIZE = 10
 FRESH = FreshnessRule()
+PRESENCE_GRACE_S = 0.5
+"""How long a token may be missing before its service counts as out of reach (a process that died is
+reported by its exit code first)."""
 
 
 class RunError(RuntimeError):
@@ -171,6 +174,7 @@ class Mission:
         self.expected: dict[str, str] = {}  # liveliness key -> process name
         self.airborne = False
         self.ready = False
+        self._missing_since: dict[str, float] = {}  # liveliness key -> when its token was first missing
         self.lost: list[str] = []  # processes that died (or went out of reach) mid-flight
 
     def _check_processes(self) -> None:
@@ -189,10 +193,13 @@ class Mission:
         (the router died, the network split) even if its process lives on where we cannot see it."""
         if not self.ready:
             return
-        for key in sorted(watch.missing_tokens(set(self.expected))):
+        now = time.monotonic()
+        missing = watch.missing_tokens(set(self.expected))
+        self._missing_since = {k: self._missing_since.get(k, now) for k in missing}
+        for key in sorted(missing):
             name = self.expected[key]
-            if name in self.lost:
-                continue
+            if name in self.lost or now - self._missing_since[key] < PRESENCE_GRACE_S:
+                continue  # a process that died is reported as such by _check_processes within the grace
             if self.airborne and name.split("/")[0] in SURVIVABLE:
                 log.warning("lost sight of %s mid-flight; its drones are left to the radio bridge's safety rules",
                             name)
