@@ -36,6 +36,8 @@ VELOCITY_LIMIT_MPS = 100.0
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
+IDENTITY_QUATERNION: Quat = (0.0, 0.0, 0.0, 1.0)
+"""No rotation, in the contract's (x, y, z, w) order."""
 
 
 class DecodeError(ValueError):

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from shared.files import read_limited
 from shared.keys import check_name
 
 DRONE_RADIUS_M = 0.06
@@ -275,13 +276,7 @@ def _key(key: Any) -> str:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate the scenario file at ``path``."""
-    source = str(path)
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise ScenarioError(f"{source}: cannot read ({exc.strerror or exc})") from None
-    return scenario_from_text(data, source)
+    return scenario_from_text(read_limited(path, MAX_FILE_BYTES, ScenarioError, "a scenario"), str(path))
 
 
 def scenario_from_text(data: bytes | str, source: str) -> Scenario:

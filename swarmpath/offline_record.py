@@ -16,7 +16,6 @@ from swarmpath.offline import OfflineBatch, TickFrame
 PATH_EVERY_TICKS = 100      # 1 Hz, as the planner node
 STATUS_EVERY_TICKS = 10     # 10 Hz, as the radio bridge
 LINK_EVERY_TICKS = 20       # 5 Hz, as the follower node
-IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
 OFFLINE_METADATA = "swarmpath.offline"
 
 
@@ -62,7 +61,7 @@ class FrameRecorder:
             self._put(k.setpoint(drone), m.Setpoint, stamp, position=tuple(frame.setpoint[r, i].tolist()),
                       velocity=tuple(frame.setpoint_velocity[r, i].tolist()), yaw=0.0)
             self._put(k.pose(drone), m.Pose, stamp, position=tuple(frame.position[r, i].tolist()),
-                      orientation=IDENTITY_QUATERNION)
+                      orientation=m.IDENTITY_QUATERNION)
             if links_changed or self._ticks % LINK_EVERY_TICKS == 0:
                 obstacle = int(frame.link[r, i])
                 self._put(k.link(drone), m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",

@@ -178,11 +178,9 @@ def flight_facts(record: Path, scenario: Scenario, ns: str = "swarm") -> FlightF
             outside = max(outside, float(np.max(np.maximum(lo - p, 0) + np.maximum(p - hi, 0))))
             if len(centers) and p[2] > 0.05:
                 min_clear = min(min_clear, float(np.min(np.hypot(*(p[:2] - centers).T) - radii)))
-            others = [latest[d] for d in ids if d != drone and d in latest]
-            airborne = p[2] > 0.05
-            if others and airborne:
-                min_pair = min(min_pair, float(min(np.linalg.norm(p - q) for q in others if q[2] > 0.05)
-                                               if any(q[2] > 0.05 for q in others) else np.inf))
+            flying = [latest[d] for d in ids if d != drone and d in latest and latest[d][2] > 0.05]
+            if p[2] > 0.05 and flying:
+                min_pair = min(min_pair, min(float(np.linalg.norm(p - q)) for q in flying))
         elif topic == "status":
             status = m.decode(m.DroneStatus, r.data)
             if not acted_on(status, r.log_time_ns):

@@ -32,6 +32,9 @@ SERVICES = ("planner/main", "radio/main", "mocap/main", "follower/cf1", "followe
             "follower/cf4", "dashboard/main")
 COUNTED: dict[str, int] = {}
 """Per service, its latest bad + stale + dropped count, polled while the mission flies."""
+POLLED = threading.Condition()
+CYCLES = [0]
+"""Polls of every service completed so far."""
 
 
 def _poll_counters(session: zenoh.Session, stop: threading.Event) -> None:
@@ -42,6 +45,9 @@ def _poll_counters(session: zenoh.Session, stop: threading.Event) -> None:
             except AssertionError:  # gone (the mission ended) or busy: keep the last count
                 continue
             COUNTED[name] = status.bad_inputs + status.stale_inputs + status.dropped_inputs
+        with POLLED:
+            CYCLES[0] += 1
+            POLLED.notify_all()
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +82,9 @@ def test_hostile_payloads_on_every_topic_while_the_mission_flies(flight, example
 
 
 def test_every_service_counted_what_it_dropped(flight) -> None:
-    time.sleep(1.0)  # one more poll of every status queryable after the last payload
+    with POLLED:  # one more full poll of every status queryable after the last payload
+        target = CYCLES[0] + 2
+        assert POLLED.wait_for(lambda: CYCLES[0] >= target, timeout=30)
     dropped = {name: COUNTED.get(name, 0) for name in SERVICES}
     assert all(count > 0 for count in dropped.values()), dropped
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from shared.scenario import load_scenario
 from swarmpath.processes import ProcessGroup, free_port
 from tests.campaign import Flight, flight_facts
 from tests.conftest import ROOT, SCENARIOS, run_cli
@@ -54,7 +55,7 @@ def flight_over_cflib(tmp_path: Path):
         def start_fake(endpoint: str) -> None:
             fleet_holder["fleet"] = FakeFleet(tmp_path, endpoint, battery, crash)
 
-        flight.before_run = start_fake  # type: ignore[attr-defined]
+        flight.before_run = start_fake
         flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"))
         return flight, fleet_holder["fleet"]
 
@@ -96,7 +97,7 @@ def test_a_crazyflie_lost_mid_flight_is_reported_and_the_others_finish(flight_ov
     for drone in ("cf1", "cf3", "cf4"):
         assert report[drone]["final_state"] == "landed" and report[drone]["land"] == 1, report[drone]
         assert not any("landing" in e["reason"] for e in summary["safety_events"][drone])
-    facts = flight_facts(flight.record, __import__("shared.scenario", fromlist=["x"]).load_scenario(GATE))
+    facts = flight_facts(flight.record, load_scenario(GATE))
     assert facts.outside_m <= 0.1
 
 

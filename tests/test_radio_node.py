@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from services.radio_bridge.node import RadioNode
+from services.radio_bridge.node import STOP_REASON, RadioNode
 from services.radio_bridge.sim_backend import SimBackend, SimDrones
 from shared import messages as m
 from shared.scenario import load_scenario
@@ -152,9 +152,7 @@ def test_stopping_lands_the_drones_first() -> None:
     flight.send("swarm/cmd", m.Command, command="takeoff", drones=())  # ignored while stopping
     flight.step(8.0)
     assert not flight.sim.airborne().any()
-    assert all("radio bridge stopping, landing" in flight.reasons(d)[-1] or flight.reasons(d)[-1] == ""
-               for d in flight.sim.ids)
-    assert any("radio bridge stopping" in r for r in flight.reasons("cf1"))
+    assert all(flight.reasons(d)[-1] == STOP_REASON for d in flight.sim.ids)
 
 
 def test_stale_and_future_setpoints_are_not_flown() -> None:

@@ -15,8 +15,6 @@ import numpy as np
 
 from shared.scenario import MocapParams
 
-IDENTITY_QUATERNION = (0.0, 0.0, 0.0, 1.0)
-
 
 class SimMocap:
     """Frames of the drones ``ids`` (those this bridge tracks) from ground-truth samples."""

@@ -11,11 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+from shared.messages import IDENTITY_QUATERNION, Quat, Vec3
 from shared.scenario import MocapParams, Scenario
-
-Vec3 = tuple[float, float, float]
-Quat = tuple[float, float, float, float]
-IDENTITY_QUATERNION: Quat = (0.0, 0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ import numpy as np
 
 from services.radio_bridge.backend import DroneSnapshot, Truth
 from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, radio_budget
-from shared.messages import SAFETY_REASON_PREFIX
+from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX
 from shared.scenario import Scenario
 
 log = logging.getLogger("swarmpath.radio.cflib")
@@ -41,7 +41,6 @@ ESTOP_REPEATS = 3
 SETPOINT_HZ = POSE_HZ = 100.0
 BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
                "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
-IDENTITY = (0.0, 0.0, 0.0, 1.0)
 TOC_CACHE = Path.home() / ".cache" / "swarmpath" / "cflib-toc"
 """cflib's cache of log and parameter tables (a reconnect skips downloading them)."""
 LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = "landed", "taking_off", "flying", "landing", "emergency"
@@ -250,7 +249,7 @@ class CflibBackend:
             if link.state == FLYING and link.reference is not None:
                 position, velocity = link.reference  # streamed every tick: a held drone keeps its hold point
                 link.cf.commander.send_full_state_setpoint(tuple(position), tuple(velocity), (0.0, 0.0, 0.0),
-                                                           IDENTITY, 0.0, 0.0, 0.0)
+                                                           IDENTITY_QUATERNION, 0.0, 0.0, 0.0)
                 link.streaming, link.fresh_setpoint = True, False
             self._watch_battery(link)
 

@@ -27,6 +27,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from shared.files import read_limited
 from shared.scenario import Scenario
 
 FILE_VERSION = 3
@@ -116,13 +117,7 @@ class Fleet:
 def load_fleet(path: str | Path, scenario: Scenario) -> Fleet:
     """Read ``path`` and check it against ``scenario``; :class:`FleetError` (one line) for anything wrong."""
     source = str(path)
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise FleetError(f"{source}: cannot read ({exc.strerror or exc})") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise FleetError(f"{source}: longer than {MAX_FILE_BYTES} bytes, not a fleet file")
+    data = read_limited(path, MAX_FILE_BYTES, FleetError, "a fleet file")
     try:
         raw = yaml.safe_load(data.decode())
     except (yaml.YAMLError, UnicodeDecodeError, RecursionError):
