@@ -17,8 +17,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from services.radio_bridge.safety import SafetyLimits, SafetyMonitor
-from services.radio_bridge.sim_backend import FLYING, SimDrones
+from services.radio_bridge.core import RadioCore
+from services.radio_bridge.safety import SafetyLimits
+from services.radio_bridge.sim_backend import FLYING, SimBackend, SimDrones
 from shared import messages as m
 from shared.scenario import Arena
 
@@ -41,21 +42,21 @@ def bridge_ratio(n: int, seconds: float = 10.0, model: str = "point") -> float:
     encode the truth, n statuses at 10 Hz."""
     sim = flying_swarm(n, model)
     ids = sim.ids
-    safety = SafetyMonitor(n, SafetyLimits(Arena((-50.0, -50.0, 0.0), (50.0, 50.0, 3.0))))
+    core = RadioCore(SimBackend(sim), SafetyLimits(Arena((-50.0, -50.0, 0.0), (50.0, 50.0, 3.0))))
+    everyone = np.arange(n)
     ticks = int(seconds / TICK_S)
     start = time.process_time()
     for k in range(ticks):
         now = k * TICK_S
-        for i, d in enumerate(ids):
+        decoded = []
+        for i in range(n):
             p = sim.position[i] + (0.004, 0.0, 0.0)
             wire = m.encode(m.Setpoint(stamp_ns=k, seq=k, position=tuple(p.tolist()), velocity=(0.4, 0.0, 0.0),
                                        yaw=0.0))
-            sp = m.decode(m.Setpoint, wire)
-            safety.pose_seen(i, now)
-            pos, _ = safety.filter_setpoint(i, np.array(sp.position), now)
-            sim.set_setpoint(d, pos, np.array(sp.velocity))
-        safety.check(now)
-        sim.step(TICK_S)
+            decoded.append(m.decode(m.Setpoint, wire))
+        core.poses(everyone, sim.position.copy(), None, now)
+        core.setpoints(everyone, np.array([s.position for s in decoded]), np.array([s.velocity for s in decoded]), now)
+        core.step(now, TICK_S)
         m.encode(m.SimTruth(stamp_ns=k, seq=k, ids=tuple(ids), positions=tuple(map(tuple, sim.position.tolist())),
                             velocities=tuple(map(tuple, sim.velocity.tolist()))))
         if k % 10 == 0:
@@ -70,7 +71,7 @@ def ratio(n: int, seconds: float = 20.0, model: str = "point") -> float:
     start = time.process_time()
     for k in range(ticks):
         target = sim.position + np.array([0.004, 0.0, 0.0])  # 0.4 m/s along x
-        sim.set_setpoints(target, np.tile([0.4, 0.0, 0.0], (n, 1)))
+        sim.set_setpoints(np.arange(n), target, np.tile([0.4, 0.0, 0.0], (n, 1)))
         sim.step(TICK_S)
         if k % 100 == 0:
             _ = sim.position.tolist()  # what the bridge serialises for the truth message

@@ -3,9 +3,11 @@
 No Zenoh and no wall clock: the same input gives the same output, to the bit. Many runs (a
 sweep, a set of forests) step together as one batch, vectorised over runs and drones.
 
-Each run: ``takeoff`` at t = 0; ``start`` once all its drones have hovered for ``HOVER_S``; ``land``
-once the goal is reached and the drones have settled on their goal slots (or at the time limit);
-done once all have landed.
+Each run follows the mission sequence of ``swarmpath run`` (``swarmpath/mission.py``: take off, hover,
+start, reach the goal and settle, land), and its drones are flown by the radio bridge's own core
+(``services/radio_bridge/core.py``) over the ``sim`` backend: every setpoint passes the same safety rules
+(arena clamp, jump refusal, velocity limits, watchdogs) as in a live flight, and what they did is in the
+summary's ``safety_events``. Everything a tick does is stamped with the time at its end.
 
 Methods:
 
@@ -23,18 +25,22 @@ import numpy as np
 
 from services.follower.core import FollowerBatch, course_heading
 from services.planner.core import REACHED, ApfBatch
-from services.radio_bridge.sim_backend import FLYING, LANDED, SimDrones
+from services.radio_bridge.core import RadioCore
+from services.radio_bridge.safety import SafetyLimits
+from services.radio_bridge.sim_backend import SimBackend, SimDrones
+from shared.messages import SAFETY_REASON_PREFIX
 from shared.obstacles import ObstacleField
 from shared.scenario import Scenario
-from swarmpath.summary import Trajectories, summarize
+from swarmpath.mission import DONE, MissionSequence, MissionTimes, MissionView
+from swarmpath.summary import SafetyEvents, Trajectories, summarize
 
 METHODS = ("swarmpath", "apf")
 TICK_NS = 10_000_000
 TICK_S = TICK_NS / 1e9
-SETTLE_TOLERANCE_M = 0.05
-HOVER_S = 1.0
 DEFAULT_TIME_LIMIT_S = 120.0
-TAKEOFF, MISSION, LANDING, DONE = range(4)
+HARD_STOP_AFTER_S = 120.0
+"""How long past the mission time limit a batch may step at most [s, simulated] (the sequence's own take-off
+and landing limits end every run before that)."""
 
 
 @dataclass
@@ -54,6 +60,7 @@ class TickFrame:
     position: np.ndarray                      # (R, N, 3) simulated truth = mocap [m, world]
     velocity: np.ndarray                      # (R, N, 3) [m/s, world]
     mode: np.ndarray                          # (R, N) drone state index
+    reasons: list[str]                        # (R * N,) each drone's status reason, run-major
 
 
 @dataclass
@@ -97,14 +104,31 @@ class OfflineBatch:
         self.sim = SimDrones([f"r{i}d{k}" for i in range(r) for k in range(n)],
                              np.concatenate([s.start_slots() for s in scenarios]), np.repeat(altitude, n),
                              model=model)
-        self.goal_slots = np.array([s.goal_slots() for s in scenarios])              # (R, N, 3)
-        self.run_phase = np.full(r, TAKEOFF)
-        self.start_s = np.full(r, np.nan)
-        self.land_s = np.full(r, np.nan)
-        self.done_s = np.full(r, np.nan)
-        self.hover_since = np.full(r, np.nan)
+        self.radio = RadioCore(SimBackend(self.sim), SafetyLimits(arena=scenarios[0].arena),
+                               arenas=[s.arena for s in scenarios for _ in range(n)])
+        self.everyone = np.arange(r * n)
+        self.mission = MissionSequence(r, np.array([s.goal_slots() for s in scenarios]),
+                                       MissionTimes(time_limit_s=time_limit_s))
         self.t = 0.0
         self.ticks = 0
+        self._reasons = list(self.sim.reason)
+        self.safety_events: list[SafetyEvents] = [{d: [] for d in s.drone_ids} for s in scenarios]
+        self._event_s: list[dict[str, list[float]]] = [{d: [] for d in s.drone_ids} for s in scenarios]
+
+    @property
+    def start_s(self) -> np.ndarray:
+        """(R,) when each run was started [s, simulated] (NaN: never)."""
+        return self.mission.start_s
+
+    @property
+    def land_s(self) -> np.ndarray:
+        """(R,) when each run was told to land [s, simulated] (NaN: never)."""
+        return self.mission.land_s
+
+    @property
+    def done_s(self) -> np.ndarray:
+        """(R,) when each run had every drone down [s, simulated] (NaN: not yet)."""
+        return self.mission.done_s
 
     def _leader_view(self, positions: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, ...]:
         if self.method == "swarmpath":
@@ -132,47 +156,50 @@ class OfflineBatch:
         reached = self.planner.phase == REACHED
         return reached if self.method == "swarmpath" else reached.reshape(self.r, self.n).all(axis=1)
 
-    def _command(self, runs: np.ndarray, name: str, sent: list[tuple[int, str]]) -> None:
-        if not len(runs):
+    def _command(self, commands: list[tuple[int, str]]) -> None:
+        """The mission sequence's commands: take-off and landing to the radio core, start to the planner."""
+        for name in ("takeoff", "land", "start"):
+            runs = np.array([r for r, c in commands if c == name], dtype=int)
+            if not len(runs):
+                continue
+            drone_idx = (runs[:, None] * self.n + np.arange(self.n)).ravel()
+            if name == "start":
+                self.planner.command("start", runs if self.method == "swarmpath" else drone_idx)
+            else:
+                self.radio.command(name, [self.sim.ids[i] for i in drone_idx])
+
+    def _view(self) -> MissionView:
+        return MissionView(self.sim.mode.reshape(self.r, self.n), self.sim.reason,
+                           self.sim.position.reshape(self.r, self.n, 3), self._planner_done())
+
+    def _note_safety_events(self) -> None:
+        """A drone's safety reason each time it changes, as a recording's statuses show it."""
+        if self.sim.reason == self._reasons:
             return
-        sent.extend((int(i), name) for i in runs)
-        drone_idx = (runs[:, None] * self.n + np.arange(self.n)).ravel()
-        if name in ("takeoff", "land"):
-            self.sim.command(name, [self.sim.ids[i] for i in drone_idx])
-        elif name == "start":
-            self.planner.command("start", runs if self.method == "swarmpath" else drone_idx)
+        for i, (now, before) in enumerate(zip(self.sim.reason, self._reasons, strict=True)):
+            if now != before and now.startswith(SAFETY_REASON_PREFIX):
+                run, k = divmod(i, self.n)
+                drone_id = self.scenarios[run].drone_ids[k]
+                seen = self.safety_events[run][drone_id]
+                if not seen or seen[-1]["reason"] != now[len(SAFETY_REASON_PREFIX):]:
+                    seen.append({"time_s": 0.0, "reason": now[len(SAFETY_REASON_PREFIX):]})
+                    self._event_s[run][drone_id].append(self.t)
+        self._reasons = list(self.sim.reason)
 
     def step(self, frame: bool = True) -> TickFrame | None:
         """One tick of every run; what it produced if ``frame`` (for recorders)."""
-        sent: list[tuple[int, str]] = []
-        if self.ticks == 0:
-            self._command(np.arange(self.r), "takeoff", sent)
-        flying = (self.sim.mode.reshape(self.r, self.n) == FLYING).all(axis=1)
-        self.hover_since = np.where(flying & np.isnan(self.hover_since), self.t, self.hover_since)
-        ready = np.flatnonzero((self.run_phase == TAKEOFF) & (self.t - self.hover_since >= HOVER_S - 1e-9))
-        self._command(ready, "start", sent)
-        self.run_phase[ready] = MISSION
-        self.start_s[ready] = (self.ticks + 1) * TICK_S  # the stamp this tick is recorded with
-
+        now = (self.ticks + 1) * TICK_S  # the stamp of everything this tick does
         setpoint, sp_velocity, offset, link = self._planned()
-        self.sim.set_setpoints(setpoint.reshape(-1, 3), sp_velocity.reshape(-1, 3))
-        self.sim.step(TICK_S)
-        self.t = (self.ticks + 1) * TICK_S
+        self.radio.poses(self.everyone, self.sim.position.copy(), None, now)
+        self.radio.setpoints(self.everyone, setpoint.reshape(-1, 3), sp_velocity.reshape(-1, 3), now)
+        self.radio.step(now, TICK_S)
+        self.t = now
         self.ticks += 1
+        sent = self.mission.step(now, self._view())
+        self._command(sent)
+        self._note_safety_events()
 
         pos = self.sim.position.reshape(self.r, self.n, 3)
-        settled = (np.linalg.norm(pos - self.goal_slots, axis=2) <= SETTLE_TOLERANCE_M).all(axis=1)
-        in_mission = self.run_phase == MISSION
-        overdue = in_mission & (self.t - self.start_s >= self.time_limit_s)
-        finishing = np.flatnonzero(in_mission & ((self._planner_done() & settled) | overdue))
-        self._command(finishing, "land", sent)
-        self.run_phase[finishing] = LANDING
-        self.land_s[finishing] = self.t
-        landed = (self.sim.mode.reshape(self.r, self.n) == LANDED).all(axis=1)
-        finished = (self.run_phase == LANDING) & landed
-        self.run_phase[finished] = DONE
-        self.done_s[finished] = self.t
-
         self.position_now = pos
         self.leader_now = self.planner.positions3() if self.method == "swarmpath" else pos.mean(axis=1)
         if not frame:
@@ -180,11 +207,11 @@ class OfflineBatch:
         lp, lv, phase, progress = self._leader_view(self.planner.positions3(), self._leader_velocity)
         return TickFrame(self.ticks * TICK_NS, sent, lp, lv, phase, progress, setpoint, sp_velocity, offset,
                          link, pos.copy(), self.sim.velocity.reshape(self.r, self.n, 3).copy(),
-                         self.sim.mode.reshape(self.r, self.n).copy())
+                         self.sim.mode.reshape(self.r, self.n).copy(), list(self.sim.reason))
 
     @property
     def done(self) -> bool:
-        return bool((self.run_phase == DONE).all())
+        return self.mission.done
 
     def run(self, on_tick: Callable[[TickFrame], None] | None = None,
             on_progress: Callable[[float], None] | None = None) -> list[RunResult]:
@@ -192,7 +219,7 @@ class OfflineBatch:
         times: list[float] = []
         positions: list[np.ndarray] = []
         leaders: list[np.ndarray] = []
-        hard_stop = self.time_limit_s + 120.0
+        hard_stop = self.time_limit_s + HARD_STOP_AFTER_S
         while not self.done and self.t < hard_stop:
             frame = self.step(frame=on_tick is not None)
             times.append(self.t)
@@ -213,9 +240,13 @@ class OfflineBatch:
             traj = Trajectories(list(sc.drone_ids), t[window] - (self.start_s[i] if started else 0.0),
                                 all_pos[i][:, window])
             result = RunResult(sc, self.method, traj, all_leader[i][window])
-            result.summary = summarize(traj, sc, self.method, None, started=started)
+            events = self.safety_events[i]
+            for drone_id, times_s in self._event_s[i].items():  # relative to the start, as from a recording
+                for event, at in zip(events[drone_id], times_s, strict=True):
+                    event["time_s"] = round(at - (self.start_s[i] if started else 0.0), 3)
+            result.summary = summarize(traj, sc, self.method, None, started=started, safety_events=events)
             results.append(result)
         return results
 
     def _fraction_done(self) -> float:
-        return float(np.mean(self.run_phase) / DONE)
+        return float(np.mean(self.mission.phase) / DONE)

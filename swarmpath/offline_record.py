@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from services.planner.core import PHASES
+from services.radio_bridge.sim_backend import FULL_BATTERY_V
 from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import scenario_metadata
@@ -37,6 +38,7 @@ class FrameRecorder:
         self._ticks = 0
         self._links = np.full(len(self.ids), -2)
         self._modes = np.full(len(self.ids), -1)
+        self._reasons: list[str] = []
 
     def _put(self, key: str, cls: type[m.Message], stamp: int, **fields: object) -> None:
         seq = self._seq.get(key, 0)
@@ -56,7 +58,9 @@ class FrameRecorder:
                 points = tuple(map(tuple, self.batch.planner.preview(r).tolist()))
                 self._put(k.leader_path, m.LeaderPath, stamp, points=points)
         links_changed = not np.array_equal(frame.link[r], self._links)
-        modes_changed = not np.array_equal(frame.mode[r], self._modes)
+        reasons = frame.reasons[r * len(self.ids):(r + 1) * len(self.ids)]
+        status_due = (not np.array_equal(frame.mode[r], self._modes) or reasons != self._reasons
+                      or self._ticks % STATUS_EVERY_TICKS == 0)
         for i, drone in enumerate(self.ids):
             self._put(k.setpoint(drone), m.Setpoint, stamp, position=tuple(frame.setpoint[r, i].tolist()),
                       velocity=tuple(frame.setpoint_velocity[r, i].tolist()), yaw=0.0)
@@ -67,13 +71,13 @@ class FrameRecorder:
                 self._put(k.link(drone), m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
                           target=self.obstacle_names[obstacle] if obstacle >= 0 else "",
                           offset=tuple(frame.offset[r, i].tolist()))
-            if modes_changed or self._ticks % STATUS_EVERY_TICKS == 0:
+            if status_due:
                 self._put(k.status(drone), m.DroneStatus, stamp, state=m.DRONE_STATES[frame.mode[r, i]],
-                          battery_v=4.15, link_quality=1.0, reason="")
+                          battery_v=FULL_BATTERY_V, link_quality=1.0, reason=reasons[i])
         self._put(k.sim_truth, m.SimTruth, stamp, ids=tuple(self.ids),
                   positions=tuple(map(tuple, frame.position[r].tolist())),
                   velocities=tuple(map(tuple, frame.velocity[r].tolist())))
-        self._links, self._modes = frame.link[r].copy(), frame.mode[r].copy()
+        self._links, self._modes, self._reasons = frame.link[r].copy(), frame.mode[r].copy(), reasons
         self._ticks += 1
 
     def close(self) -> None:

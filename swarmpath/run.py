@@ -11,13 +11,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import signal
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import zenoh
 
 from services.radio_bridge.node import STOP_LANDING_TIMEOUT_S
@@ -28,7 +27,7 @@ from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
-from swarmpath.offline import HOVER_S
+from swarmpath.mission import UNKNOWN, MissionSequence, MissionTimes, MissionView
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.router import READY_LINE
 from swarmpath.summary import format_summary, summarize_recording
@@ -37,11 +36,9 @@ log = logging.getLogger("swarmpath.run")
 
 EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED, EXIT_DEGRADED = 0, 1, 2, 3, 4
 SURVIVABLE = ("follower", "mocap")  # once airborne, the radio bridge's safety rules cover these
-DOWN_STATES = ("landed", "landing", "emergency")
 READY_TIMEOUT_S = 30.0
 TAKEOFF_TIMEOUT_S = 30.0
 LAND_TIMEOUT_S = 30.0
-SETTLE_TOLERANCE_M = 0.05
 AUTO_GROUPING_ABOVE = 8
 AUTO_GROUP_SIZE = 10
 FRESH = FreshnessRule()
@@ -127,34 +124,15 @@ class MissionWatch:
     def missing_tokens(self, expected: set[str]) -> set[str]:
         return self.presence.missing(expected)
 
-    def flying(self) -> list[str]:
-        """Drones still on the mission (not landed, landing or cut off)."""
-        return [d for d in self.scenario.drone_ids
-                if d not in self.status or self.status[d].state not in DOWN_STATES]
-
-    def at_goal(self) -> bool:
-        """The leader has arrived and every drone still flying has settled on its goal slot."""
-        if not self.flying():
-            return True  # nobody left to wait for
-        if self.leader is None or self.leader.phase != "reached":
-            return False
-        slots = dict(zip(self.scenario.drone_ids, self.scenario.goal_slots(), strict=True))
-        for d in self.flying():
-            pose = self.pose.get(d)
-            if pose is None or math.dist(pose.position, slots[d]) > SETTLE_TOLERANCE_M:
-                return False
-        return True
-
-    def took_off(self) -> bool:
-        """Every drone flying, or brought down by the safety rules."""
-        return all(self.status.get(d) is not None and (
-            self.status[d].state == "flying"
-            or (self.status[d].state in DOWN_STATES and self.status[d].reason.startswith(m.SAFETY_REASON_PREFIX)))
-            for d in self.scenario.drone_ids)
-
-    def all_down(self) -> bool:
-        return all(self.status.get(d) is not None and self.status[d].state in ("landed", "emergency")
-                   for d in self.scenario.drone_ids)
+    def view(self) -> MissionView:
+        """What the mission sequence needs, as one run: states, reasons and poses per drone, the leader."""
+        ids = self.scenario.drone_ids
+        state = np.array([[m.DRONE_STATES.index(self.status[d].state) if d in self.status else UNKNOWN
+                           for d in ids]])
+        reasons = [self.status[d].reason if d in self.status else "" for d in ids]
+        position = np.array([[self.pose[d].position if d in self.pose else (np.nan,) * 3 for d in ids]], dtype=float)
+        reached = np.array([self.leader is not None and self.leader.phase == "reached"])
+        return MissionView(state, reasons, position, reached)
 
     def close(self) -> None:
         for entity in reversed(self._entities):
@@ -207,16 +185,20 @@ class Mission:
                 continue
             raise RunError(f"lost sight of {name}: its liveliness token is gone", EXIT_PROCESS_FAILED)
 
-    def _wait(self, watch: MissionWatch, done: Callable[[], bool], timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            watch.refresh(0.05)
-            self._check_processes()
-            self._check_presence(watch)
-            if done():
-                return
+    def _watch_once(self, watch: MissionWatch) -> None:
+        """Wait briefly for news; fail the run if a process died or a service went out of reach."""
+        watch.refresh(0.05)
+        self._check_processes()
+        self._check_presence(watch)
+
+    def _wait_ready(self, watch: MissionWatch) -> None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while watch.missing_tokens(set(self.expected)):
+            self._watch_once(watch)
             if time.monotonic() > deadline:
-                raise RunError(f"timed out after {timeout_s:.0f} s waiting for {what}", EXIT_MISSION_FAILED)
+                missing = sorted(self.expected[k] for k in watch.missing_tokens(set(self.expected)))
+                raise RunError(f"timed out after {READY_TIMEOUT_S:.0f} s waiting for services to become ready: "
+                               f"not ready: {', '.join(missing)}", EXIT_PROCESS_FAILED)
 
     def start_processes(self) -> list[str]:
         """Start the router (unless joining one) and every service; the endpoints to connect to."""
@@ -276,28 +258,21 @@ class Mission:
                 seq += 1
                 log.info("sent %s", command)
 
+            sequence = MissionSequence(1, self.scenario.goal_slots()[None], MissionTimes(
+                takeoff_timeout_s=TAKEOFF_TIMEOUT_S, time_limit_s=self.args.timeout, land_timeout_s=LAND_TIMEOUT_S))
             try:
-                try:
-                    self._wait(watch, lambda: not watch.missing_tokens(set(self.expected)), READY_TIMEOUT_S,
-                               "services to become ready")
-                except RunError as exc:
-                    missing = sorted(self.expected[k] for k in watch.missing_tokens(set(self.expected)))
-                    if missing:
-                        raise RunError(f"{exc}: not ready: {', '.join(missing)}", EXIT_PROCESS_FAILED) from None
-                    raise
+                self._wait_ready(watch)
                 log.info("all %d services ready", len(self.expected))
                 self.ready = True
-                send("takeoff")
-                self.airborne = True
-                self._wait(watch, watch.took_off, TAKEOFF_TIMEOUT_S, "take-off")
-                hover_until = time.monotonic() + HOVER_S  # a mission step, as in swarmpath experiment
-                self._wait(watch, lambda: time.monotonic() >= hover_until, HOVER_S + 5, "hover")
-                send("start")
-                started = time.monotonic()
-                self._wait(watch, watch.at_goal, self.args.timeout, "the swarm to reach the goal")
-                log.info("goal reached after %.1f s", time.monotonic() - started)
-                send("land")
-                self._wait(watch, watch.all_down, LAND_TIMEOUT_S, "landing")
+                while not sequence.done:  # the mission steps of swarmpath experiment, on the wall clock
+                    self._watch_once(watch)
+                    for _, command in sequence.step(time.monotonic(), watch.view()):
+                        if command == "land" and sequence.failure[0] is None:
+                            log.info("goal reached after %.1f s", time.monotonic() - sequence.start_s[0])
+                        send(command)
+                        self.airborne = self.airborne or command == "takeoff"
+                if sequence.failure[0] is not None:
+                    raise RunError(sequence.failure[0], EXIT_MISSION_FAILED)
             except BaseException:
                 if self.airborne:
                     try:

@@ -212,3 +212,29 @@ def test_followers_keep_their_distance_even_in_a_tight_formation(tmp_path: Path)
     pos = result.trajectories.positions
     gaps = [np.linalg.norm(pos[i] - pos[j], axis=1).min() for i in range(4) for j in range(i + 1, 4)]
     assert min(gaps) >= 0.22  # 0.25 m asked; the drones' tracking lag eats a little
+
+
+def test_offline_runs_fly_through_the_radio_bridges_safety_rules(tmp_path: Path) -> None:
+    """An arena that ends inside the goal formation: the front drones' setpoints are clamped into it, as the
+    radio bridge would, the drones never leave it, and the events are in the summary and the recording."""
+    import dataclasses
+
+    from shared.scenario import Arena
+    from swarmpath.offline_record import FrameRecorder
+
+    gate = load_scenario(SCENARIOS / "gate.yaml")
+    tight = dataclasses.replace(gate, arena=Arena((-4.0, -3.0, 0.0), (2.3, 3.0, 2.0)))
+    assert tight.goal_slots()[:, 0].max() > 2.3  # a goal slot the arena does not hold
+    batch = OfflineBatch([tight], time_limit_s=25.0)
+    record = tmp_path / "tight.mcap"
+    recorder = FrameRecorder(record, batch)
+    result = batch.run(on_tick=recorder.record)[0]
+    recorder.close()
+    summary = result.summary
+    assert result.trajectories.positions[..., 0].max() <= 2.3 + 0.005  # the tracking overshoots by < 1 mm
+    assert not summary["reached_goal"]  # it cannot settle on a slot outside the arena; the time limit lands it
+    reasons = {e["reason"] for events in summary["safety_events"].values() for e in events}
+    assert "setpoint outside the arena, clamped" in reasons
+    assert batch.mission.failure == ["timed out after 25 s waiting for the swarm to reach the goal"]
+    assert summarize_recording(record, tight)["safety_events"] == summary["safety_events"]
+

@@ -81,14 +81,16 @@ def test_a_fast_velocity_feed_forward_cannot_fly_a_drone_out_of_the_arena() -> N
 def test_velocity_is_capped_and_its_outward_part_removed_near_the_edge() -> None:
     flight = Flight()
     lo, hi = np.array(flight.scenario.arena.min), np.array(flight.scenario.arena.max)
-    safe, why = flight.node.safety.safe_velocity(np.array([0.0, 0.0, 1.0]), np.array([30.0, 40.0, 0.0]))
-    np.testing.assert_allclose(np.linalg.norm(safe), flight.node.safety.limits.max_speed_mps)
-    assert "capped" in why
+    safety = flight.node.safety
     near_edge = np.array([hi[0] - 0.1, lo[1] + 0.1, 1.0])
-    safe, why = flight.node.safety.safe_velocity(near_edge, np.array([0.5, -0.5, 0.2]))
-    np.testing.assert_allclose(safe, [0.0, 0.0, 0.2])
-    safe, _ = flight.node.safety.safe_velocity(near_edge, np.array([-0.5, 0.5, 0.0]))  # inward: kept
-    np.testing.assert_allclose(safe, [-0.5, 0.5, 0.0])
+    positions = np.array([[0.0, 0.0, 1.0], near_edge, near_edge])
+    velocities = np.array([[30.0, 40.0, 0.0], [0.5, -0.5, 0.2], [-0.5, 0.5, 0.0]])
+    safe, events = safety.safe_velocities(np.arange(3), positions, velocities)
+    np.testing.assert_allclose(np.linalg.norm(safe[0]), safety.limits.max_speed_mps)
+    np.testing.assert_allclose(safe[1], [0.0, 0.0, 0.2])
+    np.testing.assert_allclose(safe[2], [-0.5, 0.5, 0.0])  # inward: kept
+    assert [(e.drone, "capped" in e.reason, "edge" in e.reason) for e in events] == [(0, True, False),
+                                                                                   (1, False, True)]
 
 
 def test_a_measured_pose_outside_the_arena_holds_inside_then_lands() -> None:
@@ -176,8 +178,8 @@ class HardwareLike(SimBackend):
         super().__init__(drones)
         self.forwarded: list[tuple[str, tuple[float, ...]]] = []
 
-    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
-        self.forwarded.append((drone_id, tuple(position)))
+    def forward_poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
+        self.forwarded += [(self.ids[i], tuple(p)) for i, p in zip(idx, positions, strict=True)]
 
     def truth(self):
         return None

@@ -12,16 +12,25 @@ ARENA = Arena((-4.0, -3.0, 0.0), (3.0, 3.0, 2.0))
 
 def flying_monitor() -> SafetyMonitor:
     mon = SafetyMonitor(2, SafetyLimits(arena=ARENA))
-    for i in range(2):
-        mon.airborne(i, 0.0, True)
-        mon.pose_seen(i, 0.0)
+    mon.set_airborne(0.0, np.array([True, True]))
+    mon.poses_seen(np.arange(2), 0.0)
     return mon
 
 
-def feed(mon: SafetyMonitor, t: float, drones=(0, 1), setpoint=(0.0, 0.0, 1.0)) -> None:
+def pose(mon: SafetyMonitor, i: int, t: float) -> None:
+    mon.poses_seen(np.array([i]), t)
+
+
+def setpoint(mon: SafetyMonitor, i: int, position, t: float) -> tuple[np.ndarray | None, object]:
+    """One drone's setpoint through the filter: the position to track (None if refused) and its event."""
+    accepted, clamped, events = mon.filter_setpoints(np.array([i]), np.array([position], dtype=float), t)
+    return (clamped[0] if accepted[0] else None), (events[0] if events else None)
+
+
+def feed(mon: SafetyMonitor, t: float, drones=(0, 1), position=(0.0, 0.0, 1.0)) -> None:
     for i in drones:
-        mon.pose_seen(i, t)
-        mon.filter_setpoint(i, np.array(setpoint), t)
+        pose(mon, i, t)
+        setpoint(mon, i, position, t)
 
 
 def test_setpoints_stopping_hold_then_land() -> None:
@@ -29,13 +38,13 @@ def test_setpoints_stopping_hold_then_land() -> None:
     feed(mon, 0.0)
     for t in np.arange(0.01, 0.3, 0.01):
         feed(mon, t, drones=(1,))  # drone 0's follower is gone; drone 1 goes on
-        mon.pose_seen(0, t)
+        pose(mon, 0, t)
         assert mon.check(t) == []
     t, events = 0.3, []
     while t < 2.5:
         t += 0.01
         feed(mon, t, drones=(1,))
-        mon.pose_seen(0, t)
+        pose(mon, 0, t)
         events += [(round(t, 2), e.drone, e.action) for e in mon.check(t)]
     assert [(d, a) for _, d, a in events] == [(0, HOLD), (0, LAND)]
     assert 0.3 <= events[0][0] <= 0.32 and 2.0 <= events[1][0] <= 2.02
@@ -44,20 +53,20 @@ def test_setpoints_stopping_hold_then_land() -> None:
 def test_setpoints_coming_back_end_the_hold() -> None:
     mon = flying_monitor()
     feed(mon, 0.0)
-    mon.pose_seen(0, 0.2)
-    mon.pose_seen(1, 0.2)
+    pose(mon, 0, 0.2)
+    pose(mon, 1, 0.2)
     assert [e.action for e in mon.check(0.35)] == [HOLD, HOLD]
     feed(mon, 0.4)
     assert mon.check(0.41) == []
-    assert not mon.drones[0].holding
+    assert not mon.holding[0]
 
 
 def test_stale_mocap_lands_even_with_setpoints() -> None:
     mon = flying_monitor()
     for t in np.arange(0.0, 1.0, 0.01):
-        mon.filter_setpoint(0, np.array([0.0, 0.0, 1.0]), t)
-        mon.pose_seen(1, t)
-        mon.filter_setpoint(1, np.array([0.0, 0.0, 1.0]), t)
+        setpoint(mon, 0, (0.0, 0.0, 1.0), t)
+        pose(mon, 1, t)
+        setpoint(mon, 1, (0.0, 0.0, 1.0), t)
         events = mon.check(t)
         if events:
             break
@@ -67,17 +76,17 @@ def test_stale_mocap_lands_even_with_setpoints() -> None:
 
 def test_out_of_arena_setpoints_are_clamped_and_jumps_refused() -> None:
     mon = flying_monitor()
-    position, event = mon.filter_setpoint(0, np.array([10.0, 0.0, 1.0]), 0.0)
+    position, event = setpoint(mon, 0, (10.0, 0.0, 1.0), 0.0)
     np.testing.assert_array_equal(position, [3.0, 0.0, 1.0])
     assert "outside the arena" in event.reason
-    position, event = mon.filter_setpoint(0, np.array([2.0, 0.0, 1.0]), 0.01)
+    position, event = setpoint(mon, 0, (2.0, 0.0, 1.0), 0.01)
     assert position is None and "jump of 1.00 m refused" in event.reason
-    position, event = mon.filter_setpoint(0, np.array([2.9, 0.0, 1.0]), 0.02)
+    position, event = setpoint(mon, 0, (2.9, 0.0, 1.0), 0.02)
     assert position is not None and event is None
 
 
 def test_landed_drones_are_not_watched() -> None:
     mon = SafetyMonitor(1, SafetyLimits(arena=ARENA))
     assert mon.check(100.0) == []
-    mon.airborne(0, 100.0, True)
+    mon.set_airborne(100.0, np.array([True]))
     assert [e.action for e in mon.check(100.3)] == [LAND]  # took off without mocap: land at once

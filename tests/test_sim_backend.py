@@ -93,7 +93,7 @@ def test_hover_holds_within_2_cm() -> None:
     hover = sim.position.copy()
     worst = 0.0
     for _ in range(500):  # 5 s of setpoints computed from noisy (0.5 mm) mocap of a hovering drone
-        sim.set_setpoints(hover + rng.normal(0, 0.0005, hover.shape), np.zeros_like(hover))
+        sim.set_setpoints(np.arange(len(hover)), hover + rng.normal(0, 0.0005, hover.shape), np.zeros_like(hover))
         sim.step(0.01)
         worst = max(worst, float(np.abs(sim.position[:, 2] - 1.0).max()))
     assert worst < 0.02

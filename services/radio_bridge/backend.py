@@ -1,8 +1,8 @@
 """The radio bridge's port to the drones: a small protocol every backend implements, and the registry
 ``--backend`` picks from (the way Crazyswarm2's server swaps its ``sim`` and ``cflib`` backends).
 
-The node speaks to drones only through this: commands, setpoints, forwarding mocap poses, stepping, and
-a snapshot per drone. The safety rules sit in front of it, whatever the backend.
+The radio core (``core.py``) speaks to drones only through this: commands, setpoints, forwarding mocap
+poses, stepping, and a snapshot per drone. The safety rules sit in front of it, whatever the backend.
 """
 
 from __future__ import annotations
@@ -50,11 +50,13 @@ class DroneBackend(Protocol):
     def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
         """Hold where it is, or at ``at`` [m, world], until further setpoints (or a landing)."""
 
-    def set_setpoint(self, drone_id: str, position: np.ndarray, velocity: np.ndarray) -> bool:
-        """Track ``position`` [m, world] with ``velocity`` [m/s, world] feed-forward; False if not flying."""
+    def set_setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """Drones ``idx`` (k,) track ``positions`` (k, 3) [m, world] with ``velocities`` (k, 3) [m/s, world]
+        feed-forward; a drone not flying ignores its setpoint."""
 
-    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
-        """A fresh mocap pose [m, world; quaternion x, y, z, w] for the drone's own estimator."""
+    def forward_poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
+        """Fresh mocap poses of drones ``idx`` (k,): positions (k, 3) [m, world], orientations (k, 4)
+        [quaternion x, y, z, w], for the drones' own estimators."""
 
     def set_reason(self, i: int, reason: str) -> None:
         """Record why drone ``i`` is doing what it does (a safety event), for its status."""

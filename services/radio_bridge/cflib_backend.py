@@ -206,24 +206,25 @@ class CflibBackend:
                 link.reference, link.fresh_setpoint = (np.asarray(here, dtype=float), np.zeros(3)), True
             link.reason = reason
 
-    def set_setpoint(self, drone_id: str, position: np.ndarray, velocity: np.ndarray) -> bool:
-        link = self.links[self.index[drone_id]]
-        if link.state != FLYING or not self._usable(link):
-            return False
-        link.reference, link.fresh_setpoint = (np.asarray(position, dtype=float), np.asarray(velocity, float)), True
-        return True
+    def set_setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """Kept per drone and streamed by ``step`` (every tick, so a held drone keeps its hold point)."""
+        for i, position, velocity in zip(idx.tolist(), positions, velocities, strict=True):
+            link = self.links[i]
+            if link.state == FLYING and self._usable(link):
+                link.reference, link.fresh_setpoint = (np.array(position, dtype=float), np.array(velocity, float)), True
 
-    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
-        """Forward a fresh mocap pose; the first one (mocap is live for this drone) resets its estimator."""
-        link = self.links[self.index[drone_id]]
-        if link.lost:
-            return
-        link.cf.extpos.send_extpose(*map(float, position), *map(float, orientation))
-        if not link.estimator_reset and link.state == LANDED:
-            link.cf.param.set_value("kalman.resetEstimation", 1)
-            link.cf.param.set_value("kalman.resetEstimation", 0)
-            link.estimator_reset = True
-            log.info("%s: mocap live, estimator reset", link.drone.id)
+    def forward_poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
+        """Forward fresh mocap poses; a drone's first one (mocap is live for it) resets its estimator."""
+        for i, position, orientation in zip(idx.tolist(), positions.tolist(), orientations.tolist(), strict=True):
+            link = self.links[i]
+            if link.lost:
+                continue
+            link.cf.extpos.send_extpose(*position, *orientation)
+            if not link.estimator_reset and link.state == LANDED:
+                link.cf.param.set_value("kalman.resetEstimation", 1)
+                link.cf.param.set_value("kalman.resetEstimation", 0)
+                link.estimator_reset = True
+                log.info("%s: mocap live, estimator reset", link.drone.id)
 
     def set_reason(self, i: int, reason: str) -> None:
         self.links[i].reason = reason

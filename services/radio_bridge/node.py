@@ -13,7 +13,8 @@ import time
 import numpy as np
 
 from services.radio_bridge.backend import DroneBackend, DroneSnapshot
-from services.radio_bridge.safety import HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
+from services.radio_bridge.core import RadioCore
+from services.radio_bridge.safety import SafetyLimits
 from shared import messages as m
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
 from shared.runtime import RateLoop, ServiceContext
@@ -25,15 +26,16 @@ STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
 
 
 class RadioNode:
-    """Runs the backend at ``rate_hz``; its dt is the loop's measured period. Publishes ground truth only
-    if the backend has one (a simulator)."""
+    """Runs the radio core over the backend at ``rate_hz``; its dt is the loop's measured period. Publishes
+    ground truth only if the backend has one (a simulator)."""
 
     def __init__(self, ctx: ServiceContext, backend: DroneBackend, rate_hz: float = 100.0) -> None:
         assert ctx.scenario is not None
         self.ctx, self.rate_hz = ctx, rate_hz
         sc = ctx.scenario
         self.drones = backend
-        self.safety = SafetyMonitor(len(sc.drone_ids), SafetyLimits(arena=sc.arena))
+        self.core = RadioCore(backend, SafetyLimits(arena=sc.arena), on_event=self._log_event)
+        self.safety = self.core.safety
         self.pose_rule = FreshnessRule(max_age_s=self.safety.limits.pose_stale_s)
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
         self.setpoint_rule = FreshnessRule()
@@ -46,6 +48,9 @@ class RadioNode:
         self._last_status = -1e9
         self._previous = self._state_and_reason()
 
+    def _log_event(self, drone_id: str, reason: str, _now_s: float) -> None:
+        self.ctx.log.warning("%s: %s", drone_id, reason)
+
     def _apply_inputs(self, now_s: float, now_ns: int) -> None:
         latest, queued = self.ctx.mailbox.take()
         for key, payload in queued:
@@ -55,50 +60,30 @@ class RadioNode:
             if self.stopping and cmd.command != "estop":
                 continue  # landing before exit: only an emergency stop may still change that
             self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones)[:200] or "all")
-            self.drones.command(cmd.command, cmd.drones)
+            self.core.command(cmd.command, cmd.drones)
+        poses: list[tuple[int, m.Pose]] = []
+        setpoints: list[tuple[int, m.Setpoint]] = []
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
             if parsed is None or parsed[0] not in self.drones.index:
                 continue
             drone_id, topic = parsed
             i = self.drones.index[drone_id]
-            if topic == "pose":
+            if topic == "pose":  # a stale pose is not seen: the mocap watchdog keeps counting
                 pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now_ns)
-                if pose is not None:  # a stale pose is not seen: the mocap watchdog keeps counting
-                    self.safety.pose_seen(i, now_s, np.array(pose.position))
-                    self.drones.forward_pose(drone_id, np.array(pose.position), np.array(pose.orientation))
-            elif topic == "setpoint":
+                if pose is not None:
+                    poses.append((i, pose))
+            elif topic == "setpoint":  # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
                 sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
-                if sp is None:  # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
-                    continue
-                position, event = self.safety.filter_setpoint(i, np.array(sp.position), now_s)
-                if event is not None:
-                    self._report(event)
-                if position is None:
-                    continue
-                velocity, why = self.safety.safe_velocity(position, np.array(sp.velocity))
-                if why is not None:
-                    self._report(SafetyEvent(i, "", why))
-                self.drones.set_setpoint(drone_id, position, velocity)
-
-    def _report(self, event: SafetyEvent) -> None:
-        drone_id = self.drones.ids[event.drone]
-        if self.drones.snapshot(event.drone).reason != event.reason:
-            self.ctx.log.warning("%s: %s", drone_id, event.reason)
-        if event.action == HOLD:
-            self.drones.hold(drone_id, event.reason)
-        elif event.action == HOLD_AT:
-            self.drones.hold(drone_id, event.reason, at=event.target)
-        elif event.action == LAND:
-            self.drones.command("land", [drone_id], event.reason)
-        else:
-            self.drones.set_reason(event.drone, event.reason)
-
-    def _watch(self, now_s: float) -> None:
-        for i, up in enumerate(self.drones.airborne()):
-            self.safety.airborne(i, now_s, bool(up))
-        for event in self.safety.check(now_s):
-            self._report(event)
+                if sp is not None:
+                    setpoints.append((i, sp))
+        if poses:
+            self.core.poses(np.array([i for i, _ in poses]), np.array([p.position for _, p in poses], dtype=float),
+                            np.array([p.orientation for _, p in poses], dtype=float), now_s)
+        if setpoints:
+            self.core.setpoints(np.array([i for i, _ in setpoints]),
+                                np.array([s.position for _, s in setpoints], dtype=float),
+                                np.array([s.velocity for _, s in setpoints], dtype=float), now_s)
 
     def _snapshots(self) -> list[DroneSnapshot]:
         return [self.drones.snapshot(i) for i in range(len(self.drones.ids))]
@@ -119,15 +104,14 @@ class RadioNode:
         if up:
             self.ctx.log.warning("stopping with %d drone(s) in the air: landing them first "
                                  "(signal again to stop at once)", len(up))
-            self.drones.command("land", up, STOP_REASON)
+            self.core.command("land", up, STOP_REASON)
         return bool(self.drones.airborne().any())
 
     def tick(self, now_s: float, now_ns: int, dt: float) -> None:
         """One loop iteration at ``now_s`` [s, monotonic] / ``now_ns`` [ns, wall clock]: read inputs, apply
         the safety rules, advance the backend by ``dt`` [s], publish truth and (when due) statuses."""
         self._apply_inputs(now_s, now_ns)
-        self._watch(now_s)
-        self.drones.step(dt)
+        self.core.step(now_s, dt)
         truth = self.drones.truth()
         if truth is not None and self.truth_out is not None:
             self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids,

@@ -138,11 +138,12 @@ class SimDrones:
         self.reference_velocity[i] = velocity
         return True
 
-    def set_setpoints(self, positions: np.ndarray, velocities: np.ndarray) -> None:
-        """Setpoints for every drone at once (N, 3) [m, m/s, world]; only flying drones take theirs."""
-        flying = self.mode == FLYING
-        self.reference[flying] = positions[flying]
-        self.reference_velocity[flying] = velocities[flying]
+    def set_setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """Setpoints of drones ``idx`` (k,): positions and velocities (k, 3) [m, m/s, world]; only flying
+        drones take theirs."""
+        flying = self.mode[idx] == FLYING
+        self.reference[idx[flying]] = positions[flying]
+        self.reference_velocity[idx[flying]] = velocities[flying]
 
     def step(self, dt: float) -> None:
         """Advance the simulation by ``dt`` [s]; flight states change at the end of a step (take-off
@@ -257,10 +258,10 @@ class SimBackend:
     def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
         self.sim.hold(drone_id, reason, at)
 
-    def set_setpoint(self, drone_id: str, position: np.ndarray, velocity: np.ndarray) -> bool:
-        return self.sim.set_setpoint(drone_id, position, velocity)
+    def set_setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> None:
+        self.sim.set_setpoints(idx, positions, velocities)
 
-    def forward_pose(self, drone_id: str, position: np.ndarray, orientation: np.ndarray) -> None:
+    def forward_poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
         """A simulated drone knows where it is: mocap poses are not needed on board."""
 
     def set_reason(self, i: int, reason: str) -> None:

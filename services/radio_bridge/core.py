@@ -1,0 +1,77 @@
+"""The radio bridge's decisions over any backend, on a clock passed in. Pure: no Zenoh, deterministic.
+
+Commands, fresh mocap poses and setpoints go through the safety rules (``safety.py``) into the backend;
+what the rules decide is put in the drones' status reasons and reported to ``on_event``. The radio node
+drives it from the bus on the wall clock; the offline runner drives the same core, with the ``sim``
+backend, on its virtual clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from services.radio_bridge.backend import DroneBackend
+from services.radio_bridge.safety import HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
+from shared.messages import IDENTITY_QUATERNION
+from shared.scenario import Arena
+
+EventSink = Callable[[str, str, float], None]
+"""Called with (drone id, reason, time [s]) when a safety rule changes what a drone does or why."""
+
+
+class RadioCore:
+    """``backend``'s drones behind one :class:`SafetyMonitor`; every method takes drone indices (the
+    backend's order) and arrays, so a batch of many runs costs a few NumPy calls per tick."""
+
+    def __init__(self, backend: DroneBackend, limits: SafetyLimits, arenas: Sequence[Arena] | None = None,
+                 on_event: EventSink | None = None) -> None:
+        self.drones = backend
+        self.safety = SafetyMonitor(len(backend.ids), limits, arenas)
+        self.on_event = on_event
+        self.now_s = 0.0
+
+    def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
+        """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty)."""
+        self.drones.command(name, drones, reason)
+
+    def poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray | None, now_s: float) -> None:
+        """Fresh mocap poses of drones ``idx``: positions (k, 3) [m, world], orientations (k, 4) [x, y, z, w]
+        (None: unknown, identity sent); seen by the watchdogs and forwarded to the drones' estimators."""
+        self.safety.poses_seen(idx, now_s, positions)
+        if orientations is None:
+            orientations = np.broadcast_to(np.array(IDENTITY_QUATERNION), (len(idx), 4))
+        self.drones.forward_poses(idx, positions, orientations)
+
+    def setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray, now_s: float) -> None:
+        """Setpoints of drones ``idx`` (distinct): positions (k, 3) [m, world], velocities (k, 3) [m/s, world],
+        clamped, jump-checked and velocity-limited before the backend sees them."""
+        accepted, clamped, events = self.safety.filter_setpoints(idx, positions, now_s)
+        taken = np.asarray(idx)[accepted]
+        safe, velocity_events = self.safety.safe_velocities(taken, clamped[accepted], velocities[accepted])
+        for event in events + velocity_events:
+            self.report(event, now_s)
+        self.drones.set_setpoints(taken, clamped[accepted], safe)
+
+    def step(self, now_s: float, dt: float) -> None:
+        """The watchdogs at ``now_s`` [s], then the backend advanced by ``dt`` [s]."""
+        self.now_s = now_s
+        self.safety.set_airborne(now_s, self.drones.airborne())
+        for event in self.safety.check(now_s):
+            self.report(event, now_s)
+        self.drones.step(dt)
+
+    def report(self, event: SafetyEvent, now_s: float) -> None:
+        """Carry out ``event`` (hold, hold at, land, or just its reason) on its drone."""
+        drone_id = self.drones.ids[event.drone]
+        if self.on_event is not None and self.drones.snapshot(event.drone).reason != event.reason:
+            self.on_event(drone_id, event.reason, now_s)
+        if event.action == HOLD:
+            self.drones.hold(drone_id, event.reason)
+        elif event.action == HOLD_AT:
+            self.drones.hold(drone_id, event.reason, at=event.target)
+        elif event.action == LAND:
+            self.drones.command("land", [drone_id], event.reason)
+        else:
+            self.drones.set_reason(event.drone, event.reason)
