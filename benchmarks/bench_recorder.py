@@ -44,7 +44,7 @@ with zenoh.open(zenoh_config(connect=[endpoint])) as s:
             pubs[(d, "pose")].put(m.encode(m.Pose(stamp_ns=stamp, seq=k, position=P, orientation=(*Z, 1.0))))
             pubs[(d, "setpoint")].put(m.encode(m.Setpoint(stamp_ns=stamp, seq=k, position=P, velocity=Z, yaw=0.0)))
             pubs[(d, "status")].put(m.encode(m.DroneStatus(stamp_ns=stamp, seq=k, state="flying", battery_v=4.0,
-                                                           link_quality=1.0, reason="")))
+                                                           link_quality=1.0, link_latency_s=0.0, reason="")))
             pubs[(d, "link")].put(m.encode(m.Link(stamp_ns=stamp, seq=k, kind="leader", target="", offset=Z)))
             sent += 4
         delay = start + (k + 1) / 100 - time.monotonic()

@@ -61,7 +61,8 @@ def bridge_ratio(n: int, seconds: float = 10.0, model: str = "point") -> float:
                             velocities=tuple(map(tuple, sim.velocity.tolist()))))
         if k % 10 == 0:
             for _ in range(n):
-                m.encode(m.DroneStatus(stamp_ns=k, seq=k, state="flying", battery_v=4.0, link_quality=1.0, reason=""))
+                m.encode(m.DroneStatus(stamp_ns=k, seq=k, state="flying", battery_v=4.0, link_quality=1.0,
+                                        link_latency_s=0.0, reason=""))
     return seconds / (time.process_time() - start)
 
 

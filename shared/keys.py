@@ -81,6 +81,9 @@ class Keys:
     def alive_all(self) -> str:
         return f"{self.ns}/alive/**"
 
+    def mocap_status(self, instance: str) -> str:
+        return f"{self.ns}/mocap/{instance}/status"
+
     def svc_status(self, service: str, instance: str) -> str:
         return f"{self.ns}/svc/{service}/{instance}/status"
 
@@ -115,6 +118,8 @@ class Keys:
             return _DRONE_TOPICS.get(parts[2])
         if len(parts) == 3 and parts[0] == "obstacle" and parts[2] == "pose":
             return m.ObstaclePose
+        if len(parts) == 3 and parts[0] == "mocap" and parts[2] == "status":
+            return m.MocapStatus
         return _FIXED_TOPICS.get(rel)
 
 

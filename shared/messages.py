@@ -117,6 +117,8 @@ class DroneStatus(Message):
     state: str = _spec("enum", "flight state", choices=DRONE_STATES)
     battery_v: float = _spec("float", "battery voltage [V]", 20.0)
     link_quality: float = _spec("float", "radio link quality [0..1]", 1.0)
+    link_latency_s: float = _spec("float", "radio round trip, 95th percentile of recent pings [s]; 0 if unknown "
+                                           "(a simulated drone)", 10.0)
     reason: str = _spec("str", "why the state last changed (empty if commanded normally)")
 
     TYPE: ClassVar[str] = "DroneStatus"
@@ -175,6 +177,28 @@ class SimTruth(Message):
             raise DecodeError("ids, positions and velocities differ in length")
 
 
+BODY_STATES = ("tracked", "vanished", "unseen")
+"""A rigid body as the mocap bridge sees it: in recent frames, gone from them, or never in one."""
+
+
+@dataclass(frozen=True, slots=True)
+class MocapStatus(Message):
+    """What the mocap bridge sees of each body it expects, published twice a second."""
+
+    source: str = _spec("str", "pose source: sim, or the motion-capture system's type")
+    bodies: tuple[str, ...] = _spec("str_list", "bodies expected: the drones tracked, then the scenario's poles")
+    states: tuple[str, ...] = _spec("enum_list", "each body's state", choices=BODY_STATES)
+    rates_hz: tuple[float, ...] = _spec("float_list", "frames each body was in over the last second [Hz]", 1e4)
+    ages_s: tuple[float, ...] = _spec("float_list", "time since each body was last seen [s]; -1 if never", 1e9)
+
+    TYPE: ClassVar[str] = "MocapStatus"
+    MAX_BYTES: ClassVar[int] = 256 * 1024
+
+    def _check(self) -> None:
+        if not len(self.bodies) == len(self.states) == len(self.rates_hz) == len(self.ages_s):
+            raise DecodeError("bodies, states, rates_hz and ages_s differ in length")
+
+
 @dataclass(frozen=True, slots=True)
 class ServiceStatus(Message):
     """A service's counters, the answer of its status queryable."""
@@ -195,7 +219,8 @@ class ServiceStatus(Message):
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
-    LeaderState, LeaderPath, Pose, Setpoint, DroneStatus, Link, ObstaclePose, Command, SimTruth, ServiceStatus,
+    LeaderState, LeaderPath, Pose, Setpoint, DroneStatus, Link, ObstaclePose, Command, SimTruth, MocapStatus,
+    ServiceStatus,
 )
 
 M = TypeVar("M", bound=Message)
@@ -318,6 +343,14 @@ def _validate(name: str, value: Any, meta: Any) -> Any:
         return tuple(_string(f"{name}[{i}]", x) for i, x in enumerate(_list(name, value)))
     if kind == "vec3_list":
         return tuple(_vector(f"{name}[{i}]", x, 3, limit) for i, x in enumerate(_list(name, value)))
+    if kind == "float_list":
+        return tuple(_number(f"{name}[{i}]", x, limit) for i, x in enumerate(_list(name, value)))
+    if kind == "enum_list":
+        items = tuple(_string(f"{name}[{i}]", x) for i, x in enumerate(_list(name, value)))
+        wrong = [x for x in items if x not in meta["choices"]]
+        if wrong:
+            raise DecodeError(f"{name}: {wrong[0]!r} is not one of {', '.join(meta['choices'])}")
+        return items
     raise AssertionError(f"unknown field kind {kind}")
 
 
@@ -330,6 +363,8 @@ _JSON_KINDS: dict[str, dict[str, Any]] = {
     "enum": {"type": "string"},
     "str_list": {"type": "array", "items": {"type": "string"}},
     "vec3_list": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+    "float_list": {"type": "array", "items": {"type": "number"}},
+    "enum_list": {"type": "array", "items": {"type": "string"}},
 }
 
 
@@ -338,7 +373,9 @@ def json_schema(cls: type[Message]) -> dict[str, Any]:
     props: dict[str, Any] = {"v": {"const": SCHEMA_VERSION, "description": "schema version"}}
     for f in dataclasses.fields(cls):
         prop = dict(_JSON_KINDS[f.metadata["kind"]], description=f.metadata["doc"])
-        if f.metadata["choices"]:
+        if f.metadata["choices"] and f.metadata["kind"] == "enum_list":
+            prop["items"] = {"type": "string", "enum": list(f.metadata["choices"])}
+        elif f.metadata["choices"]:
             prop["enum"] = list(f.metadata["choices"])
         props[f.name] = prop
     return {

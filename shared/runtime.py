@@ -6,7 +6,9 @@
 1. opens the Zenoh session (``with zenoh.open(conf)``),
 2. lets the node declare its subscribers and publishers,
 3. serves ``{ns}/svc/{service}/{instance}/status`` with the counters,
-4. declares the liveliness token ``{ns}/alive/{service}/{instance}`` *last*: it is the ready signal,
+4. declares the liveliness token ``{ns}/alive/{service}/{instance}`` *last*: it is the ready signal
+   (a node that must wait for something first, the radio bridge for its drones, says so with
+   ``defers_ready = True`` and calls :meth:`ServiceContext.declare_ready` itself),
 5. runs the node's loop until SIGINT or SIGTERM, then undeclares, closes and returns 0.
 
 Zenoh callbacks only copy the payload into a :class:`Mailbox` (keep-latest per key, or a
@@ -182,6 +184,18 @@ class ServiceContext:
         self.log = logging.getLogger(f"swarmpath.{name}")
         self._bad_log = RateLimitedLog(self.log)
         self._declared: list[object] = []
+        self._token: object | None = None
+
+    def declare_ready(self) -> None:
+        """Declare this service's liveliness token (once): from now on it counts as ready."""
+        if self._token is None:
+            self._token = self.track(self.session.liveliness().declare_token(self.keys.alive(self.name,
+                                                                                             self.instance)))
+            self.log.info("ready: %s/%s on namespace %s", self.name, self.instance, self.keys.ns)
+
+    @property
+    def ready(self) -> bool:
+        return self._token is not None
 
     def track(self, entity: E) -> E:
         """Remember a declared Zenoh entity so it is undeclared at shutdown."""
@@ -245,7 +259,8 @@ class ServiceContext:
 
 
 class Node(Protocol):
-    """A service's Zenoh wiring: built from a context (declares), then ``run()`` until stop."""
+    """A service's Zenoh wiring: built from a context (declares), then ``run()`` until stop. Ready once built,
+    unless it has ``defers_ready = True`` (then it calls ``ctx.declare_ready()`` when it is)."""
 
     def run(self) -> None: ...
 
@@ -316,14 +331,13 @@ def run_service(name: str, args: argparse.Namespace, make_node: Callable[[Servic
             print(f"swarmpath-{name}: {exc}", file=sys.stderr)
             return 2
         status_thread = _serve_status(ctx)
-        token = session.liveliness().declare_token(keys.alive(name, ctx.instance))
-        ctx.log.info("ready: %s/%s on namespace %s", name, ctx.instance, keys.ns)
+        if not getattr(node, "defers_ready", False):
+            ctx.declare_ready()
         try:
             node.run()
         finally:
             stop.set()
-            token.undeclare()
-            ctx.undeclare_all()
+            ctx.undeclare_all()  # the liveliness token first: it was declared last
             status_thread.join(timeout=0.5)
     ctx.log.info("stopped")
     return 0

@@ -1,8 +1,8 @@
 """``swarmpath check SCENARIO --crazyflies FILE [--mocap TYPE --mocap-host H] [--json]``: a preflight.
 
 Connects to every Crazyflie of the fleet file (without arming or flying) and, if asked, to the motion-
-capture system; prints per drone: connected, battery [V], link quality, supervisor state, its mocap body
-seen and at what rate, its distance from its start slot, and what is wrong. Exit 0 only when every drone
+capture system; prints per drone: connected, battery [V], link quality and round trip, supervisor state, its mocap
+body seen and at what rate, its distance from its start slot, and what is wrong. Exit 0 only when every drone
 is ready; 1 when one is not; 2 for a bad file or flag (one line).
 """
 
@@ -95,7 +95,8 @@ def check(args: argparse.Namespace) -> int:
             entry: dict[str, Any] = {
                 "connected": not link.lost, "uri": d.uri,
                 "battery_v": round(link.battery_v, 3) if math.isfinite(link.battery_v) else None,
-                "link_quality": snap.link_quality, "supervisor": state}
+                "link_quality": snap.link_quality, "link_latency_s": round(snap.link_latency_s, 4),
+                "supervisor": state}
             if args.mocap:
                 count, position = bodies.get(d.id, (0, ()))
                 entry["mocap_rate_hz"] = round(count / LISTEN_S, 1)
@@ -123,6 +124,7 @@ def check(args: argparse.Namespace) -> int:
         for drone_id, e in result["drones"].items():
             battery = f"{e['battery_v']:.2f} V" if e["battery_v"] is not None else "-"
             print(f"{drone_id:<8}{'connected' if e['connected'] else 'NOT CONNECTED':<15}{battery:<9}"
-                  f"link {e['link_quality']:.0%}  " + ("ok" if not e["problems"] else "; ".join(e["problems"])))
+                  f"link {e['link_quality']:.0%} {e['link_latency_s'] * 1000:4.0f} ms  "
+                  + ("ok" if not e["problems"] else "; ".join(e["problems"])))
         print("ready" if result["ready"] else "NOT READY")
     return 0 if result["ready"] else 1

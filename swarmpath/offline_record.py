@@ -73,7 +73,7 @@ class FrameRecorder:
                           offset=tuple(frame.offset[r, i].tolist()))
             if status_due:
                 self._put(k.status(drone), m.DroneStatus, stamp, state=m.DRONE_STATES[frame.mode[r, i]],
-                          battery_v=FULL_BATTERY_V, link_quality=1.0, reason=reasons[i])
+                          battery_v=FULL_BATTERY_V, link_quality=1.0, link_latency_s=0.0, reason=reasons[i])
         self._put(k.sim_truth, m.SimTruth, stamp, ids=tuple(self.ids),
                   positions=tuple(map(tuple, frame.position[r].tolist())),
                   velocities=tuple(map(tuple, frame.velocity[r].tolist())))

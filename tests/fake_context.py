@@ -42,7 +42,16 @@ class FakeSession:
     def __init__(self) -> None:
         self.subscribers: list[tuple[zenoh.KeyExpr, Callable[[Any], None]]] = []
         self.published: dict[str, list[bytes]] = defaultdict(list)
+        self.tokens: list[str] = []
+        """Liveliness tokens declared (a service's ready signal)."""
         self._lock = threading.Lock()
+
+    def liveliness(self) -> FakeSession:
+        return self
+
+    def declare_token(self, key_expr: str) -> _Entity:
+        self.tokens.append(key_expr)
+        return _Entity()
 
     def declare_subscriber(self, key_expr: str, handler: Callable[[Any], None]) -> _Entity:
         self.subscribers.append((zenoh.KeyExpr(key_expr), handler))

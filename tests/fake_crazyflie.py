@@ -8,6 +8,8 @@ and sends commander, high-level, external-pose and supervisor packets. The drone
 On SIGTERM it writes ``--report``: per drone what it received (take-offs, landings, full-state setpoints,
 external poses, parameters, notify-stops before high-level commands, emergency stops, arming). SIGUSR1
 crashes the drone named by ``--crash`` (its radio goes silent, it falls): a drone lost mid-flight.
+``--brushless``: every drone must be armed before its motors spin (a Brushless Crazyflie); ``--refuse-arming
+ID`` never arms that one. Link-control echo packets (cflib's latency pings) are answered.
 """
 
 from __future__ import annotations
@@ -66,12 +68,15 @@ class FakeDrone:
     last_setpoint_s: float | None = None
     streaming: bool = False
     crashed: bool = False
+    armed: bool = True
+    arms_on_request: bool = True
     hl_while_streaming: int = 0
     """High-level commands that came while streaming without a notify-stop first (firmware #1297)."""
 
 
 class FakeFleet:
-    def __init__(self, scenario_path: str, ports: list[int], ns: str, battery_v: list[float]) -> None:
+    def __init__(self, scenario_path: str, ports: list[int], ns: str, battery_v: list[float],
+                 brushless: bool = False, refuse_arming: str | None = None) -> None:
         self.scenario = load_scenario(scenario_path)
         ids = list(self.scenario.drone_ids)[:len(ports)]
         self.sim = SimDrones(ids, self.scenario.start_slots()[:len(ports)], self.scenario.altitude)
@@ -80,7 +85,8 @@ class FakeFleet:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.bind(("127.0.0.1", port))
             sock.setblocking(False)
-            self.drones.append(FakeDrone(drone_id, sock, battery_v[i] if i < len(battery_v) else 4.1))
+            self.drones.append(FakeDrone(drone_id, sock, battery_v[i] if i < len(battery_v) else 4.1,
+                                         armed=not brushless, arms_on_request=drone_id != refuse_arming))
         self.keys = Keys(ns)
         self.started = time.monotonic()
 
@@ -109,6 +115,8 @@ class FakeFleet:
         port, channel = (header & 0xF0) >> 4, header & 0x03
         if header == 0xFF:  # a scan's null probe
             drone.sock.sendto(b"\xff", drone.client)
+        elif port == LINKCTRL and channel == 0:  # echo: cflib's latency ping
+            self.send(drone, LINKCTRL, 0, data)
         elif port == LINKCTRL and channel == 1:
             self.send(drone, LINKCTRL, 1, b"Bitcraze Crazyflie" + bytes(12))
         elif port == PLATFORM and channel == 1 and data[:1] == b"\x00":
@@ -144,6 +152,7 @@ class FakeFleet:
             self.sim.command("estop", [drone.drone_id], "emergency stop")
         elif port == SUPERVISOR and channel == 1 and data[:1] == bytes([1]):
             drone.received["arm"] += 1
+            drone.armed = drone.armed or (drone.arms_on_request and data[1:2] == b"\x01")
 
     def _toc(self, drone: FakeDrone, port: int, data: bytes) -> None:
         toc = LOG_TOC if port == LOG else PARAM_TOC
@@ -189,7 +198,9 @@ class FakeFleet:
             _, _, height, _, _, _ = struct.unpack("<BBff?f", data)
             drone.received["takeoff"] += 1
             i = self.sim.index[drone.drone_id]
-            if drone.battery_v >= 3.0:
+            if not drone.armed:
+                drone.received["takeoff_unarmed"] += 1  # the motors do not spin
+            elif drone.battery_v >= 3.0:
                 self.sim.altitude[i] = height
                 self.sim.command("takeoff", [drone.drone_id])
         elif data[0] == 8:  # land 2
@@ -204,7 +215,8 @@ class FakeFleet:
         i = self.sim.index[drone.drone_id]
         mode = int(self.sim.mode[i])
         flying_bits = (1 << 4) if mode not in (LANDED, EMERGENCY) else 0
-        values = {0: drone.battery_v, 1: 0, 2: 0b1011 | flying_bits,
+        armed_bits = 0b1010 if drone.armed else 0  # armed, can fly
+        values = {0: drone.battery_v, 1: 0, 2: 0b0001 | armed_bits | flying_bits,
                   3: self.sim.position[i, 0], 4: self.sim.position[i, 1], 5: self.sim.position[i, 2]}
         return b"".join(struct.pack(LOG_FORMATS[LOG_TOC[v][0]], values[v]) for v in variables)
 
@@ -233,6 +245,7 @@ class FakeFleet:
 
     def report(self) -> dict:
         return {d.drone_id: {**d.received, "hl_while_streaming": d.hl_while_streaming, "crashed": d.crashed,
+                             "armed": d.armed,
                              "final_z": float(self.sim.position[self.sim.index[d.drone_id], 2]),
                              "final_state": self.sim.state(self.sim.index[d.drone_id])} for d in self.drones}
 
@@ -245,10 +258,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--namespace", default="swarm")
     parser.add_argument("--battery", default="", help="battery voltage per drone, comma-separated (default 4.1)")
     parser.add_argument("--crash", help="drone that SIGUSR1 crashes")
+    parser.add_argument("--brushless", action="store_true", help="drones must be armed before they fly")
+    parser.add_argument("--refuse-arming", metavar="ID", help="a drone that never arms")
     parser.add_argument("--report", required=True)
     args = parser.parse_args(argv)
     fleet = FakeFleet(args.scenario, [int(p) for p in args.ports.split(",")], args.namespace,
-                      [float(v) for v in args.battery.split(",") if v])
+                      [float(v) for v in args.battery.split(",") if v], args.brushless, args.refuse_arming)
     stop = threading.Event()
     crash = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from shared import messages as m
+from shared.mcap_reader import read_records
 from shared.scenario import load_scenario
 from swarmpath.processes import ProcessGroup, free_port
 from tests.campaign import Flight, flight_facts
@@ -25,7 +27,8 @@ GATE = SCENARIOS / "gate.yaml"
 class FakeFleet:
     """The fake Crazyflies of the gate scenario on free UDP ports, and a fleet file pointing at them."""
 
-    def __init__(self, tmp: Path, router: str, battery: str = "", crash: str | None = None) -> None:
+    def __init__(self, tmp: Path, router: str, battery: str = "", crash: str | None = None,
+                 extra: tuple[str, ...] = ()) -> None:
         self.ports = [free_port() for _ in range(4)]
         fleet = yaml.safe_load((SCENARIOS / "crazyflies.yaml").read_text())
         for robot, port in zip(fleet["robots"].values(), self.ports, strict=True):
@@ -36,7 +39,7 @@ class FakeFleet:
         self.procs = ProcessGroup()
         argv = [sys.executable, "-m", "tests.fake_crazyflie", "--scenario", str(GATE), "--ports",
                 ",".join(map(str, self.ports)), "--connect", router, "--report", str(self.report_path),
-                "--battery", battery, *(["--crash", crash] if crash else [])]
+                "--battery", battery, *(["--crash", crash] if crash else []), *extra]
         self.child = self.procs.start("fake", argv, ready_prefix="fake crazyflies ready")
         self.procs.wait_ready_line(self.child, 20)
 
@@ -47,13 +50,13 @@ class FakeFleet:
 
 @pytest.fixture
 def flight_over_cflib(tmp_path: Path):
-    def start(battery: str = "", crash: str | None = None) -> tuple[Flight, FakeFleet]:
+    def start(battery: str = "", crash: str | None = None, extra: tuple[str, ...] = ()) -> tuple[Flight, FakeFleet]:
         flight = Flight(GATE, tmp_path / "cflib.mcap")
         flight.endpoint = ""
         fleet_holder: dict = {}
 
         def start_fake(endpoint: str) -> None:
-            fleet_holder["fleet"] = FakeFleet(tmp_path, endpoint, battery, crash)
+            fleet_holder["fleet"] = FakeFleet(tmp_path, endpoint, battery, crash, extra)
 
         flight.before_run = start_fake
         flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"))
@@ -77,7 +80,28 @@ def test_the_gate_mission_flies_through_cflib_to_fake_crazyflies(flight_over_cfl
         assert seen["notify_setpoint_stop"] >= 1 and seen["hl_while_streaming"] == 0, (drone, seen)
         assert seen["param stabilizer.estimator"] >= 1 and seen["param kalman.resetEstimation"] == 2
         assert seen["final_state"] == "landed" and seen["final_z"] < 0.02, (drone, seen)
+        assert seen.get("arm", 0) == 0, "a drone that arms itself is not sent an arming request"
     assert "radio budget" in flight.log()
+    latencies = [m.decode(m.DroneStatus, r.data).link_latency_s for r in read_records(flight.record)
+                 if r.topic == "swarm/drone/cf1/status"]
+    assert 0.0 < max(latencies) < 0.5, "cflib's pings, answered by the fake, give the link's round trip"
+
+
+def test_brushless_drones_are_armed_at_take_off_and_one_that_never_arms_stays_down(flight_over_cflib) -> None:
+    flight, fake = flight_over_cflib(extra=("--brushless", "--refuse-arming", "cf3"))
+    try:
+        code, summary = flight.finish()
+    finally:
+        flight.stop()
+    report = fake.report()
+    for drone in ("cf1", "cf2", "cf4"):
+        seen = report[drone]
+        assert seen["arm"] == 1 and seen["armed"] and seen["takeoff"] == 1, (drone, seen)
+        assert seen.get("takeoff_unarmed", 0) == 0 and seen["final_state"] == "landed", (drone, seen)
+    assert report["cf3"]["arm"] == 1 and report["cf3"].get("takeoff", 0) == 0, report["cf3"]
+    reasons = [e["reason"] for e in summary["safety_events"]["cf3"]]
+    assert reasons == ["not armed 2 s after the arming request, take-off refused"], reasons
+    assert code == 4, flight.log()[-3000:]  # degraded: a safety rule kept cf3 down; the others flew the gate
 
 
 def test_a_crazyflie_lost_mid_flight_is_reported_and_the_others_finish(flight_over_cflib) -> None:
@@ -138,6 +162,7 @@ def test_check_reports_every_drone_and_a_low_battery(tmp_path: Path, router: str
     assert checked["ready"] is False
     drones = checked["drones"]
     assert all(d["connected"] and d["link_quality"] == 1.0 for d in drones.values())
+    assert all(0.0 < d["link_latency_s"] < 0.5 for d in drones.values())  # cflib pinged each fake for 2 s
     assert drones["cf1"]["problems"] == [] and drones["cf1"]["battery_v"] == pytest.approx(4.1)
     assert drones["cf2"]["problems"] == ["battery 3.50 V below 3.80 V"]
     assert any("0.70 m from its start slot" in p for p in drones["cf4"]["problems"]), drones["cf4"]

@@ -50,6 +50,20 @@ def test_api_reports_latest_drone_state_and_services() -> None:
     assert client.get("/api/nothing").status_code == 404
 
 
+def test_api_shows_each_mocap_body_as_its_bridge_sees_it_and_only_the_scenario_s() -> None:
+    state = SwarmState(KEYS, ["cf1", "cf2"], pole_names=["gate_left"])
+    status = m.MocapStatus(stamp_ns=time.time_ns(), seq=0, source="vicon", bodies=("cf1", "cf2", "gate_left", "forged"),
+                           states=("tracked", "vanished", "unseen", "tracked"), rates_hz=(100.0, 12.0, 0.0, 100.0),
+                           ages_s=(0.01, 0.4, -1.0, 0.0))
+    assert state.ingest("swarm/mocap/main/status", m.encode(status), time.time_ns())
+    bodies = TestClient(create_app(state), base_url="http://127.0.0.1").get("/api/swarm").json()["mocap"]
+    assert set(bodies) == {"cf1", "cf2", "gate_left"}  # a body no scenario names is not shown
+    assert bodies["cf1"]["state"] == "tracked" and bodies["cf1"]["rate_hz"] == 100.0
+    assert bodies["cf2"] == {"state": "vanished", "rate_hz": 12.0, "age_s": 0.4, "source": "vicon",
+                             "status_age_s": bodies["cf2"]["status_age_s"]}
+    assert bodies["gate_left"]["state"] == "unseen" and 0 <= bodies["gate_left"]["status_age_s"] < 5
+
+
 def test_recorder_writes_msgpack_channels_with_json_schemas(tmp_path: Path) -> None:
     path = tmp_path / "r.mcap"
     with McapRecorder(path, KEYS) as rec:

@@ -74,6 +74,8 @@ def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path)
                                           for d, v in swarm(port)["drones"].items()), 15)
             rows = page.locator("#drones tbody tr")
             assert rows.count() == 4 and page.locator("#drones tbody tr.ok").count() == 4
+            page.wait_for_function("[...document.querySelectorAll('#drones tbody tr td:nth-child(6)')]"
+                                   ".every(td => / Hz$/.test(td.textContent))")  # the mocap bridge's body rates
             page.screenshot(path=str(ROOT / "docs" / "dashboard.png"))
 
             page.click("button[data-cmd=land]")

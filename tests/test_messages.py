@@ -136,6 +136,10 @@ def test_every_type_s_largest_valid_message_fits_its_byte_limit(cls: type[m.Mess
             big[f.name] = tuple("c" * 64 for _ in range(count))
         elif f.metadata["kind"] == "vec3_list":
             big[f.name] = tuple((-f.metadata["limit"] * 0.999,) * 3 for _ in range(count))
+        elif f.metadata["kind"] == "float_list":
+            big[f.name] = (-f.metadata["limit"],) * count
+        elif f.metadata["kind"] == "enum_list":
+            big[f.name] = (max(f.metadata["choices"], key=len),) * count
     if cls is m.Command:
         big["command"] = "takeoff"
     msg = cls(**big)

@@ -66,6 +66,7 @@ class ScriptedSource:
     """A pose source at the same interface, playing a script of frames: bodies that move and vanish."""
 
     needs_truth = False
+    name = "scripted"
 
     def __init__(self, script: list[tuple[float, list[Body]]], start_ns: int) -> None:
         self.script = [(start_ns + int(t * 1e9), bodies) for t, bodies in script]
@@ -103,6 +104,13 @@ def test_moving_poles_are_published_and_a_vanished_body_is_reported_not_held(cap
     assert pole[-1].radius == scenario.obstacles[0].radius
     assert any("body cf2 vanished" in r.message for r in caplog.records)
     assert "swarm/drone/unknown/pose" not in bus.published
+    statuses = bus.messages("swarm/mocap/main/status", m.MocapStatus)
+    assert len(statuses) == 1 and statuses[0].source == "scripted"  # the first at once, the next 0.5 s later
+    states, rates, ages = node.body_states(t0 + int(0.4e9))
+    by_body = dict(zip(node.expected, zip(states, rates, ages, strict=True), strict=True))
+    assert by_body["cf1"] == ("tracked", 40.0, 0.01)  # 40 frames over the last second, the last 10 ms ago
+    assert by_body["cf2"] == ("vanished", 10.0, 0.31)
+    assert by_body["gate_left"][0] == "tracked" and by_body["gate_right"] == ("unseen", 0.0, -1.0)
 
 
 def test_the_bridge_streams_the_mock_system_onto_the_bus(router: str) -> None:

@@ -184,6 +184,34 @@ class HardwareLike(SimBackend):
     def truth(self):
         return None
 
+    def not_ready(self) -> list[str]:
+        seen = {d for d, _ in self.forwarded}
+        return [f"{d}: no mocap pose yet" for d in self.ids if d not in seen]
+
+
+def test_the_bridge_is_ready_only_once_its_backend_is() -> None:
+    """A real backend is ready once every drone's mocap is live: the liveliness token waits for that."""
+    flight = Flight(HardwareLike)
+    cf4 = flight.sim.index["cf4"]
+
+    def all_but_cf4() -> None:
+        for i, d in enumerate(flight.sim.ids):
+            if i != cf4:
+                flight.send(f"swarm/drone/{d}/pose", m.Pose, position=tuple(flight.sim.position[i]),
+                            orientation=m.IDENTITY_QUATERNION)
+
+    for _ in range(20):
+        flight.t_s += DT
+        flight.t_ns += int(DT * 1e9)
+        all_but_cf4()
+        flight.node.tick(flight.t_s, flight.t_ns, DT)
+    assert flight.bus.tokens == [], "not ready while cf4 has no mocap pose"
+    flight.step(0.02)  # every drone's pose now
+    assert flight.bus.tokens == ["swarm/alive/radio/main"]
+    sim = Flight()
+    sim.node.tick(DT, sim.t_ns, DT)
+    assert sim.bus.tokens == ["swarm/alive/radio/main"]  # the sim backend: ready at its first tick
+
 
 def test_only_a_simulating_backend_publishes_truth_and_fresh_poses_reach_the_backend() -> None:
     flight = Flight()
@@ -195,3 +223,26 @@ def test_only_a_simulating_backend_publishes_truth_and_fresh_poses_reach_the_bac
     forwarded = other.backend.forwarded
     assert len(forwarded) == 4 * 10 and {d for d, _ in forwarded} == set(other.sim.ids)
     assert len(other.bus.messages("swarm/drone/cf1/status", m.DroneStatus)) >= 1
+
+
+def test_take_off_is_refused_for_a_drone_whose_mocap_pose_is_not_on_a_z_up_floor() -> None:
+    """A Y-up system puts a drone on the floor at z = its horizontal y; a body defined upside down or a drone
+    lying on its side is tilted: neither takes off, the others do."""
+    flight = Flight()
+    tilted = (float(np.sin(np.radians(45))), 0.0, 0.0, float(np.cos(np.radians(45))))  # 90 deg about x
+
+    def lying() -> None:
+        i, k = flight.sim.index["cf1"], flight.sim.index["cf2"]
+        x, y, _ = flight.sim.position[i]
+        flight.send("swarm/drone/cf1/pose", m.Pose, position=(float(x), 0.0, float(y)),
+                    orientation=m.IDENTITY_QUATERNION)
+        flight.send("swarm/drone/cf2/pose", m.Pose, position=tuple(map(float, flight.sim.position[k])),
+                    orientation=tilted)
+
+    flight.step(0.05, lying)
+    flight.send("swarm/cmd", m.Command, command="takeoff", drones=())
+    flight.step(5.0, lying)
+    states = {d: flight.sim.state(flight.sim.index[d]) for d in flight.sim.ids}
+    assert states == {"cf1": "landed", "cf2": "landed", "cf3": "flying", "cf4": "flying"}
+    assert any("mocap says z = 1.50 m before take-off: is the system Z-up?" in r for r in flight.reasons("cf1"))
+    assert any("tilted 90 deg" in r for r in flight.reasons("cf2"))

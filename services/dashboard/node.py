@@ -78,7 +78,8 @@ class DashboardNode:
     def __init__(self, ctx: ServiceContext, settings: DashboardSettings) -> None:
         self.ctx, self.settings = ctx, settings
         self.state = SwarmState(ctx.keys, ctx.scenario.drone_ids if ctx.scenario else None,
-                                1.0 / settings.update_hz)
+                                1.0 / settings.update_hz,
+                                [o.name for o in ctx.scenario.obstacles] if ctx.scenario else ())
         metadata = scenario_metadata(ctx.scenario.source, ctx.keys.ns) if ctx.scenario else {}
         self.recordings = Recordings(settings.record_dir, ctx.keys, settings.flush_period_s, settings.rotate_bytes,
                                      metadata, settings.storage)

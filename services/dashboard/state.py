@@ -25,11 +25,15 @@ MAX_SERVICES = 1000
 class SwarmState:
     """Fed from the ingest thread (samples) and the liveliness callback; read by HTTP handlers."""
 
-    def __init__(self, keys: Keys, drone_ids: Iterable[str] | None = None, snapshot_period_s: float = 0.04) -> None:
+    def __init__(self, keys: Keys, drone_ids: Iterable[str] | None = None, snapshot_period_s: float = 0.04,
+                 pole_names: Iterable[str] = ()) -> None:
         """``drone_ids``: the only drones to keep (None: the first ``MAX_DRONES`` seen); ``snapshot_period_s``:
-        how long one JSON snapshot is served before the next is built [s]."""
+        how long one JSON snapshot is served before the next is built [s]; ``pole_names``: the scenario's
+        poles, whose mocap bodies are shown besides the drones'."""
         self.keys = keys
         self.drone_ids = frozenset(drone_ids) if drone_ids is not None else None
+        self.body_names = self.drone_ids | frozenset(pole_names) if self.drone_ids is not None else None
+        self._mocap: dict[str, tuple[m.MocapStatus, int]] = {}
         self.snapshot_period_s = snapshot_period_s
         self._snapshot: tuple[float, str] | None = None
         self._snapshot_lock = threading.Lock()
@@ -76,6 +80,10 @@ class SwarmState:
                 self._leader = msg
             elif isinstance(msg, m.LeaderPath):
                 self._path = msg
+            elif isinstance(msg, m.MocapStatus):
+                instance = key.split("/")[-2]
+                if instance in self._mocap or len(self._mocap) < MAX_SERVICES:
+                    self._mocap[instance] = (msg, recv_ns)
             elif isinstance(msg, m.Command):
                 self._last_command = msg.command
                 if msg.command == "start" and self._started_ns is None:
@@ -93,9 +101,24 @@ class SwarmState:
         with self._lock:
             return [{"service": s, "instance": i, "alive": a} for (s, i), a in sorted(self._alive.items())]
 
+    def _bodies(self, now: int) -> dict[str, dict[str, Any]]:
+        """Per mocap body (the scenario's drones and poles only): its state, rate [Hz] and age [s] as its mocap
+        bridge last said, the bridge's source and how old that word is [s]. Call with the lock held."""
+        bodies: dict[str, dict[str, Any]] = {}
+        for status, recv in self._mocap.values():
+            for name, state, rate, age in zip(status.bodies, status.states, status.rates_hz, status.ages_s,
+                                              strict=True):
+                if self.body_names is not None and name not in self.body_names:
+                    continue
+                if self.body_names is None and name not in bodies and len(bodies) >= MAX_DRONES:
+                    continue
+                bodies[name] = {"state": state, "rate_hz": rate, "age_s": age, "source": status.source,
+                                "status_age_s": (now - recv) / 1e9}
+        return dict(sorted(bodies.items()))
+
     def swarm(self) -> dict[str, Any]:
         """JSON-ready snapshot: per-drone latest messages with their age [s], the leader and its path,
-        the mission (last command, elapsed time since start [s]) and services."""
+        the mission (last command, elapsed time since start [s]), the mocap bodies and services."""
         now = time.time_ns()
         with self._lock:
             drones = {
@@ -109,7 +132,9 @@ class SwarmState:
             path = [list(p) for p in self._path.points] if self._path else []
             mission = {"last_command": self._last_command, "phase": leader["phase"] if leader else None,
                        "elapsed_s": (now - self._started_ns) / 1e9 if self._started_ns else None}
-        return {"drones": drones, "leader": leader, "path": path, "mission": mission, "services": self.services()}
+            bodies = self._bodies(now)
+        return {"drones": drones, "leader": leader, "path": path, "mission": mission, "mocap": bodies,
+                "services": self.services()}
 
     def snapshot_json(self, now_s: float | None = None) -> str:
         """:meth:`swarm` as JSON, built at most once per ``snapshot_period_s`` and shared by every client."""

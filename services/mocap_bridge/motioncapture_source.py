@@ -65,6 +65,7 @@ class MotionCaptureSource:
         if kind not in TYPES:
             raise SourceError(f"unknown motion-capture type {kind!r} (known: {', '.join(TYPES)})")
         self.kind, self.hostname = kind, hostname
+        self.name = kind
         config = {"hostname": hostname, **(options or {})}
         ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no Zenoh session, no threads copied
         self._conn, child_conn = ctx.Pipe(duplex=False)

@@ -2,13 +2,15 @@
 ``{ns}/obstacle/{name}/pose``. A pose's stamp is its frame's (capture time, or arrival for real systems).
 
 Bodies are matched by name: a tracked drone's id, or a scenario pole's name (published with the pole's
-radius); any other body is ignored. A body not seen for ``VANISHED_AFTER_S`` is reported (logged, rate-
-limited) and nothing is published for it: its drone's watchdog on the radio bridge lands it, never a
-silently held pose.
+radius); any other body is ignored. A body not seen for ``VANISHED_AFTER_S`` is reported (logged once, and
+in the bridge's ``{ns}/mocap/{instance}/status``) and nothing is published for it: its drone's watchdog on
+the radio bridge lands it, never a silently held pose. That status, twice a second, gives every expected
+body's state (tracked, vanished, never seen), its frame rate over the last second and its age.
 """
 
 from __future__ import annotations
 
+import collections
 import time
 
 from services.mocap_bridge.source import Frame, PoseSource, SourceError
@@ -20,6 +22,9 @@ TRUTH_RULE = FreshnessRule(max_age_s=0.1, max_future_s=0.02)
 """The simulator's truth comes from the radio bridge on this host: a stamp 20 ms ahead is already a lie (it
 would hold back the capture grid and starve the drones of poses), one 100 ms old is no longer the truth."""
 VANISHED_AFTER_S = 0.1
+STATUS_PERIOD_S = 0.5
+RATE_WINDOW_S = 1.0
+"""A body's rate is the number of frames it was in over this window, divided by it [s]."""
 
 
 class MocapNode:
@@ -35,6 +40,11 @@ class MocapNode:
         self.pole_out = {name: ctx.outlet(ctx.keys.obstacle_pose(name)) for name in self.poles}
         self.last_seen_ns: dict[str, int] = {}
         self.vanished: set[str] = set()
+        self.expected = [*drone_ids, *([] if source.needs_truth else self.poles)]  # the simulator tracks drones only
+        self.recent: dict[str, collections.deque[int]] = {name: collections.deque() for name in self.expected}
+        """Per body, the stamps [ns] of the frames it was in over the last ``RATE_WINDOW_S``."""
+        self.status_out = ctx.outlet(ctx.keys.mocap_status(ctx.instance))
+        self._next_status_ns = 0
 
     def _publish(self, frame: Frame) -> None:
         for body in frame.bodies:
@@ -47,6 +57,7 @@ class MocapNode:
             else:
                 continue
             self.last_seen_ns[body.name] = frame.stamp_ns
+            self.recent[body.name].append(frame.stamp_ns)
             if body.name in self.vanished:
                 self.vanished.discard(body.name)
                 self.ctx.log.info("body %s is back", body.name)
@@ -56,6 +67,28 @@ class MocapNode:
             if name not in self.vanished and now_ns - seen > VANISHED_AFTER_S * 1e9:
                 self.vanished.add(name)
                 self.ctx.log.warning("body %s vanished: not seen for %.2f s", name, (now_ns - seen) / 1e9)
+
+    def body_states(self, now_ns: int) -> tuple[tuple[str, ...], tuple[float, ...], tuple[float, ...]]:
+        """Per expected body: state (one of ``BODY_STATES``), rate [Hz] over the last window, age [s] (-1: never)."""
+        states, rates, ages = [], [], []
+        horizon = now_ns - int(RATE_WINDOW_S * 1e9)
+        for name in self.expected:
+            recent = self.recent[name]
+            while recent and recent[0] < horizon:
+                recent.popleft()
+            seen = self.last_seen_ns.get(name)
+            states.append("unseen" if seen is None else "vanished" if name in self.vanished else "tracked")
+            rates.append(round(len(recent) / RATE_WINDOW_S, 1))
+            ages.append(-1.0 if seen is None else round(max(now_ns - seen, 0) / 1e9, 3))
+        return tuple(states), tuple(rates), tuple(ages)
+
+    def _publish_status(self, now_ns: int) -> None:
+        if now_ns < self._next_status_ns:
+            return
+        self._next_status_ns = now_ns + int(STATUS_PERIOD_S * 1e9)
+        states, rates, ages = self.body_states(now_ns)
+        self.status_out.publish(m.MocapStatus, now_ns, source=self.source.name, bodies=tuple(self.expected),
+                                states=states, rates_hz=rates, ages_s=ages)
 
     def step(self, now_ns: int) -> None:
         """Feed the source what arrived, publish what is ready at ``now_ns`` [ns, wall clock]."""
@@ -67,6 +100,7 @@ class MocapNode:
         for frame in self.source.frames(now_ns):
             self._publish(frame)
         self._report_vanished(now_ns)
+        self._publish_status(now_ns)
 
     def run(self) -> None:
         try:

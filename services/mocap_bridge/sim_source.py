@@ -15,6 +15,7 @@ class SimSource:
     """Frames from truth samples, released after the simulated latency, stamped with their capture time."""
 
     needs_truth = True
+    name = "sim"
 
     def __init__(self, drone_ids: list[str], effects: MocapParams) -> None:
         self.core = SimMocap(drone_ids, effects)

@@ -35,6 +35,8 @@ class SourceError(RuntimeError):
 
 
 class PoseSource(Protocol):
+    name: str
+    """What the source is, for the bridge's status: ``sim``, or the motion-capture system's type."""
     needs_truth: bool
     """True for the simulated source: the node feeds it the simulator's ``{ns}/sim/truth``."""
 

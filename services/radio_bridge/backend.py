@@ -20,12 +20,14 @@ from shared.scenario import Scenario
 @dataclass(frozen=True)
 class DroneSnapshot:
     """One drone as its backend reports it: flight state (one of ``DRONE_STATES``), battery [V], radio link
-    quality [0..1] and why its state last changed (empty if commanded normally)."""
+    quality [0..1], why its state last changed (empty if commanded normally) and the link's round trip [s]
+    (0: unknown)."""
 
     state: str
     battery_v: float
     link_quality: float
     reason: str
+    link_latency_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,10 @@ class DroneBackend(Protocol):
         """Advance by ``dt`` [s]: a simulator integrates, a radio backend flushes and polls its links."""
 
     def snapshot(self, i: int) -> DroneSnapshot: ...
+
+    def not_ready(self) -> list[str]:
+        """What still keeps the drones from flying (a drone whose mocap is not live yet, ...); empty once
+        the backend is ready (the bridge declares itself ready only then)."""
 
     def truth(self) -> Truth | None:
         """Ground truth if the backend simulates the drones, else None (nothing is published)."""

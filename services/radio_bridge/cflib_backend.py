@@ -2,14 +2,20 @@
 
 Per drone, in parallel: connect, set the firmware parameters (Kalman estimator, high-level commander on,
 external-pose standard deviations, then the fleet file's own) and start a log block (battery, supervisor
-state); the bridge is ready only once every drone is. The estimator is reset once mocap is live for the
-drone (its first forwarded pose); take-off waits for that. Take-off and landing use the
+state). The estimator is reset once mocap is live for the drone (its first forwarded pose); the bridge is
+ready only once every drone is connected, configured and has live mocap. Take-off and landing use the
 high-level commander; in between the follower's setpoints stream as full-state setpoints (rates in rad/s),
 and a held drone keeps receiving its hold point so the firmware's streaming watchdog never trips. Before
 any high-level command after streaming, a notify-stop (without it the supervisor locks: crazyflie-firmware
 #1297). An emergency stop goes through the supervisor, repeated. Each fresh mocap pose is forwarded as the
 drone's external pose. Take-off is refused below the fleet file's warning voltage; a drone below its
 critical voltage for 2 s lands. A lost link is that drone's ``safety: link lost``; the others fly on.
+
+Arming: a drone whose supervisor does not say it is armed (a Brushless Crazyflie; a Crazyflie 2.1 arms
+itself) gets cflib's arming request at its take-off command, and takes off once its supervisor reports
+it armed; not armed within ``ARM_TIMEOUT_S``, its take-off is refused. Arming at the command rather than
+at start-up keeps a Brushless drone disarmed on the floor while people set up the arena. The link's round
+trip (cflib's ping, 95th percentile) is in each snapshot.
 """
 
 from __future__ import annotations
@@ -38,6 +44,10 @@ CRITICAL_FOR_S = 2.0
 LINK_SILENT_S = 1.0
 """A drone whose 10 Hz log block has not arrived for this long has lost its link [s]."""
 ESTOP_REPEATS = 3
+ARM_TIMEOUT_S = 2.0
+"""How long a take-off waits for the supervisor to report the drone armed [s]."""
+ARMED_BIT = 1
+"""``supervisor.info`` bit: the drone is armed (bit 0: can be armed; bit 3: can fly)."""
 SETPOINT_HZ = POSE_HZ = 100.0
 BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
                "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
@@ -70,6 +80,15 @@ class _Link:
     """The supervisor's state bits (``supervisor.info``: can be armed, is armed, ..., tumbled, locked)."""
     last_heard_s: float | None = None
     """When its log block last arrived [s, monotonic]: the link's heartbeat (UDP and broadcast have no acks)."""
+    latency_s: float = 0.0
+    """The link's round trip, 95th percentile of cflib's pings [s] (0 until the first answer)."""
+    arm_deadline_s: float | None = None
+    """Set while a take-off waits for the drone to be armed: when it gives up [s, backend clock]."""
+    takeoff_reason: str = ""
+
+    @property
+    def armed(self) -> bool:
+        return self.supervisor is not None and bool(self.supervisor >> ARMED_BIT & 1)
 
 
 class CflibBackend:
@@ -129,7 +148,11 @@ class CflibBackend:
         def quality(percent: float) -> None:  # radio links only: UDP has no acks to count
             link.quality = min(max(float(percent) / 100.0, 0.0), 1.0)
 
+        def latency(milliseconds: float) -> None:
+            link.latency_s = min(max(float(milliseconds) / 1000.0, 0.0), 10.0)
+
         cf.link_statistics.link_quality_updated.add_callback(quality)
+        cf.link_statistics.latency.latency_updated.add_callback(latency)
         cf.fully_connected.add_callback(connected)
         cf.connection_failed.add_callback(failed)
         cf.connection_lost.add_callback(lost)
@@ -185,9 +208,14 @@ class CflibBackend:
                     link.reason = (f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below {warning:.2f} V, "
                                    "take-off refused")
                     continue
-                duration = max(1.5 * self.altitude / TAKEOFF_SPEED_MPS, 1.0)  # as the simulator climbs
-                link.cf.high_level_commander.takeoff(self.altitude, duration)
-                link.state, link.reason, link.phase_ends_s = TAKING_OFF, reason, self.now_s + duration + 0.5
+                if link.armed:
+                    self._take_off(link, reason)
+                elif link.arm_deadline_s is None:  # a drone that must be armed first: take off once it is
+                    link.cf.supervisor.send_arming_request(True)
+                    link.arm_deadline_s, link.takeoff_reason = self.now_s + ARM_TIMEOUT_S, reason
+                    log.info("%s: arming before take-off", link.drone.id)
+            elif name == "land" and link.arm_deadline_s is not None:
+                link.arm_deadline_s = None  # the take-off waiting for arming is called off
             elif name == "land" and link.state in (TAKING_OFF, FLYING):
                 self._stop_streaming(link)
                 duration = max(1.5 * self.altitude / LAND_SPEED_MPS, 1.0)
@@ -197,6 +225,24 @@ class CflibBackend:
                 for _ in range(ESTOP_REPEATS):
                     link.cf.supervisor.send_emergency_stop()
                 link.state, link.reason, link.streaming = EMERGENCY, reason or "emergency stop", False
+                link.arm_deadline_s = None
+
+    def _take_off(self, link: _Link, reason: str) -> None:
+        duration = max(1.5 * self.altitude / TAKEOFF_SPEED_MPS, 1.0)  # as the simulator climbs
+        link.cf.high_level_commander.takeoff(self.altitude, duration)
+        link.state, link.reason, link.phase_ends_s = TAKING_OFF, reason, self.now_s + duration + 0.5
+
+    def _watch_arming(self, link: _Link) -> None:
+        if link.arm_deadline_s is None:
+            return
+        if link.armed and link.state == LANDED:
+            link.arm_deadline_s = None
+            self._take_off(link, link.takeoff_reason)
+        elif self.now_s > link.arm_deadline_s:
+            link.arm_deadline_s = None
+            link.reason = (f"{SAFETY_REASON_PREFIX}not armed {ARM_TIMEOUT_S:g} s after the arming request, "
+                           "take-off refused")
+            log.warning("%s: %s", link.drone.id, link.reason)
 
     def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
         link = self.links[self.index[drone_id]]
@@ -243,6 +289,7 @@ class CflibBackend:
                 if link.state != EMERGENCY:
                     link.state, link.reason = EMERGENCY, f"{SAFETY_REASON_PREFIX}link lost"
                 continue
+            self._watch_arming(link)
             if link.state == TAKING_OFF and self.now_s >= link.phase_ends_s:
                 link.state = FLYING
             elif link.state == LANDING and self.now_s >= link.phase_ends_s:
@@ -266,10 +313,15 @@ class CflibBackend:
     def snapshot(self, i: int) -> DroneSnapshot:
         link = self.links[i]
         battery = link.battery_v if np.isfinite(link.battery_v) else 0.0
-        return DroneSnapshot(link.state, min(max(battery, 0.0), 20.0), 0.0 if link.lost else link.quality, link.reason)
+        return DroneSnapshot(link.state, min(max(battery, 0.0), 20.0), 0.0 if link.lost else link.quality, link.reason,
+                             link.latency_s)
 
     def truth(self) -> Truth | None:
         return None
+
+    def not_ready(self) -> list[str]:
+        """A connected drone whose mocap is not live yet (no pose forwarded, estimator not reset)."""
+        return [f"{k.drone.id}: no mocap pose yet" for k in self.links if not k.lost and not k.estimator_reset]
 
     def close(self) -> None:
         for link in self.links:

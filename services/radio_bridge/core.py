@@ -1,7 +1,10 @@
 """The radio bridge's decisions over any backend, on a clock passed in. Pure: no Zenoh, deterministic.
 
 Commands, fresh mocap poses and setpoints go through the safety rules (``safety.py``) into the backend;
-what the rules decide is put in the drones' status reasons and reported to ``on_event``. The radio node
+what the rules decide is put in the drones' status reasons and reported to ``on_event``. Before take-off,
+a drone whose last mocap pose does not look like a drone on the floor of a Z-up world (more than
+``GROUND_Z_TOLERANCE_M`` from z = 0, or tilted more than ``MAX_GROUND_TILT_DEG``) stays down: a Y-up
+system puts the height in y, a body defined upside down flips z, and either would fly the drone wrong. The radio node
 drives it from the bus on the wall clock; the offline runner drives the same core, with the ``sim``
 backend, on its virtual clock.
 """
@@ -15,8 +18,11 @@ import numpy as np
 from services.radio_bridge.backend import DroneBackend
 from services.radio_bridge.safety import HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
 from shared.messages import IDENTITY_QUATERNION
+from shared.messages import SAFETY_REASON_PREFIX as REASON_PREFIX
 from shared.scenario import Arena
 
+GROUND_Z_TOLERANCE_M = 0.15
+MAX_GROUND_TILT_DEG = 30.0
 EventSink = Callable[[str, str, float], None]
 """Called with (drone id, reason, time [s]) when a safety rule changes what a drone does or why."""
 
@@ -31,17 +37,51 @@ class RadioCore:
         self.safety = SafetyMonitor(len(backend.ids), limits, arenas)
         self.on_event = on_event
         self.now_s = 0.0
+        count = len(backend.ids)
+        self.last_position = np.full((count, 3), np.nan)
+        """Each drone's last fresh mocap position [m, world] (NaN: none yet)."""
+        self.last_orientation = np.tile(np.array(IDENTITY_QUATERNION), (count, 1))
 
     def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
-        """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty)."""
+        """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty); a take-off only for drones
+        whose mocap pose passes :meth:`ground_problem`."""
+        if name == "takeoff":
+            wanted = [d for d in (drones or self.drones.ids) if d in self.drones.index]
+            refused = {d: why for d in wanted if (why := self.ground_problem(self.drones.index[d])) is not None}
+            for drone_id, why in refused.items():
+                self.report(SafetyEvent(self.drones.index[drone_id], "", why), self.now_s)
+            if refused:
+                drones = [d for d in wanted if d not in refused]
+                if not drones:
+                    return
         self.drones.command(name, drones, reason)
+
+    def ground_problem(self, i: int) -> str | None:
+        """Why drone ``i``'s last mocap pose is not that of a drone standing on a Z-up floor, or None (also
+        when there is no pose yet: the backend decides whether it can take off without one)."""
+        position = self.last_position[i]
+        if np.isnan(position[0]):
+            return None
+        if abs(position[2]) > GROUND_Z_TOLERANCE_M:
+            return (f"{REASON_PREFIX}mocap says z = {position[2]:.2f} m before take-off: is the system Z-up? "
+                    "take-off refused")
+        qx, qy = self.last_orientation[i, 0], self.last_orientation[i, 1]
+        up = 1.0 - 2.0 * (qx * qx + qy * qy)  # the body's z axis, seen along the world's
+        tilt = float(np.degrees(np.arccos(np.clip(up, -1.0, 1.0))))
+        if tilt > MAX_GROUND_TILT_DEG:
+            return (f"{REASON_PREFIX}mocap says the drone is tilted {tilt:.0f} deg before take-off: is its body "
+                    "defined Z-up? take-off refused")
+        return None
 
     def poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray | None, now_s: float) -> None:
         """Fresh mocap poses of drones ``idx``: positions (k, 3) [m, world], orientations (k, 4) [x, y, z, w]
         (None: unknown, identity sent); seen by the watchdogs and forwarded to the drones' estimators."""
         self.safety.poses_seen(idx, now_s, positions)
+        self.last_position[idx] = positions
         if orientations is None:
             orientations = np.broadcast_to(np.array(IDENTITY_QUATERNION), (len(idx), 4))
+        else:
+            self.last_orientation[idx] = orientations
         self.drones.forward_poses(idx, positions, orientations)
 
     def setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray, now_s: float) -> None:

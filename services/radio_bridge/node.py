@@ -25,9 +25,15 @@ STOP_LANDING_TIMEOUT_S = 20.0
 STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
 
 
+NOT_READY_LOG_PERIOD_S = 5.0
+
+
 class RadioNode:
     """Runs the radio core over the backend at ``rate_hz``; its dt is the loop's measured period. Publishes
-    ground truth only if the backend has one (a simulator)."""
+    ground truth only if the backend has one (a simulator). Ready (its liveliness token declared) once the
+    backend says nothing keeps its drones from flying (real drones: connected and with live mocap)."""
+
+    defers_ready = True
 
     def __init__(self, ctx: ServiceContext, backend: DroneBackend, rate_hz: float = 100.0) -> None:
         assert ctx.scenario is not None
@@ -45,6 +51,7 @@ class RadioNode:
         self.truth_out = ctx.outlet(ctx.keys.sim_truth) if backend.truth() is not None else None
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
         self.stopping = False
+        self._not_ready_logged_s = -1e9
         self._last_status = -1e9
         self._previous = self._state_and_reason()
 
@@ -94,7 +101,16 @@ class RadioNode:
     def _publish_status(self, stamp: int, snapshots: list[DroneSnapshot]) -> None:
         for drone_id, snap in zip(self.drones.ids, snapshots, strict=True):
             self.status_out[drone_id].publish(m.DroneStatus, stamp, state=snap.state, battery_v=snap.battery_v,
-                                              link_quality=snap.link_quality, reason=snap.reason)
+                                              link_quality=snap.link_quality,
+                                              link_latency_s=snap.link_latency_s, reason=snap.reason)
+
+    def _declare_ready_when_backend_is(self, now_s: float) -> None:
+        waiting = self.drones.not_ready()
+        if not waiting:
+            self.ctx.declare_ready()
+        elif now_s - self._not_ready_logged_s >= NOT_READY_LOG_PERIOD_S:
+            self._not_ready_logged_s = now_s
+            self.ctx.log.info("not ready yet: %s", "; ".join(waiting)[:400])
 
     def _land_all_before_stopping(self) -> bool:
         """Called once stopping: land every drone still up; True if there are any."""
@@ -112,6 +128,8 @@ class RadioNode:
         the safety rules, advance the backend by ``dt`` [s], publish truth and (when due) statuses."""
         self._apply_inputs(now_s, now_ns)
         self.core.step(now_s, dt)
+        if not self.ctx.ready:
+            self._declare_ready_when_backend_is(now_s)
         truth = self.drones.truth()
         if truth is not None and self.truth_out is not None:
             self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids,

@@ -281,6 +281,9 @@ class SimBackend:
     def truth(self) -> Truth:
         return Truth(tuple(self.ids), self.sim.position, self.sim.velocity)
 
+    def not_ready(self) -> list[str]:
+        return []  # simulated drones know where they are
+
     def close(self) -> None:
         pass
 
