@@ -1,8 +1,10 @@
 """The one place CLI flags become a Zenoh configuration.
 
-Default: peer mode, multicast scouting off, connected to a router at tcp/127.0.0.1:7447
-(start one with ``swarmpath router``). A ``--zenoh-config FILE.json5`` is loaded first and
-the flags given on the command line override it.
+Default: client mode, multicast scouting off, connected to a router at tcp/127.0.0.1:7447
+(start one with ``swarmpath router``), listening nowhere: every message goes through a router, which is
+where a secured bus checks it (a Zenoh peer would listen on a random port of every interface and link
+to the other peers directly). A ``--zenoh-config FILE.json5`` is loaded first and
+the flags given on the command line override it; its mode and endpoints count unless a flag is given.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from shared.keys import DEFAULT_NAMESPACE
 
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 MODES = ("peer", "client", "router")
+DEFAULT_MODE = "client"
 MAX_MESSAGE_BYTES = 2 * 1024 * 1024
 """Zenoh's own limit on a message it will reassemble [bytes] (its default is 1 GiB): above the largest
 valid SwarmPath message (``max(MAX_BYTES)`` in shared/messages.py), far below what would hurt a host."""
@@ -33,7 +36,7 @@ def add_zenoh_args(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--connect", action="append", metavar="ENDPOINT",
                        help=f"endpoint to connect to, repeatable (default {DEFAULT_ROUTER})")
     group.add_argument("--listen", action="append", metavar="ENDPOINT", help="endpoint to listen on, repeatable")
-    group.add_argument("--mode", choices=MODES, help="Zenoh session mode (default peer)")
+    group.add_argument("--mode", choices=MODES, help="Zenoh session mode (default client)")
     group.add_argument("--zenoh-config", metavar="FILE.json5", help="Zenoh configuration file loaded first")
     group.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="key expression prefix (default %(default)s)")
 
@@ -53,14 +56,14 @@ def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = No
             raise ZenohConfigError(f"{config_file}: invalid Zenoh config ({exc})") from None
     else:
         conf = zenoh.Config()
-        conf.insert_json5("scouting/multicast/enabled", "false")
         if connect is None and mode != "router":
             connect = [DEFAULT_ROUTER]
     try:
+        _no_accidental_listeners(conf, mode or json.loads(conf.get_json("mode")) or DEFAULT_MODE, listen)
         if not config_file or conf.get_json("transport/link/rx/max_message_size") == str(_ZENOH_DEFAULT_MAX):
             conf.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
         if mode or not config_file:
-            conf.insert_json5("mode", json.dumps(mode or "peer"))
+            conf.insert_json5("mode", json.dumps(mode or DEFAULT_MODE))
         if connect:
             conf.insert_json5("connect/endpoints", json.dumps(connect))
         if listen:
@@ -68,6 +71,16 @@ def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = No
     except Exception as exc:
         raise ZenohConfigError(f"bad Zenoh endpoint ({exc})") from None
     return conf
+
+
+def _no_accidental_listeners(conf: zenoh.Config, mode: str, listen: list[str] | None) -> None:
+    """Where neither a flag nor the config file says otherwise: no multicast scouting (it listens on every
+    interface), and a peer or client listens nowhere (it is reached through its router), a router on
+    ``DEFAULT_ROUTER`` only (Zenoh's own default is ``tcp/[::]:7447``, every interface)."""
+    if conf.get_json("scouting/multicast/enabled") == "null":
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    if listen is None and isinstance(json.loads(conf.get_json("listen/endpoints")), dict):
+        conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_ROUTER] if mode == "router" else []))
 
 
 def open_session(conf: zenoh.Config, prog: str) -> zenoh.Session | None:
@@ -79,12 +92,20 @@ def open_session(conf: zenoh.Config, prog: str) -> zenoh.Session | None:
         return None
 
 
-def config_from_args(args: argparse.Namespace, default_mode: str = "peer") -> zenoh.Config:
+def listen_endpoints(conf: zenoh.Config) -> list[str]:
+    """The endpoints ``conf`` listens on (for a router's ready line)."""
+    endpoints = json.loads(conf.get_json("listen/endpoints"))
+    if isinstance(endpoints, dict):  # Zenoh's per-mode default
+        endpoints = endpoints.get(json.loads(conf.get_json("mode")) or "peer", [])  # Zenoh's own default mode
+    return list(endpoints)
+
+
+def config_from_args(args: argparse.Namespace, default_mode: str = DEFAULT_MODE) -> zenoh.Config:
     """The Zenoh config the parsed flags of :func:`add_zenoh_args` describe.
 
-    Services are peers (they also link to each other directly). Short-lived tools (``swarmpath
-    cmd``, ``status``, ``run``'s own session) pass ``default_mode="client"``: a client gets every
-    declaration through its router before ``zenoh.open`` returns, so its first put or query
-    reaches every service, while a new peer only sees the other peers once it has linked to them.
+    Services and tools are clients of a router by default: a client gets every declaration through its
+    router before ``zenoh.open`` returns, so its first put or query reaches every service, and it needs no
+    listener of its own. ``--mode peer`` (with ``--listen``) links processes directly where a lab wants it.
     """
-    return zenoh_config(args.connect, args.listen, args.mode or default_mode, args.zenoh_config)
+    mode = args.mode or (None if args.zenoh_config else default_mode)  # a config file's mode counts
+    return zenoh_config(args.connect, args.listen, mode, args.zenoh_config)

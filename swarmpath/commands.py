@@ -43,7 +43,7 @@ def add_status_args(parser: argparse.ArgumentParser) -> None:
 def _open(args: argparse.Namespace) -> zenoh.Session | None:
     try:
         Keys(args.namespace)
-        conf = config_from_args(args, default_mode="client")
+        conf = config_from_args(args)
     except (ZenohConfigError, ValueError) as exc:
         print(f"swarmpath: {exc}", file=sys.stderr)
         return None

@@ -166,7 +166,7 @@ def replay(args: argparse.Namespace) -> int:
         if args.namespace and args.namespace != recorded_ns:
             remap.append((recorded_ns, args.namespace))
         next(iter(read_records(path)), None)  # readable at all: say so now, in one line
-        conf = config_from_args(args, default_mode="client")
+        conf = config_from_args(args)
     except (ValueError, RecordingError, ZenohConfigError) as exc:
         print(f"swarmpath replay: {exc}", file=sys.stderr)
         return 2

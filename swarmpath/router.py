@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from shared.runtime import stop_on_signals
-from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, open_session, zenoh_config
+from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, listen_endpoints, open_session, zenoh_config
 
 READY_LINE = "swarmpath-router: ready"
 
@@ -14,12 +14,13 @@ READY_LINE = "swarmpath-router: ready"
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="swarmpath router", description="Run a Zenoh router.")
     parser.add_argument("--listen", action="append", metavar="ENDPOINT",
-                        help=f"endpoint to listen on, repeatable (default {DEFAULT_ROUTER})")
+                        help=f"endpoint to listen on, repeatable (default: the config file's, else {DEFAULT_ROUTER})")
     parser.add_argument("--connect", action="append", metavar="ENDPOINT", help="other routers to connect to")
     parser.add_argument("--zenoh-config", metavar="FILE.json5", help="Zenoh configuration file loaded first")
     args = parser.parse_args(argv)
     try:
-        conf = zenoh_config(args.connect, args.listen or [DEFAULT_ROUTER], "router", args.zenoh_config)
+        conf = zenoh_config(args.connect, args.listen, "router", args.zenoh_config)  # the file's endpoints count
+        endpoints = listen_endpoints(conf)
     except ZenohConfigError as exc:
         print(f"swarmpath router: {exc}", file=sys.stderr)
         return 2
@@ -28,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     if session is None:
         return 1
     with session:
-        print(f"{READY_LINE} on {', '.join(args.listen or [DEFAULT_ROUTER])}", flush=True)
+        print(f"{READY_LINE} on {', '.join(endpoints)}", flush=True)
         while not stop.wait(0.1):  # a timed wait, so the signal handler gets to run promptly
             pass
     return 0

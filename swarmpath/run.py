@@ -27,9 +27,11 @@ from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
+from swarmpath.acl import SERVICE_ROLES
 from swarmpath.mission import UNKNOWN, MissionSequence, MissionTimes, MissionView
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.router import READY_LINE
+from swarmpath.secure import role_files_problem
 from swarmpath.summary import format_summary, summarize_recording
 
 log = logging.getLogger("swarmpath.run")
@@ -72,6 +74,9 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mocap", choices=("sim", "vicon", "optitrack", "qualisys", "vrpn", "mock"), default="sim",
                         help="pose source: the simulator's truth, or a motion-capture system (default sim)")
     parser.add_argument("--mocap-host", metavar="HOST", help="the motion-capture server, with --mocap TYPE")
+    parser.add_argument("--secure", metavar="DIR",
+                        help="fly over mutual TLS with access control: the certificates and configs of "
+                             "'swarmpath secure init DIR' (each process its role's)")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     add_zenoh_args(parser)
 
@@ -205,15 +210,13 @@ class Mission:
         py = sys.executable
         connect = self.args.connect
         if not connect:
-            endpoint = f"tcp/127.0.0.1:{free_port()}"
-            router = self.procs.start("router", [py, "-m", "swarmpath", "router", "--listen", endpoint],
-                                      ready_prefix=READY_LINE)
+            endpoint = f"{'tls' if self.secure else 'tcp'}/127.0.0.1:{free_port()}"
+            router = self.procs.start("router", [py, "-m", "swarmpath", "router", "--listen", endpoint,
+                                                 *self._config_args("router")], ready_prefix=READY_LINE)
             self.procs.wait_ready_line(router, READY_TIMEOUT_S)
             connect = [endpoint]
         common = [*(arg for e in connect for arg in ("--connect", e)), "--namespace", self.keys.ns,
                   "--scenario", self.scenario.source, "--log-level", self.args.log_level]
-        if self.args.zenoh_config:
-            common += ["--zenoh-config", self.args.zenoh_config]
         port = self.args.dashboard_port or free_port()
         services: list[tuple[str, str, str, list[str]]] = [
             ("planner", "main", "services.planner", []),
@@ -227,12 +230,26 @@ class Mission:
                              ["--drones", ",".join(group), "--instance", instance]))
         for service, instance, module, extra in services:
             name = service if instance == "main" else f"{service}/{instance}"
-            self.procs.start(name, [py, "-m", module, *common, *extra])
+            self.procs.start(name, [py, "-m", module, *common, *self._config_args(service), *extra])
             self.expected[self.keys.alive(service, instance)] = name
         log.info("dashboard: http://127.0.0.1:%d (recording to %s)", port, self.record)
         if not self.args.json:
             print(f"dashboard: http://127.0.0.1:{port}", flush=True)
         return connect
+
+    @property
+    def secure(self) -> Path | None:
+        return Path(self.args.secure) if self.args.secure else None
+
+    def config_file(self, role: str) -> str | None:
+        """The Zenoh config file of ``role``: its own from ``--secure DIR``, else ``--zenoh-config`` (if any)."""
+        if self.secure:
+            return str(self.secure / f"{role}.json5")
+        return self.args.zenoh_config
+
+    def _config_args(self, role: str) -> list[str]:
+        config = self.config_file(role)
+        return ["--zenoh-config", config] if config else []
 
     def _radio_args(self) -> list[str]:
         if self.args.backend == "cflib":
@@ -247,7 +264,8 @@ class Mission:
 
     def fly(self, connect: list[str]) -> None:
         """Wait for readiness, take off, start, reach the goal, land."""
-        with zenoh.open(zenoh_config(connect=connect, mode="client", config_file=self.args.zenoh_config)) as session:
+        config = zenoh_config(connect=connect, mode="client", config_file=self.config_file("operator"))
+        with zenoh.open(config) as session:
             watch = MissionWatch(session, self.keys, self.scenario)
             cmd = session.declare_publisher(self.keys.cmd)
             seq = 0
@@ -319,6 +337,15 @@ def run(args: argparse.Namespace) -> int:
     if args.backend == "cflib" and not args.crazyflies:
         print("swarmpath run: --backend cflib needs --crazyflies FILE.yaml", file=sys.stderr)
         return EXIT_USAGE
+    if args.secure:
+        if args.zenoh_config:
+            print("swarmpath run: --secure and --zenoh-config exclude each other (--secure picks each role's config)",
+                  file=sys.stderr)
+            return EXIT_USAGE
+        problem = role_files_problem(Path(args.secure), SERVICE_ROLES if args.connect else ("router", *SERVICE_ROLES))
+        if problem:
+            print(f"swarmpath run: --secure: {problem}", file=sys.stderr)
+            return EXIT_USAGE
     if args.record and Path(args.record).exists():
         print(f"swarmpath run: --record {args.record} exists; recordings are never overwritten", file=sys.stderr)
         return EXIT_USAGE

@@ -1,0 +1,70 @@
+"""Who may say what on the bus: the routers' access rules, by role (a certificate's common name).
+
+Default deny. Every authenticated role may subscribe, read status and presence; beyond that a role may
+publish only its own topics:
+
+* mocap bridge: drone poses, obstacle poses, its mocap status;
+* followers: setpoints and links;
+* radio bridge: drone statuses and the simulator's truth;
+* planner: the leader's state and path;
+* dashboard and operator: mission commands (``{ns}/cmd``);
+* each role declares only its own liveliness token and status queryable (no role can pose as another).
+
+Setpoints reach only the radio bridge and the dashboard (which records them); the other roles never
+receive one. Routers trust each other (common name ``swarmpath-router``): each enforces the rules on the
+clients connected to it, so a message is checked where it enters the bus.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from shared.keys import Keys
+
+ROLES = ("router", "planner", "follower", "mocap", "radio", "dashboard", "operator")
+SERVICE_ROLES = tuple(r for r in ROLES if r != "router")
+PUBLISHES: dict[str, tuple[str, ...]] = {
+    "planner": ("leader/state", "leader/path"),
+    "follower": ("drone/*/setpoint", "drone/*/link"),
+    "mocap": ("drone/*/pose", "obstacle/*/pose", "mocap/*/status"),
+    "radio": ("drone/*/status", "sim/truth"),
+    "dashboard": ("cmd",),
+    "operator": ("cmd",),
+}
+SETPOINT_READERS = ("radio", "dashboard")
+READABLE = ("leader/**", "drone/*/pose", "drone/*/status", "drone/*/link", "obstacle/**", "cmd", "sim/**",
+            "mocap/**", "alive/**", "svc/**")
+"""What every role may receive (setpoints apart)."""
+CONTROL = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query")
+
+
+def access_control(keys: Keys, common_name: Callable[[str], str]) -> dict:
+    """The routers' ``access_control`` section for namespace ``keys.ns``."""
+    ns = keys.ns
+    rules = [
+        {"id": "routers", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+                      "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"],
+         "key_exprs": [f"{ns}/**", "@/**"]},
+        {"id": "observe", "permission": "allow", "flows": ["ingress"], "messages": list(CONTROL),
+         "key_exprs": [f"{ns}/**"]},
+        {"id": "receive", "permission": "allow", "flows": ["egress"], "messages": ["put", "reply", "liveliness_token"],
+         "key_exprs": [f"{ns}/{k}" for k in READABLE]},
+        {"id": "learn interest", "permission": "allow", "flows": ["egress"],  # who listens (a publisher needs
+         "messages": [*CONTROL, "declare_queryable"], "key_exprs": [f"{ns}/**"]},  # it to send), never what
+        {"id": "receive setpoints", "permission": "allow", "flows": ["egress"], "messages": ["put"],
+         "key_exprs": [f"{ns}/drone/*/setpoint"]},
+    ]
+    subjects = [{"id": role, "cert_common_names": [common_name(role)]} for role in ROLES]
+    policies = [{"rules": ["routers"], "subjects": ["router"]}]
+    for role in SERVICE_ROLES:
+        own = f"own {role}"  # a role's processes are the service of that name: {ns}/alive/{role}/{instance}
+        rules.append({"id": own, "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put", "declare_queryable", "reply", "liveliness_token"],
+                      "key_exprs": [f"{ns}/{k}" for k in PUBLISHES[role]]
+                      + [f"{ns}/alive/{role}/*", f"{ns}/svc/{role}/*/status"]})
+        allowed = ["observe", "receive", "learn interest", own] + (["receive setpoints"] if role in SETPOINT_READERS
+                                                                   else [])
+        policies.append({"rules": allowed, "subjects": [role]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}

@@ -1,0 +1,223 @@
+"""A secured bus on loopback: ``swarmpath secure init`` writes the keys and configs; real routers, services and
+sessions prove who may connect, publish and receive (mutual TLS, the routers' access rules)."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import stat
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import zenoh
+from cryptography import x509
+
+from shared import messages as m
+from shared.zenoh_config import zenoh_config
+from swarmpath.acl import ROLES, SERVICE_ROLES
+from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.router import READY_LINE
+from swarmpath.secure import check_certificates, init
+from tests.conftest import ROOT, SCENARIOS, run_cli
+from tests.zenoh_helpers import Liveliness, query_status, wait_until
+
+GATE = SCENARIOS / "gate.yaml"
+
+
+@pytest.fixture(scope="module")
+def keys_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    directory = tmp_path_factory.mktemp("secure") / "lab"
+    init(directory, {"mocap": "10.10.0.1", "radio": "10.10.0.2", "ws": "10.10.0.3"})
+    return directory
+
+
+def test_init_writes_owner_only_keys_a_certificate_per_role_and_a_config_per_host(keys_dir: Path) -> None:
+    assert stat.S_IMODE(keys_dir.stat().st_mode) == 0o700
+    for role in ROLES:
+        assert stat.S_IMODE((keys_dir / f"{role}.key").stat().st_mode) == 0o600
+        cert = x509.load_pem_x509_certificate((keys_dir / f"{role}.pem").read_bytes())
+        assert cert.subject.get_attributes_for_oid(x509.NameOID.COMMON_NAME)[0].value == f"swarmpath-{role}"
+    assert stat.S_IMODE((keys_dir / "ca.key").stat().st_mode) == 0o600
+    router = x509.load_pem_x509_certificate((keys_dir / "router.pem").read_bytes())
+    addresses = {str(a) for a in router.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+                 .get_values_for_type(x509.IPAddress)}
+    assert addresses == {"127.0.0.1", "10.10.0.1", "10.10.0.2", "10.10.0.3"}
+    mocap = json.loads((keys_dir / "router-mocap.json5").read_text().split("\n", 1)[1])
+    assert mocap["listen"]["endpoints"] == ["tls/10.10.0.1:7447", "tls/127.0.0.1:7447"]
+    assert mocap["connect"]["endpoints"] == ["tls/10.10.0.2:7447", "tls/10.10.0.3:7447"]
+    assert mocap["transport"]["link"]["protocols"] == ["tls"] and mocap["access_control"]["enabled"]
+    for role in SERVICE_ROLES:
+        service = json.loads((keys_dir / f"{role}.json5").read_text().split("\n", 1)[1])
+        assert service["mode"] == "client" and service["listen"]["endpoints"] == []
+
+
+def test_init_refuses_to_overwrite_and_bad_flags_are_one_line(keys_dir: Path, tmp_path: Path) -> None:
+    again = run_cli("secure", "init", str(keys_dir))
+    assert again.returncode == 2 and "not empty" in again.stderr and "Traceback" not in again.stderr
+    bad = run_cli("secure", "init", str(tmp_path / "x"), "--hosts", "radio=not-an-address")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "not an IP address" in bad.stderr
+
+
+def test_an_expired_or_missing_certificate_is_one_clear_line(keys_dir: Path, tmp_path: Path) -> None:
+    later = datetime.datetime.now(datetime.UTC) + datetime.timedelta(days=400)
+    assert "expired on" in check_certificates(keys_dir, "radio", now=later)
+    assert check_certificates(keys_dir, "radio") is None
+    missing = run_cli("run", str(GATE), "--secure", str(tmp_path / "nothing"))
+    assert missing.returncode == 2 and "missing (run swarmpath secure init" in missing.stderr
+    assert missing.stderr.count("\n") == 1
+
+
+class SecureBus:
+    """A router with the generated router config on a free loopback port, and sessions by role."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.endpoint = f"tls/127.0.0.1:{free_port()}"
+        self.procs = ProcessGroup()
+        router = self.procs.start("router", [sys.executable, "-m", "swarmpath", "router", "--zenoh-config",
+                                             str(directory / "router.json5"), "--listen", self.endpoint],
+                                  ready_prefix=READY_LINE)
+        self.procs.wait_ready_line(router, 20)
+
+    def session(self, role: str) -> zenoh.Session:
+        return zenoh.open(zenoh_config(connect=[self.endpoint], config_file=str(self.directory / f"{role}.json5")))
+
+    def service(self, name: str, module: str, role: str, *extra: str) -> None:
+        self.procs.start(name, [sys.executable, "-m", module, "--connect", self.endpoint, "--zenoh-config",
+                                str(self.directory / f"{role}.json5"), "--scenario", str(GATE), *extra])
+
+    def stop(self) -> dict[str, int | None]:
+        return self.procs.stop()
+
+
+@pytest.fixture
+def bus(keys_dir: Path) -> Iterator[SecureBus]:
+    secured = SecureBus(keys_dir)
+    try:
+        yield secured
+    finally:
+        secured.stop()
+
+
+def counter(counts: dict[str, int], name: str):
+    """A subscriber callback counting its samples in ``counts[name]``."""
+    def count(_sample: zenoh.Sample) -> None:
+        counts[name] += 1
+    return count
+
+
+def _setpoint(seq: int) -> bytes:
+    return m.encode(m.Setpoint(stamp_ns=time.time_ns(), seq=seq, position=(-3.6, 1.5, 1.0), velocity=(0.0, 0.0, 0.0),
+                               yaw=0.0))
+
+
+def _pose(seq: int) -> bytes:
+    return m.encode(m.Pose(stamp_ns=time.time_ns(), seq=seq, position=(0.0, 0.0, 0.0),
+                           orientation=m.IDENTITY_QUATERNION))
+
+
+def test_without_a_certificate_nothing_connects(bus: SecureBus, keys_dir: Path) -> None:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([bus.endpoint]))
+    conf.insert_json5("connect/timeout_ms", "3000")
+    conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(keys_dir / "ca.pem")))
+    with pytest.raises(zenoh.ZError):  # the router demands a certificate our authority signed
+        zenoh.open(conf)
+    plain = run_cli("cmd", "takeoff", "--connect", bus.endpoint.replace("tls/", "tcp/"), timeout=30)
+    assert plain.returncode != 0 and "Traceback" not in plain.stderr
+
+
+def test_each_role_publishes_only_its_own_topics_and_the_radio_bridge_never_sees_a_forgery(bus: SecureBus) -> None:
+    """The dashboard's certificate cannot publish a setpoint or a pose, nor declare another service's presence;
+    the radio bridge (a real one) counts none of them, while a follower's setpoints reach it."""
+    bus.service("radio", "services.radio_bridge", "radio")
+    received: dict[str, int] = {"setpoint": 0, "pose": 0, "cmd": 0}
+    with bus.session("radio") as radio_eye, bus.session("dashboard") as dashboard, \
+            bus.session("follower") as follower, bus.session("planner") as planner:
+        subs = [radio_eye.declare_subscriber(key, counter(received, name)) for name, key in
+                (("setpoint", "swarm/drone/*/setpoint"), ("pose", "swarm/drone/*/pose"), ("cmd", "swarm/cmd"))]
+        presence = Liveliness(radio_eye)  # another client: the dashboard's own session sees its own tokens
+        assert presence.wait("swarm/alive/radio/main", timeout_s=20)
+        for seq in range(50):
+            dashboard.put("swarm/drone/cf1/setpoint", _setpoint(seq))
+            dashboard.put("swarm/drone/cf1/pose", _pose(seq))
+            planner.put("swarm/cmd", m.encode(m.Command(stamp_ns=time.time_ns(), seq=seq, command="estop",
+                                                        drones=())))
+        token = dashboard.liveliness().declare_token("swarm/alive/radio/forged")
+        time.sleep(1.0)  # what was refused cannot be waited for: give it the time a delivery takes, many times over
+        forged_seen = "swarm/alive/radio/forged" in presence.alive()
+        status = query_status(dashboard, "swarm/svc/radio/main/status")
+        assert received == {"setpoint": 0, "pose": 0, "cmd": 0}, received
+        assert status.msgs_in == 0 and not forged_seen, (status, forged_seen)
+        for seq in range(50):
+            follower.put("swarm/drone/cf1/setpoint", _setpoint(seq))
+            time.sleep(0.005)
+        assert wait_until(lambda: received["setpoint"] == 50, 10), received
+        assert wait_until(lambda: query_status(dashboard, "swarm/svc/radio/main/status").msgs_in >= 1, 10)
+        token.undeclare()
+        for sub in subs:
+            sub.undeclare()
+        presence.close()
+
+
+def test_setpoints_reach_only_the_radio_bridge_and_the_recorder(bus: SecureBus) -> None:
+    got: dict[str, int] = {"radio": 0, "dashboard": 0, "planner": 0, "mocap": 0}
+    sessions = {role: bus.session(role) for role in got}
+    try:
+        subs = [s.declare_subscriber("swarm/drone/*/setpoint", counter(got, role)) for role, s in sessions.items()]
+        with bus.session("follower") as follower:
+            publisher = follower.declare_publisher("swarm/drone/cf2/setpoint")
+            assert wait_until(lambda: publisher.matching_status.matching, 10)
+            for seq in range(20):
+                publisher.put(_setpoint(seq))
+            assert wait_until(lambda: got["radio"] == 20 and got["dashboard"] == 20, 10), got
+            time.sleep(0.5)  # the refused deliveries, had they happened, would have arrived with the others
+        assert got["planner"] == 0 and got["mocap"] == 0, got
+        for sub in subs:
+            sub.undeclare()
+    finally:
+        for s in sessions.values():
+            s.close()
+
+
+def test_swarmpath_run_flies_the_gate_over_mutual_tls_with_access_control(keys_dir: Path, tmp_path: Path) -> None:
+    record = tmp_path / "secure.mcap"
+    result = subprocess.run([sys.executable, "-m", "swarmpath", "run", str(GATE), "--secure", str(keys_dir), "--json",
+                             "--record", str(record)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads(result.stdout)
+    assert summary["reached_goal"] and summary["collisions"] == 0
+    assert "tls/127.0.0.1" in result.stderr  # the router's ready line: TLS only
+
+
+def _listening(pid: int) -> list[str]:
+    """The local addresses process ``pid`` listens on (TCP and UDP), from ``ss``."""
+    out = subprocess.run(["ss", "-H", "-l", "-n", "-p", "-t", "-u"], capture_output=True, text=True, check=True).stdout
+    return [line.split()[4] for line in out.splitlines() if f"pid={pid}," in line]
+
+
+def test_services_listen_nowhere_unless_told_and_the_router_keeps_its_config_s_endpoints(router: str,
+                                                                                       tmp_path: Path) -> None:
+    procs = ProcessGroup()
+    try:
+        planner = procs.start("planner", [sys.executable, "-m", "services.planner", "--connect", router,
+                                          "--scenario", str(GATE)])
+        with zenoh.open(zenoh_config(connect=[router], mode="client")) as session:
+            presence = Liveliness(session)
+            assert presence.wait("swarm/alive/planner/main", timeout_s=20)
+            presence.close()
+        assert _listening(planner.proc.pid) == [], "a peer connected to its router listens on nothing"
+        port = free_port()
+        config = tmp_path / "router.json5"
+        config.write_text(json.dumps({"mode": "router", "listen": {"endpoints": [f"tcp/127.0.0.1:{port}"]}}))
+        lab = procs.start("lab-router", [sys.executable, "-m", "swarmpath", "router", "--zenoh-config", str(config)],
+                          ready_prefix=READY_LINE)
+        procs.wait_ready_line(lab, 20)
+        assert _listening(lab.proc.pid) == [f"127.0.0.1:{port}"], "the file's endpoint, not tcp/[::]:7447"
+    finally:
+        procs.stop()
