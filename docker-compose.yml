@@ -1,40 +1,115 @@
-# The SwarmPath services as containers on one Docker network, around one Zenoh router.
-# Send mission commands from the host with: swarmpath cmd takeoff --connect tcp/127.0.0.1:7447
-x-service: &service
+# SwarmPath across three lab machines, secured: one profile per machine, each with its own Zenoh router
+# (the official eclipse/zenoh image) and its services, host networking, mutual TLS and access control.
+#
+# Once, on any machine (then copy /etc/swarmpath to the same path on the other two):
+#   swarmpath secure init /etc/swarmpath/lab --hosts mocap=10.0.0.2 radio=10.0.0.3 ws=10.0.0.4
+#   cp my-scenario.yaml /etc/swarmpath/scenario.yaml; cp crazyflies.yaml /etc/swarmpath/crazyflies.yaml
+# Then, on each machine:
+#   docker compose --profile mocap up -d        # next to the motion-capture system
+#   docker compose --profile radio up -d        # the machine with the Crazyradios
+#   docker compose --profile workstation up -d  # the dashboard: http://127.0.0.1:8080 on that machine
+# Fly from the workstation:
+#   swarmpath cmd takeoff --zenoh-config /etc/swarmpath/lab/operator.json5    (start, land, estop)
+# The routers listen only on their host's lab address and loopback, TLS only; services listen nowhere.
+# See README "Deploying across lab machines". (Validated by tests/test_compose.py, not run: no Docker
+# engine on the development machines.)
+
+x-swarmpath: &swarmpath
   build: .
   image: swarmpath:latest
-  depends_on: [router]
-  restart: "no"
+  network_mode: host
+  restart: unless-stopped
+  volumes: ["/etc/swarmpath:/etc/swarmpath:ro"]
 
+x-router: &router
+  image: eclipse/zenoh:1.10.2
+  network_mode: host
+  restart: unless-stopped
+  volumes: ["/etc/swarmpath:/etc/swarmpath:ro"]
 
 services:
-  router:
-    build: .
-    image: swarmpath:latest
-    command: ["swarmpath", "router", "--listen", "tcp/0.0.0.0:7447"]
-    ports: ["7447:7447"]
-
-  planner:
-    <<: *service
-    command: ["swarmpath-planner", "--connect", "tcp/router:7447", "--scenario", "scenarios/gate.yaml"]
-
-  follower:
-    <<: *service
-    command: ["swarmpath-follower", "--connect", "tcp/router:7447", "--scenario", "scenarios/gate.yaml"]
+  router-mocap:
+    <<: *router
+    profiles: [mocap]
+    command: ["-c", "/etc/swarmpath/lab/router-mocap.json5"]
 
   mocap:
-    <<: *service
-    command: ["swarmpath-mocap", "--connect", "tcp/router:7447", "--scenario", "scenarios/gate.yaml",
-              "--source", "sim"]
+    <<: *swarmpath
+    profiles: [mocap]
+    depends_on: [router-mocap]
+    command: ["swarmpath-mocap", "--zenoh-config", "/etc/swarmpath/lab/mocap.json5",
+              "--scenario", "/etc/swarmpath/scenario.yaml",
+              "--source", "motioncapture", "--type", "vicon", "--hostname", "10.0.0.10"]
+    healthcheck:
+      test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
+             "--require", "mocap"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+
+  router-radio:
+    <<: *router
+    profiles: [radio]
+    command: ["-c", "/etc/swarmpath/lab/router-radio.json5"]
 
   radio:
-    <<: *service
-    command: ["swarmpath-radio", "--connect", "tcp/router:7447", "--scenario", "scenarios/gate.yaml",
-              "--backend", "sim"]
+    <<: *swarmpath
+    profiles: [radio]
+    depends_on: [router-radio]
+    devices: ["/dev/bus/usb:/dev/bus/usb"]
+    stop_grace_period: 25s  # told to stop, the bridge lands every drone still up (20 s at most)
+    command: ["swarmpath-radio", "--zenoh-config", "/etc/swarmpath/lab/radio.json5",
+              "--scenario", "/etc/swarmpath/scenario.yaml",
+              "--backend", "cflib", "--crazyflies", "/etc/swarmpath/crazyflies.yaml"]
+    healthcheck:
+      test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
+             "--require", "radio"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+
+  router-ws:
+    <<: *router
+    profiles: [workstation]
+    command: ["-c", "/etc/swarmpath/lab/router-ws.json5"]
+
+  planner:
+    <<: *swarmpath
+    profiles: [workstation]
+    depends_on: [router-ws]
+    command: ["swarmpath-planner", "--zenoh-config", "/etc/swarmpath/lab/planner.json5",
+              "--scenario", "/etc/swarmpath/scenario.yaml"]
+    healthcheck:
+      test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
+             "--require", "planner"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+
+  follower:
+    <<: *swarmpath
+    profiles: [workstation]
+    depends_on: [router-ws]
+    command: ["swarmpath-follower", "--zenoh-config", "/etc/swarmpath/lab/follower.json5",
+              "--scenario", "/etc/swarmpath/scenario.yaml"]
+    healthcheck:
+      test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
+             "--require", "follower"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
 
   dashboard:
-    <<: *service
-    command: ["swarmpath-dashboard", "--connect", "tcp/router:7447", "--host", "0.0.0.0", "--port", "8080",
-              "--record-dir", "/runs", "--record-now"]
-    ports: ["127.0.0.1:8080:8080"]
-    volumes: ["./runs:/runs"]
+    <<: *swarmpath
+    profiles: [workstation]
+    depends_on: [router-ws]
+    command: ["swarmpath-dashboard", "--zenoh-config", "/etc/swarmpath/lab/dashboard.json5",
+              "--scenario", "/etc/swarmpath/scenario.yaml",
+              "--host", "127.0.0.1", "--port", "8080", "--record-dir", "/runs", "--record-now"]
+    volumes: ["/etc/swarmpath:/etc/swarmpath:ro", "./runs:/runs"]
+    healthcheck:
+      test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
+             "--require", "dashboard"]
+      interval: 10s
+      timeout: 5s
+      retries: 3

@@ -37,6 +37,8 @@ def add_cmd_args(parser: argparse.ArgumentParser) -> None:
 
 def add_status_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument("--require", action="append", default=[], metavar="SERVICE[/INSTANCE]",
+                        help="exit 1 unless this service answered (repeatable; a container's healthcheck)")
     add_zenoh_args(parser)
 
 
@@ -96,6 +98,8 @@ def show_status(args: argparse.Namespace) -> int:
                     continue
                 break  # one answer per service is all there is
     statuses.sort(key=lambda s: (s.service, s.instance))
+    answered = {s.service for s in statuses} | {f"{s.service}/{s.instance}" for s in statuses}
+    absent = [r for r in args.require if r not in answered]
     if args.json:
         print(json.dumps([dataclasses.asdict(s) for s in statuses]))
     elif not statuses:
@@ -106,4 +110,7 @@ def show_status(args: argparse.Namespace) -> int:
         for s in statuses:
             print(f"{s.service:<12}{s.instance:<16}{s.msgs_in:>9}{s.msgs_out:>9}{s.bad_inputs:>6}{s.stale_inputs:>7}"
                   f"{s.dropped_inputs:>9}{s.loop_overruns:>10}{s.uptime_s:>8.0f}s")
+    if absent:
+        print(f"swarmpath status: no answer from {', '.join(absent)}", file=sys.stderr)
+        return 1
     return 0

@@ -44,6 +44,8 @@ LAND_TIMEOUT_S = 30.0
 AUTO_GROUPING_ABOVE = 8
 AUTO_GROUP_SIZE = 10
 FRESH = FreshnessRule()
+EXTERNAL_SERVICES = ("planner", "radio", "mocap")
+"""Services ``--external`` may leave to other machines (the dashboard records and followers are grouped here)."""
 PRESENCE_GRACE_S = 0.5
 """How long a token may be missing before its service counts as out of reach (a process that died is
 reported by its exit code first)."""
@@ -74,6 +76,9 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mocap", choices=("sim", "vicon", "optitrack", "qualisys", "vrpn", "mock"), default="sim",
                         help="pose source: the simulator's truth, or a motion-capture system (default sim)")
     parser.add_argument("--mocap-host", metavar="HOST", help="the motion-capture server, with --mocap TYPE")
+    parser.add_argument("--external", metavar="SERVICE[,SERVICE]",
+                        help=f"services running on other machines ({', '.join(EXTERNAL_SERVICES)}): not started, "
+                             "their readiness awaited on the bus (needs --connect)")
     parser.add_argument("--secure", metavar="DIR",
                         help="fly over mutual TLS with access control: the certificates and configs of "
                              "'swarmpath secure init DIR' (each process its role's)")
@@ -230,12 +235,19 @@ class Mission:
                              ["--drones", ",".join(group), "--instance", instance]))
         for service, instance, module, extra in services:
             name = service if instance == "main" else f"{service}/{instance}"
-            self.procs.start(name, [py, "-m", module, *common, *self._config_args(service), *extra])
             self.expected[self.keys.alive(service, instance)] = name
+            if service in self.external:
+                log.info("%s runs elsewhere: waiting for its liveliness token", name)
+                continue
+            self.procs.start(name, [py, "-m", module, *common, *self._config_args(service), *extra])
         log.info("dashboard: http://127.0.0.1:%d (recording to %s)", port, self.record)
         if not self.args.json:
             print(f"dashboard: http://127.0.0.1:{port}", flush=True)
         return connect
+
+    @property
+    def external(self) -> set[str]:
+        return set(self.args.external.split(",")) if self.args.external else set()
 
     @property
     def secure(self) -> Path | None:
@@ -337,6 +349,13 @@ def run(args: argparse.Namespace) -> int:
     if args.backend == "cflib" and not args.crazyflies:
         print("swarmpath run: --backend cflib needs --crazyflies FILE.yaml", file=sys.stderr)
         return EXIT_USAGE
+    if args.external:
+        unknown = set(args.external.split(",")) - set(EXTERNAL_SERVICES)
+        if unknown or not args.connect:
+            why = f"unknown service {', '.join(sorted(unknown))}" if unknown else "needs --connect (the lab's router)"
+            print(f"swarmpath run: --external {args.external}: {why} (services: {', '.join(EXTERNAL_SERVICES)})",
+                  file=sys.stderr)
+            return EXIT_USAGE
     if args.secure:
         if args.zenoh_config:
             print("swarmpath run: --secure and --zenoh-config exclude each other (--secure picks each role's config)",

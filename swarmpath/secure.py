@@ -145,7 +145,8 @@ def router_config(directory: Path, keys: Keys, listen: list[str], peers: list[st
 
 
 def _json5(config: dict) -> str:
-    return "// written by swarmpath secure init; see docs/deployment.md\n" + json.dumps(config, indent=2) + "\n"
+    header = "// written by swarmpath secure init; see the README, 'Deploying across lab machines'\n"
+    return header + json.dumps(config, indent=2) + "\n"
 
 
 def init(directory: Path, hosts: dict[str, str], namespace: str = DEFAULT_NAMESPACE,

@@ -137,9 +137,9 @@ def test_take_off_is_refused_below_the_warning_voltage(flight_over_cflib) -> Non
     assert any("below 3.80 V, take-off refused" in r for r in reasons), (code, reasons, flight.log()[-2000:])
 
 
-def test_no_crazyradio_is_one_line_and_a_non_zero_exit(tmp_path: Path) -> None:
+def test_no_crazyradio_is_one_line_and_a_non_zero_exit(router: str) -> None:
     result = subprocess.run([sys.executable, "-m", "services.radio_bridge", "--scenario", str(GATE), "--connect",
-                             "tcp/127.0.0.1:9", "--backend", "cflib", "--crazyflies",
+                             router, "--backend", "cflib", "--crazyflies",
                              str(SCENARIOS / "crazyflies.yaml")], cwd=ROOT, capture_output=True, text=True,
                             timeout=60)
     assert result.returncode != 0

@@ -40,6 +40,10 @@ def test_cmd_reaches_the_radio_and_status_lists_services(router: str, gate_path)
         listed = {(s["service"], s["instance"]): s for s in json.loads(status.stdout)}
         assert set(listed) == {("radio", "main"), ("planner", "main")}
         assert listed[("radio", "main")]["msgs_in"] == 1 and listed[("radio", "main")]["msgs_out"] > 0
+        healthy = run_cli("status", "--require", "radio", "--require", "planner/main", "--connect", router)
+        assert healthy.returncode == 0, healthy.stderr
+        absent = run_cli("status", "--require", "dashboard", "--connect", router)  # a healthcheck failing
+        assert absent.returncode == 1 and "no answer from dashboard" in absent.stderr
     finally:
         procs.stop()
 

@@ -50,10 +50,10 @@ def test_a_bad_system_type_or_config_is_one_clear_error() -> None:
         MotionCaptureSource("qualisys", "127.0.0.1", connect_timeout_s=8)
 
 
-def test_an_unreachable_vicon_ends_the_bridge_with_one_line_within_10_s() -> None:
+def test_an_unreachable_vicon_ends_the_bridge_with_one_line_within_10_s(router: str) -> None:
     started = time.monotonic()
     result = subprocess.run([sys.executable, "-m", "services.mocap_bridge", "--scenario",
-                             str(SCENARIOS / "gate.yaml"), "--connect", "tcp/127.0.0.1:9", "--source",
+                             str(SCENARIOS / "gate.yaml"), "--connect", router, "--source",
                              "motioncapture", "--type", "vicon", "--hostname", f"127.0.0.1:{free_port()}"],
                             cwd=ROOT, capture_output=True, text=True, timeout=30)
     elapsed = time.monotonic() - started
