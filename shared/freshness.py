@@ -10,6 +10,14 @@ Because a stamp from the future is refused, the last accepted stamp is never mor
 ahead of the receiver's clock, so a forged tick can stall later genuine ticks for at most that long; and
 a control step takes ``dt = min(stamp - last, max_step_s)``, so no stamp can lift a step cap. Pure: the
 receiver's clock is passed in.
+
+Hosts' clocks differ. :class:`SenderClocks` measures, per key (each key has one sender), how far the
+sender's clock is from the receiver's: the smallest delay ``now - stamp`` seen over the last
+``SKEW_WINDOW_S``, which is the clock offset plus the fastest transit. Rules then judge ``stamp + skew``: a
+sender half a second behind is not stale, one ahead is not refused, while a message delayed in a queue
+(or sent by a process that was stopped) still is, since its delay exceeds the best one of its key. Only
+delays within ``MAX_SKEW_S`` are measured: a sender further off is judged on its raw stamps (refused) and
+reported. Ordering and control steps use the raw stamps, so a step never depends on the estimate.
 """
 
 from __future__ import annotations
@@ -26,6 +34,61 @@ MAX_STEP_S = 0.1
 """The longest step [s] a control loop takes from two stamps, whatever the gap between them."""
 COMMAND_MAX_AGE_S = 2.0
 """A mission command older than this [s] is not acted on (a stuck queue, a replayed takeoff)."""
+
+
+MAX_SKEW_S = 1.0
+"""The largest sender clock offset [s] the rules correct for."""
+SKEW_WINDOW_S = 10.0
+SKEW_BUCKET_S = 1.0
+MAX_SKEW_KEYS = 10_000
+"""Keys whose skew is tracked at most (a flood of forged keys cannot grow the table past this)."""
+
+
+class SenderClocks:
+    """Per key: the smallest delay [ns] seen in each ``SKEW_BUCKET_S`` of the last ``SKEW_WINDOW_S``."""
+
+    def __init__(self, max_skew_s: float = MAX_SKEW_S, window_s: float = SKEW_WINDOW_S,
+                 bucket_s: float = SKEW_BUCKET_S, max_keys: int = MAX_SKEW_KEYS) -> None:
+        self.max_skew_ns = int(max_skew_s * NS_PER_S)
+        self.buckets = max(1, round(window_s / bucket_s))
+        self.bucket_ns = int(bucket_s * NS_PER_S)
+        self.max_keys = max_keys
+        self._seen: dict[str, list[tuple[int, int]]] = {}  # key -> [(bucket index, smallest delay [ns])]
+        self.beyond: dict[str, float] = {}
+        """Keys whose last delay was beyond ``MAX_SKEW_S``: that delay [s] (a sender to fix, or a stale burst)."""
+
+    def skew_ns(self, key: str, stamp_ns: int, now_ns: int) -> int:
+        """Note a message on ``key`` stamped ``stamp_ns`` [ns, sender's clock] arriving at ``now_ns`` [ns, ours];
+        the skew [ns] to add to its stamp to put it on our clock (0 while nothing is known)."""
+        delay = now_ns - stamp_ns
+        bucket = now_ns // self.bucket_ns
+        seen = self._seen.get(key)
+        if abs(delay) <= self.max_skew_ns:
+            self.beyond.pop(key, None)
+            if seen is None and len(self._seen) < self.max_keys:
+                seen = self._seen[key] = []
+            if seen is not None:
+                if seen and seen[-1][0] == bucket:
+                    seen[-1] = (bucket, min(seen[-1][1], delay))
+                else:
+                    seen.append((bucket, delay))
+        elif len(self.beyond) < self.max_keys or key in self.beyond:
+            self.beyond[key] = delay / NS_PER_S
+        if not seen:
+            return 0
+        while seen and seen[0][0] <= bucket - self.buckets:
+            seen.pop(0)
+        return min(d for _, d in seen) if seen else 0
+
+    def offsets_s(self) -> dict[str, float]:
+        """Each key's current skew [s] (positive: the sender's clock is behind ours, or its transit slow).
+        Safe to call from another thread than the one measuring (a status query)."""
+        offsets = {}
+        for key, seen in list(self._seen.items()):
+            smallest = min((d for _, d in list(seen)), default=None)
+            if smallest is not None:
+                offsets[key] = smallest / NS_PER_S
+        return offsets
 
 
 @dataclass(frozen=True)
@@ -53,9 +116,10 @@ class OrderedStream:
         self.max_step_s = max_step_s
         self.last_ns: int | None = None
 
-    def accept(self, stamp_ns: int, now_ns: int) -> tuple[float | None, str | None]:
-        """``(dt [s], None)`` for an accepted tick (dt None for the first), or ``(None, reason)`` to drop it."""
-        problem = self.rule.problem(stamp_ns, now_ns)
+    def accept(self, stamp_ns: int, now_ns: int, skew_ns: int = 0) -> tuple[float | None, str | None]:
+        """``(dt [s], None)`` for an accepted tick (dt None for the first), or ``(None, reason)`` to drop it;
+        freshness is judged on ``stamp_ns + skew_ns`` (see :class:`SenderClocks`), order and dt on raw stamps."""
+        problem = self.rule.problem(stamp_ns + skew_ns, now_ns)
         if problem is not None:
             return None, problem
         if self.last_ns is None:
@@ -90,12 +154,14 @@ class PoleReports:
         self.max_speed_mps = max_speed_mps
         self._last = {name: (center, start_ns) for name, center in poles.items()}
 
-    def accept(self, name: str, center: tuple[float, float], stamp_ns: int, now_ns: int) -> str | None:
-        """None if pole ``name`` may be moved to ``center`` [m, world], else why not."""
+    def accept(self, name: str, center: tuple[float, float], stamp_ns: int, now_ns: int,
+               skew_ns: int = 0) -> str | None:
+        """None if pole ``name`` may be moved to ``center`` [m, world], else why not (freshness judged on
+        ``stamp_ns + skew_ns``)."""
         known = self._last.get(name)
         if known is None:
             return f"no pole {name[:64]!r} in the scenario"
-        problem = self.rule.problem(stamp_ns, now_ns)
+        problem = self.rule.problem(stamp_ns + skew_ns, now_ns)
         if problem is not None:
             return problem
         (x, y), last_ns = known

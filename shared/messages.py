@@ -213,6 +213,8 @@ class ServiceStatus(Message):
     dropped_inputs: int = _spec("uint", "messages dropped unread because an inbox was full (count or bytes)")
     loop_overruns: int = _spec("uint", "control loop iterations that missed their deadline")
     uptime_s: float = _spec("float", "time since the service started [s]", 1e9)
+    clock_skew_s: float = _spec("float", "largest sender clock offset this service corrects for (smallest delay "
+                                         "of a key, shared/freshness.py) [s]", 1e9)
 
     TYPE: ClassVar[str] = "ServiceStatus"
     MAX_BYTES: ClassVar[int] = 2048

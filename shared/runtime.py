@@ -32,7 +32,8 @@ from typing import Protocol, TypeVar
 import zenoh
 
 from shared import messages as m
-from shared.freshness import FreshnessRule
+from shared.clock import wall_ns
+from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
@@ -57,10 +58,10 @@ class Counters:
 
     def status(self, service: str, instance: str, seq: int) -> m.ServiceStatus:
         return m.ServiceStatus(
-            stamp_ns=time.time_ns(), seq=seq, service=service, instance=instance, msgs_in=self.msgs_in,
+            stamp_ns=wall_ns(), seq=seq, service=service, instance=instance, msgs_in=self.msgs_in,
             msgs_out=self.msgs_out, bad_inputs=self.bad_inputs, stale_inputs=self.stale_inputs,
             dropped_inputs=self.dropped_inputs, loop_overruns=self.loop_overruns,
-            uptime_s=time.monotonic() - self.started,
+            uptime_s=time.monotonic() - self.started, clock_skew_s=0.0,
         )
 
 
@@ -185,6 +186,8 @@ class ServiceContext:
         self._bad_log = RateLimitedLog(self.log)
         self._declared: list[object] = []
         self._token: object | None = None
+        self.clocks = SenderClocks()
+        """How far each key's sender clock is from ours: stamps are judged after that correction."""
 
     def declare_ready(self) -> None:
         """Declare this service's liveliness token (once): from now on it counts as ready."""
@@ -232,11 +235,15 @@ class ServiceContext:
         msg = self.decode(cls, payload, key)
         if msg is None:
             return None
-        problem = rule.problem(msg.stamp_ns, now_ns)
+        problem = rule.problem(msg.stamp_ns + self.skew_ns(key, msg.stamp_ns, now_ns), now_ns)
         if problem is not None:
             self.drop_stale(cls.TYPE, key, problem)
             return None
         return msg
+
+    def skew_ns(self, key: str, stamp_ns: int, now_ns: int) -> int:
+        """What to add to a stamp on ``key`` to put it on this clock (:class:`~shared.freshness.SenderClocks`)."""
+        return self.clocks.skew_ns(key, stamp_ns, now_ns)
 
     def drop_stale(self, what: str, key: str, reason: str) -> None:
         """Count and log (rate-limited) a valid message not acted on for its stamp or its claim."""
@@ -246,8 +253,10 @@ class ServiceContext:
     def status(self, seq: int) -> m.ServiceStatus:
         """The counters as a ``ServiceStatus``, with what the mailbox refused or dropped."""
         status = self.counters.status(self.name, self.instance, seq)
+        skews = list(self.clocks.offsets_s().values())
         return dataclasses.replace(status, bad_inputs=status.bad_inputs + self.mailbox.oversize,
-                                   dropped_inputs=status.dropped_inputs + self.mailbox.overflow)
+                                   dropped_inputs=status.dropped_inputs + self.mailbox.overflow,
+                                   clock_skew_s=max(skews, key=abs, default=0.0))
 
     def undeclare_all(self) -> None:
         for entity in reversed(self._declared):

@@ -19,6 +19,7 @@ from services.mocap_bridge.motioncapture_source import TYPES, MotionCaptureSourc
 from services.mocap_bridge.source import SourceError
 from services.radio_bridge.cflib_backend import CflibBackend
 from services.radio_bridge.crazyflies import MAX_START_OFFSET_M, FleetError, load_fleet
+from shared.clock import wall_ns
 from shared.scenario import load_scenario_or_report
 
 LISTEN_S = 2.0
@@ -48,7 +49,7 @@ def _mocap_bodies(args: argparse.Namespace) -> tuple[dict[str, tuple[int, tuple[
     try:
         deadline = time.monotonic() + LISTEN_S
         while time.monotonic() < deadline:
-            for frame in source.frames(time.time_ns()):
+            for frame in source.frames(wall_ns()):
                 for body in frame.bodies:
                     seen[body.name] = (seen.get(body.name, (0, ()))[0] + 1, body.position)
             time.sleep(0.01)

@@ -7,15 +7,18 @@ import dataclasses
 import json
 import sys
 import threading
-import time
 
 import zenoh
 
 from shared import messages as m
+from shared.clock import wall_ns
+from shared.freshness import MAX_SKEW_S
 from shared.keys import Keys, check_name
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
 
 STATUS_TIMEOUT_S = 2.0
+CLOCK_WARN_S = 0.05
+"""A service whose clock is this far [s] from ours is worth a warning (poses live 0.25 s)."""
 DISCOVERY_TIMEOUT_S = 3.0
 
 
@@ -68,7 +71,7 @@ def send_command(args: argparse.Namespace) -> int:
         if not wait_matching(publisher):
             print(f"swarmpath cmd: no service listens on {Keys(args.namespace).cmd}; nothing sent", file=sys.stderr)
             return 1
-        msg = m.Command(stamp_ns=time.time_ns(), seq=0, command=args.command, drones=drones)
+        msg = m.Command(stamp_ns=wall_ns(), seq=0, command=args.command, drones=drones)
         publisher.put(m.encode(msg))
         publisher.undeclare()
     print(f"sent {args.command} to {', '.join(drones) or 'all drones'}")
@@ -80,7 +83,8 @@ def show_status(args: argparse.Namespace) -> int:
     if session is None:
         return 2
     keys = Keys(args.namespace)
-    statuses = []
+    statuses: list[m.ServiceStatus] = []
+    offsets: dict[tuple[str, str], float] = {}
     with session:
         querier = session.declare_querier(f"{keys.ns}/svc/**")
         wait_matching(querier)
@@ -88,28 +92,39 @@ def show_status(args: argparse.Namespace) -> int:
         alive = [keys.alive_parts(str(r.ok.key_expr)) for r in session.liveliness().get(keys.alive_all)
                  if r.ok is not None]
         for service, instance in filter(None, alive):  # ask each live service by its own key
+            asked_ns = wall_ns()
             for reply in session.get(keys.svc_status(service, instance), timeout=STATUS_TIMEOUT_S,
                                      consolidation=zenoh.ConsolidationMode.NONE):
                 if reply.ok is None:
                     continue
                 try:
-                    statuses.append(m.decode(m.ServiceStatus, reply.ok.payload.to_bytes()))
+                    status = m.decode(m.ServiceStatus, reply.ok.payload.to_bytes())
                 except m.DecodeError:
                     continue
+                # its clock against ours: the reply was stamped about halfway through the round trip
+                offsets[(status.service, status.instance)] = (status.stamp_ns - (asked_ns + wall_ns()) / 2) / 1e9
+                statuses.append(status)
                 break  # one answer per service is all there is
     statuses.sort(key=lambda s: (s.service, s.instance))
     answered = {s.service for s in statuses} | {f"{s.service}/{s.instance}" for s in statuses}
     absent = [r for r in args.require if r not in answered]
     if args.json:
-        print(json.dumps([dataclasses.asdict(s) for s in statuses]))
+        print(json.dumps([{**dataclasses.asdict(s), "clock_offset_s": round(offsets[(s.service, s.instance)], 4)}
+                          for s in statuses]))
     elif not statuses:
         print("no service answered")
     else:
         print(f"{'service':<12}{'instance':<16}{'in':>9}{'out':>9}{'bad':>6}{'stale':>7}{'dropped':>9}"
-              f"{'overruns':>10}{'uptime':>9}")
+              f"{'overruns':>10}{'uptime':>9}{'clock':>10}")
         for s in statuses:
+            offset_ms = offsets[(s.service, s.instance)] * 1000
             print(f"{s.service:<12}{s.instance:<16}{s.msgs_in:>9}{s.msgs_out:>9}{s.bad_inputs:>6}{s.stale_inputs:>7}"
-                  f"{s.dropped_inputs:>9}{s.loop_overruns:>10}{s.uptime_s:>8.0f}s")
+                  f"{s.dropped_inputs:>9}{s.loop_overruns:>10}{s.uptime_s:>8.0f}s{offset_ms:>+8.0f}ms")
+    for (service, instance), offset in sorted(offsets.items()):
+        if abs(offset) > CLOCK_WARN_S:
+            print(f"swarmpath status: warning: {service}/{instance}'s clock is {abs(offset):.2f} s "
+                  f"{'ahead of' if offset > 0 else 'behind'} this one (the safety rules correct up to "
+                  f"{MAX_SKEW_S:g} s; set the hosts' time with chrony or PTP)", file=sys.stderr)
     if absent:
         print(f"swarmpath status: no answer from {', '.join(absent)}", file=sys.stderr)
         return 1

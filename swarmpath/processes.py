@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import os
 import signal
 import socket
 import subprocess
@@ -53,11 +54,12 @@ class ProcessGroup:
     def __init__(self) -> None:
         self.children: list[Child] = []
 
-    def start(self, name: str, argv: list[str], ready_prefix: str | None = None) -> Child:
-        """Start ``argv``; its stderr is ours, its stdout goes to our stderr. If ``ready_prefix`` is
-        given, ``child.ready`` is set when the child prints a line starting with it."""
+    def start(self, name: str, argv: list[str], ready_prefix: str | None = None,
+              env: dict[str, str] | None = None) -> Child:
+        """Start ``argv`` (with ``env`` added to our environment); its stderr is ours, its stdout goes to our
+        stderr. If ``ready_prefix`` is given, ``child.ready`` is set when the child prints a line starting with it."""
         proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=None, text=True,
-                                preexec_fn=_die_with_parent)
+                                preexec_fn=_die_with_parent, env={**os.environ, **env} if env else None)
         child = Child(name, proc, ready_prefix)
         threading.Thread(target=self._forward, args=(child,), daemon=True).start()
         self.children.append(child)

@@ -31,6 +31,7 @@ from pathlib import Path
 import zenoh
 
 from shared import messages as m
+from shared.clock import wall_ns
 from shared.keys import Keys
 from shared.mcap_reader import SCENARIO_METADATA, Record, RecordingError, read_metadata, read_records
 from shared.runtime import setup_logging, stop_on_signals
@@ -216,7 +217,7 @@ def _play_once(session: zenoh.Session, plan: ReplayPlan, rate: float, publishers
             break
         if restamp_keys is not None:
             if restamp is None:  # the replay's clock starts with its first message
-                restamp = Restamper(restamp_keys, log_ns, time.time_ns(), rate)
+                restamp = Restamper(restamp_keys, log_ns, wall_ns(), rate)
             data = restamp(topic, data)
         pub.put(data)
         count += 1

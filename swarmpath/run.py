@@ -21,7 +21,8 @@ import zenoh
 
 from services.radio_bridge.node import STOP_LANDING_TIMEOUT_S
 from shared import messages as m
-from shared.freshness import FreshnessRule
+from shared.clock import wall_ns
+from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
 from shared.runtime import Mailbox, setup_logging
@@ -106,6 +107,7 @@ class MissionWatch:
                                        lambda s: self.mailbox.put_latest(s, m.DroneStatus.MAX_BYTES)),
             session.declare_subscriber(f"{keys.ns}/drone/*/pose", self.mailbox.put_latest),
         ]
+        self.clocks = SenderClocks()
         self.leader: m.LeaderState | None = None
         self.status: dict[str, m.DroneStatus] = {}
         self.pose: dict[str, m.Pose] = {}
@@ -114,14 +116,16 @@ class MissionWatch:
         """Wait up to ``timeout_s`` for news, then decode what arrived."""
         self.mailbox.arrived.wait(timeout_s)
         latest, _ = self.mailbox.take()
-        now = time.time_ns()
+        now = wall_ns()
         for key, payload in latest.items():
             cls = self.keys.message_type(key)
             try:
                 msg = m.decode(cls, payload) if cls else None
             except m.DecodeError:
                 continue
-            if msg is None or FRESH.problem(msg.stamp_ns, now) is not None:
+            if msg is None:
+                continue
+            if FRESH.problem(msg.stamp_ns + self.clocks.skew_ns(key, msg.stamp_ns, now), now) is not None:
                 continue  # a stale or future-stamped status must not make the run think drones are down
             parsed = self.keys.drone_topic(key)
             if isinstance(msg, m.LeaderState):
@@ -284,7 +288,7 @@ class Mission:
 
             def send(command: str) -> None:
                 nonlocal seq
-                cmd.put(m.encode(m.Command(stamp_ns=time.time_ns(), seq=seq, command=command, drones=())))
+                cmd.put(m.encode(m.Command(stamp_ns=wall_ns(), seq=seq, command=command, drones=())))
                 seq += 1
                 log.info("sent %s", command)
 

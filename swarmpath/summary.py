@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from shared import messages as m
-from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
+from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule, SenderClocks
 from shared.keys import Keys
 from shared.mcap_reader import read_records
 from shared.scenario import DRONE_RADIUS_M, Scenario
@@ -50,10 +50,11 @@ COMMAND_RULE = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
 MESSAGE_RULE = FreshnessRule()
 
 
-def acted_on(msg: m.Message, log_time_ns: int, rule: FreshnessRule = MESSAGE_RULE) -> bool:
-    """Whether a receiver would have acted on ``msg``, recorded at ``log_time_ns``: a recording keeps what
-    was on the bus, stale and future-stamped messages too, and the summary reads only what counted."""
-    return rule.problem(msg.stamp_ns, log_time_ns) is None
+def acted_on(msg: m.Message, log_time_ns: int, rule: FreshnessRule = MESSAGE_RULE, skew_ns: int = 0) -> bool:
+    """Whether a receiver would have acted on ``msg``, recorded at ``log_time_ns`` (its sender's clock
+    ``skew_ns`` from the recorder's): a recording keeps what was on the bus, stale and future-stamped
+    messages too, and the summary reads only what counted."""
+    return rule.problem(msg.stamp_ns + skew_ns, log_time_ns) is None
 
 
 def load_mission(path: str | Path, scenario: Scenario,
@@ -65,13 +66,15 @@ def load_mission(path: str | Path, scenario: Scenario,
     start_ns: int | None = None
     land_ns: int | None = None
     reasons: dict[str, list[tuple[int, str]]] = {d: [] for d in scenario.drone_ids}
+    clocks = SenderClocks()  # judged as the receivers judged them: on the recorder's clock, per sender
     for rec in read_records(path):
         if rec.topic == keys.cmd:
             try:
                 cmd = m.decode(m.Command, rec.data)
             except m.DecodeError:
                 continue
-            if not acted_on(cmd, rec.log_time_ns, COMMAND_RULE):
+            skew = clocks.skew_ns(rec.topic, cmd.stamp_ns, rec.log_time_ns)
+            if not acted_on(cmd, rec.log_time_ns, COMMAND_RULE, skew):
                 continue
             if cmd.command == "start" and start_ns is None:
                 start_ns = cmd.stamp_ns
@@ -84,7 +87,8 @@ def load_mission(path: str | Path, scenario: Scenario,
                 status = m.decode(m.DroneStatus, rec.data)
             except m.DecodeError:
                 continue
-            if not acted_on(status, rec.log_time_ns):
+            if not acted_on(status, rec.log_time_ns, skew_ns=clocks.skew_ns(rec.topic, status.stamp_ns,
+                                                                              rec.log_time_ns)):
                 continue
             seen = reasons[parsed[0]]
             if status.reason.startswith(m.SAFETY_REASON_PREFIX) and (not seen or seen[-1][1] != status.reason):
@@ -96,7 +100,7 @@ def load_mission(path: str | Path, scenario: Scenario,
             pose = m.decode(m.Pose, rec.data)
         except m.DecodeError:
             continue
-        if acted_on(pose, rec.log_time_ns):
+        if acted_on(pose, rec.log_time_ns, skew_ns=clocks.skew_ns(rec.topic, pose.stamp_ns, rec.log_time_ns)):
             frames[pose.stamp_ns][parsed[0]] = pose.position
     ids = list(scenario.drone_ids)
     stamps = sorted(s for s, frame in frames.items() if all(d in frame for d in ids))

@@ -9,7 +9,7 @@ import numpy as np
 from services.follower.node import FollowerNode
 from services.planner.node import PlannerNode
 from shared import messages as m
-from shared.freshness import NS_PER_S, FreshnessRule, OrderedStream, PoleReports, bounded_step_s
+from shared.freshness import NS_PER_S, FreshnessRule, OrderedStream, PoleReports, SenderClocks, bounded_step_s
 from shared.scenario import load_scenario
 from tests.conftest import SCENARIOS
 from tests.fake_context import fake_context
@@ -23,6 +23,42 @@ def test_the_rule_refuses_stamps_too_old_or_ahead() -> None:
     assert rule.problem(NOW - NS_PER_S // 4, NOW) is None and rule.problem(NOW + NS_PER_S // 4, NOW) is None
     assert "old" in rule.problem(NOW - NS_PER_S, NOW)
     assert "ahead" in rule.problem(2**63 - 1, NOW)
+
+
+MS = NS_PER_S // 1000
+
+
+def test_a_sender_half_a_second_off_is_judged_on_our_clock_and_a_delayed_message_is_still_stale() -> None:
+    pose_rule = FreshnessRule(max_age_s=0.25)
+    for offset_ms in (-500, +500):
+        clocks = SenderClocks()
+        accepted = []
+        for k in range(100):  # 1 s of poses at 100 Hz from a host whose clock is off, 2 ms in transit
+            now = NOW + k * 10 * MS
+            stamp = now - 2 * MS + offset_ms * MS
+            accepted.append(pose_rule.problem(stamp + clocks.skew_ns("k", stamp, now), now) is None)
+        assert all(accepted), offset_ms
+        assert abs(clocks.offsets_s()["k"] - (2 - offset_ms) / 1000) < 1e-9
+        now += 10 * MS  # a pose held 0.3 s in a queue on the way: stale, whatever the offset
+        stamp = now - 300 * MS + offset_ms * MS
+        assert "old" in pose_rule.problem(stamp + clocks.skew_ns("k", stamp, now), now)
+        forged = 2**63 - 1  # a stamp no offset explains: judged raw, and it moves no estimate
+        assert "ahead" in pose_rule.problem(forged + clocks.skew_ns("k", forged, now), now)
+        assert abs(clocks.offsets_s()["k"] - (2 - offset_ms) / 1000) < 1e-9
+
+
+def test_beyond_the_largest_correctable_offset_a_sender_is_refused_and_reported() -> None:
+    clocks, rule = SenderClocks(max_skew_s=1.0), FreshnessRule()
+    stamp = NOW - 1500 * MS  # a host 1.5 s behind
+    assert clocks.skew_ns("far", stamp, NOW) == 0 and rule.problem(stamp, NOW) is not None
+    assert clocks.beyond == {"far": 1.5} and "far" not in clocks.offsets_s()
+
+
+def test_the_estimate_follows_the_last_window_only() -> None:
+    clocks = SenderClocks(window_s=10.0, bucket_s=1.0)
+    assert clocks.skew_ns("k", NOW - 5 * MS, NOW) == 5 * MS
+    later = NOW + 20 * NS_PER_S  # 20 s on, the old best delay has left the window
+    assert clocks.skew_ns("k", later - 40 * MS, later) == 40 * MS
 
 
 def test_an_ordered_stream_steps_boundedly_and_recovers_from_a_forged_tick() -> None:

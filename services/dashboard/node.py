@@ -17,6 +17,7 @@ from services.dashboard.recordings import RecordingError, Recordings
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
 from shared import messages as m
+from shared.clock import wall_ns
 from shared.mcap_reader import scenario_metadata
 from shared.runtime import ServiceContext
 from shared.scenario import Scenario
@@ -45,7 +46,7 @@ class SampleQueue:
         if size > MAX_MESSAGE_BYTES:  # no contract message is this long: refused before it is copied
             self.oversize += 1
             return
-        item = (str(sample.key_expr), sample.payload.to_bytes(), time.time_ns())
+        item = (str(sample.key_expr), sample.payload.to_bytes(), wall_ns())
         with self._lock:
             if len(self._items) >= MAX_BACKLOG or self._bytes + size > MAX_BACKLOG_BYTES:
                 self.dropped += 1
@@ -117,7 +118,7 @@ class DashboardNode:
     def send_command(self, command: str, drones: tuple[str, ...]) -> None:
         """Publish a mission command (called from HTTP handlers, never from a Zenoh callback)."""
         with self._cmd_lock:
-            msg = m.Command(stamp_ns=time.time_ns(), seq=self._cmd_seq, command=command, drones=drones)
+            msg = m.Command(stamp_ns=wall_ns(), seq=self._cmd_seq, command=command, drones=drones)
             self._cmd_seq += 1
             self.cmd_out.put(m.encode(msg))
         self.ctx.counters.msgs_out += 1

@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from shared import messages as m
+from shared.clock import wall_ns
 from shared.keys import Keys
 
 MAX_DRONES = 500
@@ -119,7 +120,7 @@ class SwarmState:
     def swarm(self) -> dict[str, Any]:
         """JSON-ready snapshot: per-drone latest messages with their age [s], the leader and its path,
         the mission (last command, elapsed time since start [s]), the mocap bodies and services."""
-        now = time.time_ns()
+        now = wall_ns()
         with self._lock:
             drones = {
                 drone_id: {

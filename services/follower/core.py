@@ -211,12 +211,12 @@ class FollowerGroup:
         return self.batch.field
 
     def update(self, stamp_ns: int, now_ns: int, leader_position: np.ndarray, leader_velocity: np.ndarray,
-               others: np.ndarray | None = None) -> FollowerOutput | None:
+               others: np.ndarray | None = None, skew_ns: int = 0) -> FollowerOutput | None:
         """Advance to the leader tick stamped ``stamp_ns`` [ns, sender's clock], received at ``now_ns``
-        [ns, this clock]. None (and ``last_drop`` says why) for a tick too far from this clock, or not
-        after the last one: see :mod:`shared.freshness`. The step is at most ``MAX_STEP_S``.
-        ``others``: positions (K, 3) [m, world] of drones this group must keep clear of."""
-        dt, self.last_drop = self.stream.accept(stamp_ns, now_ns)
+        [ns, this clock], the sender's clock ``skew_ns`` behind this one. None (and ``last_drop`` says why) for
+        a tick too far from this clock, or not after the last one: see :mod:`shared.freshness`. The step is
+        at most ``MAX_STEP_S``. ``others``: positions (K, 3) [m, world] of drones this group must keep clear of."""
+        dt, self.last_drop = self.stream.accept(stamp_ns, now_ns, skew_ns)
         if self.last_drop is not None:
             return None
         leader_position, leader_velocity = leader_position[None], leader_velocity[None]

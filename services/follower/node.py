@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from services.follower.core import FollowerGroup
 from shared import messages as m
+from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, PoleReports
 from shared.runtime import ServiceContext
 
@@ -23,7 +22,7 @@ class FollowerNode:
         self.ctx = ctx
         self.group = FollowerGroup(ctx.scenario, drone_ids)
         self.obstacle_names = [o.name for o in ctx.scenario.obstacles]
-        self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, time.time_ns())
+        self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, wall_ns())
         self.pose_rule = FreshnessRule()
         """Poses and statuses of the other drones: acted on only while fresh."""
         ctx.subscribe_queued(ctx.keys.leader_state, m.LeaderState)
@@ -41,8 +40,9 @@ class FollowerNode:
     def _on_leader(self, leader: m.LeaderState, key: str) -> None:
         others = np.array([self.other_positions[d] for d in self.others
                            if d in self.other_positions and d in self.other_flying])
-        out = self.group.update(leader.stamp_ns, time.time_ns(), np.array(leader.position),
-                                np.array(leader.velocity), others.reshape(-1, 3))
+        now = wall_ns()
+        out = self.group.update(leader.stamp_ns, now, np.array(leader.position), np.array(leader.velocity),
+                                others.reshape(-1, 3), skew_ns=self.ctx.skew_ns(key, leader.stamp_ns, now))
         if out is None:
             self.ctx.drop_stale("leader tick", key, self.group.last_drop or "")
             return
@@ -64,7 +64,7 @@ class FollowerNode:
     def _on_latest(self, latest: dict[str, bytes]) -> None:
         """Poses and states of the drones other processes serve (to keep spacing with those still
         flying) and poses of moving poles."""
-        now = time.time_ns()
+        now = wall_ns()
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
             if parsed is not None:
@@ -84,7 +84,8 @@ class FollowerNode:
                 if obstacle is None:
                     continue
                 name = key.split("/")[-2]
-                problem = self.poles.accept(name, obstacle.position[:2], obstacle.stamp_ns, now)
+                problem = self.poles.accept(name, obstacle.position[:2], obstacle.stamp_ns, now,
+                                            self.ctx.skew_ns(key, obstacle.stamp_ns, now))
                 if problem is not None:
                     self.ctx.drop_stale("obstacle pose", key, problem)
                 else:

@@ -15,11 +15,11 @@ import argparse
 import collections
 import multiprocessing
 import threading
-import time
 from multiprocessing.connection import Connection
 from typing import Any
 
 from services.mocap_bridge.source import Body, Frame, SourceError, Vec3
+from shared.clock import wall_ns
 from shared.scenario import MocapParams, Scenario
 
 TYPES = ("vicon", "optitrack", "qualisys", "vrpn", "mock")
@@ -105,7 +105,7 @@ class MotionCaptureSource:
             if what == "error":
                 self.error = f"{self.kind} at {self.hostname!r}: {payload}"
                 return
-            frame = Frame(time.time_ns(), tuple(Body(n, p, q) for n, p, q in payload))
+            frame = Frame(wall_ns(), tuple(Body(n, p, q) for n, p, q in payload))
             with self._lock:
                 self._frames.append(frame)
                 self.received += 1

@@ -11,10 +11,10 @@ body's state (tracked, vanished, never seen), its frame rate over the last secon
 from __future__ import annotations
 
 import collections
-import time
 
 from services.mocap_bridge.source import Frame, PoseSource, SourceError
 from shared import messages as m
+from shared.clock import wall_ns
 from shared.freshness import FreshnessRule
 from shared.runtime import ServiceContext
 
@@ -105,8 +105,8 @@ class MocapNode:
     def run(self) -> None:
         try:
             while not self.ctx.stop.is_set():
-                self.ctx.mailbox.arrived.wait(self.source.wait_s(time.time_ns()))
-                self.step(time.time_ns())
+                self.ctx.mailbox.arrived.wait(self.source.wait_s(wall_ns()))
+                self.step(wall_ns())
         except SourceError as exc:
             self.ctx.log.error("%s; stopping (the radio bridge lands drones without poses)", exc)
             raise SystemExit(1) from None

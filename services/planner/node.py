@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 from services.planner.core import ApfLeader
 from shared import messages as m
+from shared.clock import wall_ns
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule, PoleReports, bounded_step_s
 from shared.runtime import RateLoop, ServiceContext
 
@@ -21,7 +20,7 @@ class PlannerNode:
         self.ctx = ctx
         self.leader = ApfLeader(ctx.scenario)
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
-        self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, time.time_ns())
+        self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, wall_ns())
         ctx.subscribe_queued(ctx.keys.cmd, m.Command)
         ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
         self.state_out = ctx.outlet(ctx.keys.leader_state)
@@ -31,12 +30,13 @@ class PlannerNode:
         """Move poles that reported a believable pose and apply fresh commands; True if the phase changed."""
         before = self.leader.phase
         latest, queued = self.ctx.mailbox.take()
-        now = time.time_ns()
+        now = wall_ns()
         for key, payload in latest.items():
             pose = self.ctx.decode(m.ObstaclePose, payload, key)
             if pose is None:
                 continue
-            problem = self.poles.accept(key.split("/")[-2], pose.position[:2], pose.stamp_ns, now)
+            problem = self.poles.accept(key.split("/")[-2], pose.position[:2], pose.stamp_ns, now,
+                                        self.ctx.skew_ns(key, pose.stamp_ns, now))
             if problem is not None:
                 self.ctx.drop_stale("obstacle pose", key, problem)
             else:
@@ -56,11 +56,11 @@ class PlannerNode:
 
     def run(self) -> None:
         loop = RateLoop(self.ctx.scenario.planner.rate_hz, self.ctx)
-        last_stamp = time.time_ns()
+        last_stamp = wall_ns()
         last_path = 0
         while loop.sleep():
             changed = self._apply_inputs()
-            stamp = time.time_ns()
+            stamp = wall_ns()
             tick = self.leader.step(bounded_step_s(last_stamp, stamp))
             last_stamp = stamp
             self.state_out.publish(m.LeaderState, stamp, position=tuple(map(float, tick.position)),

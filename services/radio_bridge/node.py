@@ -16,6 +16,7 @@ from services.radio_bridge.backend import DroneBackend, DroneSnapshot
 from services.radio_bridge.core import RadioCore
 from services.radio_bridge.safety import SafetyLimits
 from shared import messages as m
+from shared.clock import wall_ns
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
 from shared.runtime import RateLoop, ServiceContext
 
@@ -161,6 +162,6 @@ class RadioNode:
                         self.ctx.log.info("every drone is down")
                     break
             now = time.monotonic()
-            self.tick(now, time.time_ns(), now - last)
+            self.tick(now, wall_ns(), now - last)
             last = now
         self.drones.close()
