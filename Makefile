@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint setup clean browser safety
+.PHONY: demo test lint setup clean browser safety scenes
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,10 @@ test: $(STAMP) browser
 # The safety campaigns in full (every fault, many hostile inputs; about 10 minutes) -> docs/safety.md
 safety: $(STAMP) browser
 	$(BIN)/python docs/make_safety.py
+
+# The clutter campaign: 100 scenes of each kind, both drone models (about 10 minutes) -> docs/results.md
+scenes: $(STAMP)
+	$(BIN)/python docs/make_scenes.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -1,4 +1,6 @@
-"""``swarmpath forest --seed N --obstacles K``: a random pole forest between start and goal."""
+"""``swarmpath forest --seed N --obstacles K``: a random pole forest between start and goal;
+``swarmpath forest --kind wall|door|pocket|u|corridor|dense --seed N``: a scene of one of the families in
+:mod:`swarmpath.scenes`."""
 
 from __future__ import annotations
 
@@ -48,9 +50,17 @@ def forest_dict(seed: int, obstacles: int, drones: int = 4) -> dict[str, Any]:
         if poles and np.linalg.norm(np.array(poles) - p, axis=1).min() < MIN_SPACING_M:
             continue
         poles.append(p)
+    return course_dict(f"forest-s{seed}-k{obstacles}", f"random forest, seed {seed}, {obstacles} poles "
+                       "(swarmpath forest)", drones, poles, {"min": [-5.0, -3.0, 0.0], "max": [5.0, 3.0, 2.0]})
+
+
+def course_dict(name: str, description: str, drones: int, poles: list[np.ndarray],
+                arena: dict[str, list[float]]) -> dict[str, Any]:
+    """A scenario mapping on the generated scenes' course (``START`` to ``GOAL``, a ring formation), with
+    ``poles`` (centres [m, world]) of the ``POLE`` kind in ``arena``."""
     return {
-        "name": f"forest-s{seed}-k{obstacles}",
-        "description": f"random forest, seed {seed}, {obstacles} poles (swarmpath forest)",
+        "name": name,
+        "description": description,
         "drones": drones,
         "altitude": 1.0,
         "start": list(START),
@@ -58,7 +68,7 @@ def forest_dict(seed: int, obstacles: int, drones: int = 4) -> dict[str, Any]:
         "formation": {"radius": FORMATION_RADIUS_M, "rotation_deg": 0},
         "obstacles": [{"name": f"pole{i + 1}", "center": [round(float(x), 3), round(float(y), 3)], **POLE}
                       for i, (x, y) in enumerate(poles)],
-        "arena": {"min": [-5.0, -3.0, 0.0], "max": [5.0, 3.0, 2.0]},
+        "arena": arena,
     }
 
 
@@ -69,8 +79,12 @@ def forest_scenario(seed: int, obstacles: int, drones: int = 4) -> Scenario:
 
 
 def add_forest_args(parser: argparse.ArgumentParser) -> None:
+    from swarmpath.scenes import KINDS
+
     parser.add_argument("--seed", type=int, required=True, help="random seed")
-    parser.add_argument("--obstacles", type=int, required=True, metavar="K", help="number of poles")
+    parser.add_argument("--kind", choices=("forest", *KINDS), default="forest",
+                        help="a random forest (default), or a scene of walls, doors, pockets, U shapes, corridors")
+    parser.add_argument("--obstacles", type=int, metavar="K", help="number of poles (forests only)")
     parser.add_argument("--drones", type=int, default=4, help="swarm size (default %(default)s)")
     parser.add_argument("--out", metavar="FILE.yaml", help="write here (default: stdout)")
 
@@ -79,7 +93,14 @@ def forest(args: argparse.Namespace) -> int:
     try:
         if not 1 <= args.drones <= 500:
             raise ForestError("--drones must be 1..500")
-        raw = forest_dict(args.seed, args.obstacles, args.drones)
+        if args.kind == "forest":
+            if args.obstacles is None:
+                raise ForestError("a forest needs --obstacles K")
+            raw = forest_dict(args.seed, args.obstacles, args.drones)
+        else:
+            from swarmpath.scenes import scene_dict
+
+            raw = scene_dict(args.kind, args.seed, args.drones)
         parse_scenario(raw, raw["name"])
     except ValueError as exc:
         print(f"swarmpath forest: {exc}", file=sys.stderr)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from services.follower.core import FollowerBatch, course_heading
-from services.planner.core import REACHED, ApfBatch
+from services.planner.core import REACHED, ApfBatch, scenario_guide
 from services.radio_bridge.core import RadioCore
 from services.radio_bridge.safety import SafetyLimits
 from services.radio_bridge.sim_backend import SimBackend, SimDrones
@@ -91,7 +91,8 @@ class OfflineBatch:
         altitude = np.array([s.altitude for s in scenarios])
         if method == "swarmpath":
             self.planner = ApfBatch(np.array([s.start for s in scenarios]), np.array([s.goal for s in scenarios]),
-                                    field_, [s.planner for s in scenarios], altitude)
+                                    field_, [s.planner for s in scenarios], altitude,
+                                    guides=[scenario_guide(s) for s in scenarios])
             self.followers = FollowerBatch(np.array([s.slot_offsets() for s in scenarios]), field_,
                                            [s.impedance for s in scenarios], [s.follower for s in scenarios],
                                            np.array([course_heading(s) for s in scenarios]))

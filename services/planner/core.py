@@ -12,6 +12,11 @@ of its centre (``d_o`` its distance, ``d_g`` the distance to the goal), by one o
   holds a point off a pole however far the goal is, and vanishes at the goal, so a goal next to a
   pole stays reachable.
 
+**Global guide** (beyond the paper, ``guide.py``): poles close enough that no drone passes between them
+are a wall; when the straight way to the goal crosses one, the attraction points (with the same
+magnitude) at a point ahead on a shortest path that keeps the formation clear of the walls, so walls,
+pockets and U shapes are gone round and doors gone through. Single poles are left to the APF.
+
 The leader moves at ``speed`` along the unit total force. Within ``goal_threshold`` of the goal it
 counts as arrived and glides straight onto the goal point, so the formation ends on its goal slots.
 
@@ -24,10 +29,12 @@ attraction, turning the side that leads toward the goal), which walks it around 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
 
+from services.planner.guide import Guide
 from shared.numeric import row_norm
 from shared.obstacles import ObstacleField
 from shared.scenario import PlannerParams, Scenario
@@ -53,7 +60,9 @@ class ApfBatch:
     """R APF leaders: start/goal (R, 2) [m], their obstacles, per-leader parameters and altitude [m]."""
 
     def __init__(self, starts: np.ndarray, goals: np.ndarray, field: ObstacleField,
-                 params: list[PlannerParams], altitude: np.ndarray, escape: bool = True) -> None:
+                 params: list[PlannerParams], altitude: np.ndarray, escape: bool = True,
+                 guides: list[Guide | None] | None = None) -> None:
+        """``guides``: per run, the walls to go round (None: the plain APF, as the paper's)."""
         self.position = np.array(starts, dtype=float).reshape(-1, 2)
         self.goal = np.array(goals, dtype=float).reshape(-1, 2)
         r = len(self.position)
@@ -73,6 +82,8 @@ class ApfBatch:
         self.escapes = np.zeros(r, dtype=int)
         self._window_s = np.zeros(r)
         self._window_distance = self.total_distance.copy()
+        self.guides = list(guides) if guides is not None else [None] * r
+        self._guided = [i for i, g in enumerate(self.guides) if g is not None and g.has_walls]
 
     def __len__(self) -> int:
         return len(self.position)
@@ -113,7 +124,7 @@ class ApfBatch:
         """Unit direction to move from ``p`` (R, 2) and the distance left to the goal (R,) [m]."""
         to_goal = self.goal - p
         d_goal = row_norm(to_goal)
-        attraction = self.k_att[:, None] * to_goal
+        attraction = self.k_att[:, None] * self._heading(p, to_goal)
         repulsion, unit, inside = self._repulsion(p)
         force = attraction + repulsion
         escaping = (self.escape_left_s > 0)[:, None, None] & inside[..., None]
@@ -125,6 +136,35 @@ class ApfBatch:
         force = np.where(near[:, None], to_goal, force)
         norm = row_norm(force)[:, None]
         return np.where(norm > 1e-12, force / np.maximum(norm, 1e-12), 0.0), d_goal
+
+    def _heading(self, p: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
+        """What the attraction pulls along (R, 2): toward the goal, or, where a wall stands in the way, toward
+        the guide's point ahead, as far as the goal is (the balance with the repulsion stays the paper's)."""
+        if not self._guided:
+            return to_goal
+        heading = to_goal.copy()
+        for i in self._guided:
+            guide = self.guides[i]
+            if not guide.blocked(p[i], self.goal[i]):
+                continue
+            if not guide.planned:
+                guide.plan(p[i], self.goal[i])
+            carrot = guide.carrot(p[i])
+            if carrot is None:
+                continue  # walled in: the APF (and its escape) is all there is
+            toward = carrot - p[i]
+            heading[i] = toward * (np.hypot(*to_goal[i]) / max(float(np.hypot(*toward)), 1e-9))
+        return heading
+
+    def move_obstacle(self, run: int, name: str, center: tuple[float, float]) -> bool:
+        """Move pole ``name`` of ``run``; its walls are rebuilt and its path replanned when next needed."""
+        if not self.field.move(run, name, center):
+            return False
+        guide = self.guides[run]
+        if guide is not None:
+            guide.set_poles(self.field.centers[run], self.field.radius[run], self.field.r_imp[run])
+            self._guided = [i for i, g in enumerate(self.guides) if g is not None and g.has_walls]
+        return True
 
     def _watch_for_stall(self, dt: float, running: np.ndarray, d_goal: np.ndarray) -> None:
         self.escape_left_s = np.maximum(self.escape_left_s - dt, 0.0)
@@ -174,7 +214,9 @@ class ApfBatch:
         field = ObstacleField(self.field.centers[one], self.field.radius[one], self.field.r_apf[one],
                               self.field.r_imp[one], self.field.names[one])
         params = self.params[run]
-        probe = ApfBatch(self.position[one].copy(), self.goal[one], field, [params], self.altitude[one], self.escape)
+        guide = copy.deepcopy(self.guides[run])
+        probe = ApfBatch(self.position[one].copy(), self.goal[one], field, [params], self.altitude[one], self.escape,
+                         [guide])
         probe.command("start")
         dt = step_m / float(self.speed[run])
         points = [probe.positions3()[0]]
@@ -192,6 +234,15 @@ class ApfBatch:
         return np.clip(frac, 0.0, 1.0)
 
 
+def scenario_guide(scenario: Scenario) -> Guide:
+    """The walls of ``scenario``'s poles, for a leader kept inside its arena."""
+    obstacles = scenario.obstacles
+    centers = np.array([o.center for o in obstacles], dtype=float).reshape(-1, 2)
+    bounds = (scenario.arena.min[0], scenario.arena.min[1], scenario.arena.max[0], scenario.arena.max[1])
+    return Guide(centers, np.array([o.radius for o in obstacles]), np.array([o.r_imp for o in obstacles]),
+                 scenario.formation.radius, bounds)
+
+
 class ApfLeader:
     """One virtual leader for one scenario (what the planner node runs)."""
 
@@ -199,7 +250,7 @@ class ApfLeader:
         self.scenario = scenario
         self.batch = ApfBatch(np.array([scenario.start]), np.array([scenario.goal]),
                               ObstacleField.from_runs([scenario.obstacles]), [scenario.planner],
-                              np.array([scenario.altitude]), escape)
+                              np.array([scenario.altitude]), escape, [scenario_guide(scenario)])
 
     @property
     def phase(self) -> str:
@@ -214,7 +265,7 @@ class ApfLeader:
 
     def move_obstacle(self, name: str, center: tuple[float, float]) -> bool:
         """Follow a moving pole; False if the scenario has no pole of that name."""
-        return self.batch.field.move(0, name, center)
+        return self.batch.move_obstacle(0, name, center)
 
     def step(self, dt: float) -> LeaderTick:
         """Advance by ``dt`` [s] (a no-op unless running) and return the new state."""

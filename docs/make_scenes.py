@@ -1,0 +1,77 @@
+"""The clutter campaign: 100 generated scenes of each kind, both drone models, offline -> docs/results.md.
+
+    .venv/bin/python docs/make_scenes.py        (make scenes; about 10 minutes here)
+
+Rewrites the section "Clutter that fights back" at the end of docs/results.md (everything from its
+heading on), leaving the rest of the file as docs/make_results.py wrote it.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from swarmpath.offline import OfflineBatch  # noqa: E402
+from swarmpath.scenes import KINDS, scene  # noqa: E402
+
+SCENES = 100
+HEADING = "## Clutter that fights back"
+CLEARANCE_M, MIN_PAIR_M, MAX_PAIR_M = 0.06, 0.12, 1.5
+
+
+def campaign(kind: str, model: str) -> dict:
+    results = OfflineBatch([scene(kind, seed) for seed in range(SCENES)], time_limit_s=90, model=model).run()
+    row = {"reached": 0, "contacts": 0, "close_pairs": 0, "spread": 0, "clearance": 9.0, "min_pair": 9.0,
+           "max_pair": 0.0, "times": []}
+    for r in results:
+        s = r.summary
+        clearance = min(d["min_obstacle_clearance_m"] for d in s["drones"].values())
+        lo = min(p["min_distance_m"] for p in s["pairs"].values())
+        hi = max(p["max_distance_m"] for p in s["pairs"].values())
+        row["contacts"] += clearance < CLEARANCE_M
+        row["close_pairs"] += lo < MIN_PAIR_M
+        row["spread"] += hi > MAX_PAIR_M
+        row["clearance"], row["min_pair"] = min(row["clearance"], clearance), min(row["min_pair"], lo)
+        row["max_pair"] = max(row["max_pair"], hi)
+        if s["reached_goal"]:
+            row["reached"] += 1
+            row["times"].append(s["completion_time_s"])
+    return row
+
+
+def main() -> None:
+    started = time.time()
+    lines = [HEADING, "",
+             f"{SCENES} seeded scenes of each kind (`swarmpath forest --kind K --seed 0..{SCENES - 1}`), both drone "
+             "models, offline with the radio bridge's safety rules (`.venv/bin/python docs/make_scenes.py`, "
+             "`make scenes`). A contact is a drone within 0.06 m of a pole's surface; a close pair two drones "
+             "under 0.12 m apart; spread a pair over 1.5 m apart.", "",
+             "| kind | model | goal reached | contacts | close pairs | spread | min clearance [m] | min pair [m] "
+             "| max pair [m] | mean completion [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for kind in KINDS:
+        for model in ("point", "quadrotor"):
+            r = campaign(kind, model)
+            mean = sum(r["times"]) / len(r["times"]) if r["times"] else float("nan")
+            lines.append(f"| {kind} | {model} | {r['reached']}/{SCENES} | {r['contacts']} | {r['close_pairs']} | "
+                         f"{r['spread']} | {r['clearance']:.3f} | {r['min_pair']:.3f} | {r['max_pair']:.2f} | "
+                         f"{mean:.1f} |")
+            print(lines[-1], flush=True)
+    lines += ["", "Walls, pockets and U shapes are gone round, doors and corridors gone through, by the leader's "
+              "global guide (services/planner/guide.py): poles whose r_imp circles leave no gap a drone passes "
+              "form a wall; when the straight way would take the formation into one, the APF's attraction points "
+              "at a shortest path kept clear of the walls by the formation's radius. Single poles are left to the "
+              "APF, so the paper's scenarios and the random forests fly exactly as before.",
+              "", f"(campaign took {time.time() - started:.0f} s)", ""]
+    path = ROOT / "docs" / "results.md"
+    text = path.read_text()
+    head = text.split(HEADING)[0].rstrip() + "\n\n"
+    path.write_text(head + "\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
