@@ -116,3 +116,49 @@ def test_same_ticks_give_the_same_setpoints_bit_for_bit() -> None:
     a, _, _ = fly("gate_and_obstacles", jitter=True)
     b, _, _ = fly("gate_and_obstacles", jitter=True)
     assert np.array_equal(a, b)
+
+
+def _straight_through(poles: list[tuple[float, float]], r_imp: float, slots: list[tuple[float, float]],
+                      others: np.ndarray | None = None) -> np.ndarray:
+    """Setpoints (T, N, 3) of drones whose leader flies straight at 0.4 m/s along y = 0 through ``poles``
+    (past ``others``, drones another process serves, (K, 3) [m])."""
+    from services.follower.core import FollowerBatch
+    from shared.obstacles import ObstacleField
+    from shared.scenario import FollowerParams, ImpedanceParams, Obstacle
+
+    obstacles = tuple(Obstacle(f"p{i}", c, 0.05, 0.3, r_imp) for i, c in enumerate(poles))
+    batch = FollowerBatch(np.array([[(*s, 0.0) for s in slots]]), ObstacleField.from_runs([obstacles]),
+                          [ImpedanceParams()], [FollowerParams()], np.array([[1.0, 0.0]]))
+    leader, velocity, dt = np.array([[-1.0, 0.0, 1.0]]), np.array([[0.4, 0.0, 0.0]]), 0.01
+    out = [batch.start(leader).setpoint[0]]
+    for _ in range(800):
+        leader = leader + velocity * dt
+        out.append(batch.step(dt, leader, velocity, None if others is None else others[None]).setpoint[0])
+    return np.array(out)
+
+
+def test_the_last_filter_keeps_every_setpoint_off_every_pole_and_waits_at_a_wall() -> None:
+    """With impedance links too small to deflect (r_imp 0.06), the leader flies straight through a single pole
+    and through a wall: no setpoint ever enters a pole's keep-out (radius + drone radius); round the single
+    pole the drone slides past, at the wall it waits."""
+    from shared.scenario import DRONE_RADIUS_M
+
+    single = _straight_through([(0.0, 0.01)], 0.06, [(0.0, 0.0)])
+    gap = np.hypot(single[:, 0, 0] - 0.0, single[:, 0, 1] - 0.01) - 0.05
+    assert gap.min() >= DRONE_RADIUS_M - 1e-9 and single[-1, 0, 0] > 1.5  # slid round it and flew on
+    wall = [(0.5, y) for y in np.arange(-1.5, 1.51, 0.15)]
+    held = _straight_through(wall, 0.06, [(0.0, 0.0)])
+    centres = np.array(wall)
+    gaps = np.linalg.norm(held[:, 0, None, :2] - centres[None], axis=2) - 0.05
+    assert gaps.min() >= DRONE_RADIUS_M - 1e-9
+    assert held[-1, 0, 0] < 0.5  # waited before the wall rather than pass through it
+
+
+def test_the_last_filter_never_brings_a_drone_closer_than_the_least_separation_to_another() -> None:
+    """A drone another process serves hovers on the course: ours never comes within min_separation of it."""
+    from shared.scenario import FollowerParams
+
+    other = np.array([[0.5, 0.0, 1.0]])
+    path = _straight_through([], 0.06, [(0.0, 0.0)], others=other)
+    distance = np.linalg.norm(path[:, 0] - other[0], axis=1)
+    assert distance.min() >= FollowerParams().min_separation - 1e-9

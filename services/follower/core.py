@@ -21,6 +21,11 @@ force ``F = k*e + d*de`` pulling the offset toward an equilibrium ``e``:
 ``e`` changes at a capped rate; drones of a group keep between ``min_separation`` and
 ``max_spread`` from each other (and from drones other processes serve, given their poses); each
 setpoint differs from the previous one by at most ``max_speed * dt``: setpoints never jump.
+
+**Last filter** (after deflection, spacing and the step cap, live and offline alike): a setpoint never
+enters any pole's keep-out (pole radius + ``DRONE_RADIUS_M``, the contact distance) nor comes closer than
+``min_separation`` to another drone while approaching it. A step that would slides along the pole it
+meets; if it still would, the drone waits where it is (slows to a stop) rather than pass through.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ from services.follower.impedance import ImpedanceLink
 from shared.freshness import OrderedStream
 from shared.numeric import cap_norm, row_norm
 from shared.obstacles import ObstacleField
-from shared.scenario import FollowerParams, ImpedanceParams, Scenario
+from shared.scenario import DRONE_RADIUS_M, FollowerParams, ImpedanceParams, Scenario
 
 SPEED_AVERAGE_TAU_S = 1.0
 SIDE_KEEP_FRACTION = 0.5
@@ -156,6 +161,46 @@ class FollowerBatch:
                 break
         return desired
 
+    def _inside_poles(self, points: np.ndarray) -> np.ndarray:
+        """(R, N) whether ``points`` (R, N, 3) lie inside any pole's keep-out, and (R, N) the deepest pole."""
+        gap = row_norm(points[:, :, None, :2] - self.field.centers[:, None]) - (self.field.radius[:, None]
+                                                                              + DRONE_RADIUS_M)  # (R, N, M)
+        if gap.shape[2] == 0:
+            return np.zeros(points.shape[:2], bool), np.zeros(points.shape[:2], int)
+        return (gap < 0).any(axis=2), gap.argmin(axis=2)
+
+    def _last_filter(self, step: np.ndarray, others: np.ndarray | None) -> np.ndarray:
+        """``step`` (R, N, 3) [m] from the current setpoints, made safe (see the module docstring)."""
+        here = self.setpoint
+        inside, pole = self._inside_poles(here + step)
+        if inside.any():
+            r_idx, n_idx = np.nonzero(inside)
+            centre = self.field.centers[r_idx, pole[r_idx, n_idx]]
+            outward = here[r_idx, n_idx, :2] - centre
+            outward /= np.maximum(row_norm(outward), 1e-9)[:, None]
+            s = step[r_idx, n_idx].copy()
+            s[:, :2] -= np.minimum((s[:, :2] * outward).sum(axis=1), 0.0)[:, None] * outward  # slide along it
+            step = step.copy()
+            step[r_idx, n_idx] = s
+            still, _ = self._inside_poles(here + step)
+            step[still & inside] = 0.0  # no safe point this tick: wait
+        n = here.shape[1]
+        own = ~np.eye(n, dtype=bool)
+        for partner in ("group", "others"):
+            if partner == "others" and (others is None or others.shape[1] == 0):
+                continue
+            new = here + step
+            then, now = (here, new) if partner == "group" else (others, others)
+            dist_new = row_norm(new[:, :, None] - now[:, None])                    # (R, N, K)
+            dist_old = row_norm(here[:, :, None] - then[:, None])
+            closing = (dist_new < self.min_separation[..., None]) & (dist_new < dist_old)
+            if partner == "group":
+                closing &= own
+            waiting = closing.any(axis=2)
+            if waiting.any():
+                step = np.where(waiting[..., None], 0.0, step)
+        return step
+
     def step(self, dt: float, leader_position: np.ndarray, leader_velocity: np.ndarray,
              others: np.ndarray | None = None) -> FollowerOutput:
         """Advance by ``dt`` > 0 [s] given the leaders (R, 3) and other drones' positions (R, K, 3)."""
@@ -175,7 +220,7 @@ class FollowerBatch:
         self.x, self.v = self.link.step(self.x, self.v, force, dt)
 
         desired = self._keep_spacing(nominal + self.x, others)
-        step = cap_norm(desired - self.setpoint, self.max_speed[..., None] * dt)
+        step = self._last_filter(cap_norm(desired - self.setpoint, self.max_speed[..., None] * dt), others)
         self.setpoint = self.setpoint + step
         velocity = step / dt
         blend = 1.0 - np.exp(-dt / SPEED_AVERAGE_TAU_S)
