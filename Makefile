@@ -37,7 +37,7 @@ test: $(STAMP) browser
 safety: $(STAMP) browser
 	$(BIN)/python docs/make_safety.py
 
-# The clutter campaign: 100 scenes of each kind, both drone models (about 10 minutes) -> docs/results.md
+# The clutter campaign: 100 scenes of each kind, both drone models (about 2 minutes) -> docs/results.md
 scenes: $(STAMP)
 	$(BIN)/python docs/make_scenes.py
 

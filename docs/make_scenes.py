@@ -1,9 +1,9 @@
 """The clutter campaign: 100 generated scenes of each kind, both drone models, offline -> docs/results.md.
 
-    .venv/bin/python docs/make_scenes.py        (make scenes; about 10 minutes here)
+    .venv/bin/python docs/make_scenes.py        (make scenes; about 2 minutes here)
 
 Rewrites the section "Clutter that fights back" at the end of docs/results.md (everything from its
-heading on), leaving the rest of the file as docs/make_results.py wrote it.
+heading on), leaving the rest of the file as docs/make_results.py wrote it (run this after that one).
 """
 
 from __future__ import annotations
