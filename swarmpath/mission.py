@@ -4,10 +4,11 @@ One sequence for ``swarmpath run`` (one run, on the wall clock, watching the bus
 runner (R runs at once, on its virtual clock): each calls :meth:`MissionSequence.step` with what it sees
 and sends the commands it returns. Vectorised over runs.
 
-Per run: ``takeoff`` at the first step; once every drone is flying (or was brought down by the safety
-rules), hover ``hover_s``; ``start``; once the leader has reached the goal and every drone still flying
-is settled on its goal slot, ``land``; done once every drone is down. A phase that overruns its time
-limit lands the run (if it is up) and says why in ``failure``.
+Per run: ``takeoff`` once the motion capture has seen every drone (a drone taking off blind would be
+landed by the mocap watchdog); once every drone is flying (or was brought down by the safety rules),
+hover ``hover_s``; ``start``; once the leader has reached the goal and every drone still flying is
+settled on its goal slot, ``land``; done once every drone is down. A phase that overruns its time limit
+lands the run (if it is up) and says why in ``failure``.
 """
 
 from __future__ import annotations
@@ -90,6 +91,8 @@ class MissionSequence:
         self.times = times or MissionTimes()
         self.goal_slots = np.asarray(goal_slots, dtype=float)
         self.phase = np.full(runs, TAKEOFF)
+        self.asked_s = np.full(runs, np.nan)
+        """When each run's sequence began [s]: take-off waits for a pose of every drone from then on."""
         self.takeoff_s = np.full(runs, np.nan)
         self.hover_s = np.full(runs, np.nan)
         self.start_s = np.full(runs, np.nan)
@@ -119,8 +122,15 @@ class MissionSequence:
 
         phase = self.phase.copy()  # each run takes at most one step per call
         if (phase == TAKEOFF).any():
-            first = (phase == TAKEOFF) & np.isnan(self.takeoff_s)
+            if np.isnan(self.asked_s).any():
+                self.asked_s[np.isnan(self.asked_s)] = now_s
+            seen = ~np.isnan(view.position[..., 0]).any(axis=1)  # mocap live for every drone: take off
+            first = (phase == TAKEOFF) & np.isnan(self.takeoff_s) & seen
             move(first, TAKEOFF, self.takeoff_s, "takeoff")
+            blind = (phase == TAKEOFF) & np.isnan(self.takeoff_s) & ~seen & (now_s - self.asked_s > t.takeoff_timeout_s)
+            self._fail(np.flatnonzero(blind), f"no pose of every drone within {t.takeoff_timeout_s:.0f} s: "
+                                              "not taking off")
+            move(blind, DONE, self.done_s, None)
             waiting = (phase == TAKEOFF) & ~first
             if waiting.any():
                 up = took_off(view)

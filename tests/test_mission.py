@@ -77,3 +77,15 @@ def test_every_phase_has_a_time_limit() -> None:
     seq.step(14.01, view([["landing", "landed"]]))
     assert seq.done and seq.phase[0] == mission.DONE
     assert seq.failure == ["timed out after 10 s waiting for the swarm to reach the goal"]  # the first reason stays
+
+
+def test_take_off_waits_until_the_motion_capture_has_seen_every_drone() -> None:
+    seq = MissionSequence(1, GOALS[:1], MissionTimes(takeoff_timeout_s=5.0))
+    blind = GOALS[:1].copy()
+    blind[0, 1] = np.nan  # no pose of the second drone yet
+    assert seq.step(0.0, view([["landed", "landed"]], blind)) == []
+    assert seq.step(1.0, view([["landed", "landed"]])) == [(0, "takeoff")]
+    never = MissionSequence(1, GOALS[:1], MissionTimes(takeoff_timeout_s=5.0))
+    never.step(0.0, view([["landed", "landed"]], blind))
+    assert never.step(5.1, view([["landed", "landed"]], blind)) == [] and never.done
+    assert never.failure == ["no pose of every drone within 5 s: not taking off"]

@@ -95,8 +95,9 @@ class MocapNode:
         latest, _ = self.ctx.mailbox.take()
         for key, payload in latest.items():
             truth = self.ctx.decode_fresh(m.SimTruth, payload, key, TRUTH_RULE, now_ns)
-            if truth is not None:
-                self.source.capture(truth.stamp_ns, truth.ids, truth.positions)
+            if truth is not None:  # captured on this host's clock, as a real system stamps its frames
+                capture_ns = truth.stamp_ns + self.ctx.skew_ns(key, truth.stamp_ns, now_ns)
+                self.source.capture(capture_ns, truth.ids, truth.positions)
         for frame in self.source.frames(now_ns):
             self._publish(frame)
         self._report_vanished(now_ns)
