@@ -114,7 +114,7 @@ class OfflineBatch:
         self.ticks = 0
         self._reasons = list(self.sim.reason)
         self.safety_events: list[SafetyEvents] = [{d: [] for d in s.drone_ids} for s in scenarios]
-        self._event_s: list[dict[str, list[float]]] = [{d: [] for d in s.drone_ids} for s in scenarios]
+        """Per run and drone: {"time_s", "reason"}, the time [s, simulated] from t = 0 until the results."""
 
     @property
     def start_s(self) -> np.ndarray:
@@ -183,8 +183,7 @@ class OfflineBatch:
                 drone_id = self.scenarios[run].drone_ids[k]
                 seen = self.safety_events[run][drone_id]
                 if not seen or seen[-1]["reason"] != now[len(SAFETY_REASON_PREFIX):]:
-                    seen.append({"time_s": 0.0, "reason": now[len(SAFETY_REASON_PREFIX):]})
-                    self._event_s[run][drone_id].append(self.t)
+                    seen.append({"time_s": self.t, "reason": now[len(SAFETY_REASON_PREFIX):]})
         self._reasons = list(self.sim.reason)
 
     def step(self, frame: bool = True) -> TickFrame | None:
@@ -241,10 +240,9 @@ class OfflineBatch:
             traj = Trajectories(list(sc.drone_ids), t[window] - (self.start_s[i] if started else 0.0),
                                 all_pos[i][:, window])
             result = RunResult(sc, self.method, traj, all_leader[i][window])
-            events = self.safety_events[i]
-            for drone_id, times_s in self._event_s[i].items():  # relative to the start, as from a recording
-                for event, at in zip(events[drone_id], times_s, strict=True):
-                    event["time_s"] = round(at - (self.start_s[i] if started else 0.0), 3)
+            origin = self.start_s[i] if started else 0.0  # relative to the start, as from a recording
+            events = {d: [{**e, "time_s": round(e["time_s"] - origin, 3)} for e in seen]
+                      for d, seen in self.safety_events[i].items()}
             result.summary = summarize(traj, sc, self.method, None, started=started, safety_events=events)
             results.append(result)
         return results

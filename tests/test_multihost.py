@@ -13,6 +13,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -166,10 +167,25 @@ def test_the_radio_host_s_router_dies_mid_flight_drones_land_and_everything_reco
                                                                                    tmp_path: Path) -> None:
     flight = lab.fly(record=tmp_path / "cut.mcap")
     router = next(c for c in lab.procs.children if c.name == "router-radio")
-    time.sleep(10.0)  # mid-flight: take-off, hover, and a few seconds of the mission (the moment is chosen)
+    lines: list[str] = []
+    started = threading.Event()
+
+    def read_log() -> None:
+        assert flight.stderr is not None
+        for line in flight.stderr:
+            lines.append(line)
+            if "sent start" in line:
+                started.set()
+
+    reader = threading.Thread(target=read_log, daemon=True)
+    reader.start()
+    assert started.wait(60), "".join(lines)[-3000:]
+    time.sleep(3.0)  # mid-flight: three seconds into the mission (the moment is chosen, not a readiness wait)
     router.proc.send_signal(signal.SIGKILL)
     router.proc.wait(5)
-    _, err = flight.communicate(timeout=120)
+    flight.wait(120)
+    reader.join(10)
+    err = "".join(lines)
     assert flight.returncode == 3 and "lost sight of radio" in err, err[-3000:]  # run says where it broke
     lab.procs.children.remove(router)
     lab.router("radio")  # the radio host's router is back: the bridges reconnect by themselves

@@ -77,7 +77,6 @@ class Guide:
         walls = clusters(np.asarray(centers, float), np.asarray(r_imp, float))
         members = np.concatenate(walls) if walls else np.zeros(0, dtype=int)
         self.wall_centers = np.asarray(centers, float)[members]
-        self.wall_reach = np.asarray(r_imp, float)[members] + DRONE_MARGIN_M / 2  # what a drone cannot cross
         self.clearance = (np.maximum(np.asarray(r_imp, float)[members], np.asarray(radius, float)[members])
                           + self.formation_radius + FORMATION_MARGIN_M)           # what the formation keeps off
         self.path = None
