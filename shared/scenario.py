@@ -85,19 +85,25 @@ class ImpedanceParams:
 @dataclass(frozen=True)
 class FollowerParams:
     """Leader-link force gain [N s/m] (force = -gain * leader velocity), setpoint speed cap [m/s],
-    least and greatest drone-drone distance [m], how far the obstacle deflection grows with speed [s].
+    least and greatest drone-drone distance [m], how far the obstacle deflection grows with speed [s],
+    setpoint acceleration cap [m/s^2] and the deceleration braking plans with before poles and drones
+    [m/s^2] (services/follower/flyable.py: setpoints a quadrotor can fly).
 
-    ``max_spread`` bounds the *setpoints*; the drones' tracking lag adds up to about 0.1 m to it while a
-    deflected drone moves fast, so 1.35 m keeps the measured pairs within 1.5 m (docs/results.md)."""
+    ``max_spread`` bounds the *setpoints*; the drones' tracking lag adds a few centimetres to it while a
+    deflected drone moves fast (up to 0.1 m before setpoints were made flyable), so 1.35 m keeps the
+    measured pairs within 1.5 m (docs/results.md)."""
 
     trail_gain: float = 4.0
     max_speed: float = 1.0
     min_separation: float = 0.25
     max_spread: float = 1.35
     deflection_lead_s: float = 0.25
+    max_accel: float = 3.5
+    brake_accel: float = 1.0
 
     bounds = {"trail_gain": (1e-3, 1e3), "max_speed": (0.01, 3.0), "min_separation": (1e-3, 5.0),
-              "max_spread": (0.1, 100.0), "deflection_lead_s": (1e-3, 10.0)}
+              "max_spread": (0.1, 100.0), "deflection_lead_s": (1e-3, 10.0), "max_accel": (0.1, 20.0),
+              "brake_accel": (0.05, 20.0)}
 
 
 @dataclass(frozen=True)

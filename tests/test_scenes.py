@@ -61,9 +61,10 @@ def test_the_paper_s_scenarios_and_the_forests_have_no_walls() -> None:
         assert not scenario_guide(sc).has_walls, sc.name  # the paper's method, untouched
 
 
+@pytest.mark.parametrize("model", ["point", "quadrotor"])
 @pytest.mark.parametrize("kind", KINDS)
-def test_each_kind_is_flown_round_or_through_without_touching_a_pole(kind: str) -> None:
-    results = OfflineBatch([scene(kind, seed) for seed in range(SHORT)], time_limit_s=90).run()
+def test_each_kind_is_flown_round_or_through_without_touching_a_pole(kind: str, model: str) -> None:
+    results = OfflineBatch([scene(kind, seed) for seed in range(SHORT)], time_limit_s=90, model=model).run()
     reached = 0
     for r in results:
         s = r.summary

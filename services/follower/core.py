@@ -19,8 +19,12 @@ force ``F = k*e + d*de`` pulling the offset toward an equilibrium ``e``:
   equilibrium without lag. The drone reconnects once its nominal point is clear.
 
 ``e`` changes at a capped rate; drones of a group keep between ``min_separation`` and
-``max_spread`` from each other (and from drones other processes serve, given their poses); each
-setpoint differs from the previous one by at most ``max_speed * dt``: setpoints never jump.
+``max_spread`` from each other (and from drones other processes serve, given their poses).
+
+**Flyable setpoints** (:mod:`services.follower.flyable`): the setpoint moves toward that desired point at
+most ``max_speed``, its velocity changes by at most ``max_accel * dt``, and it brakes at ``brake_accel``
+in time to stop before any pole's keep-out and before ``min_separation`` from (or ``max_spread`` to)
+another drone: setpoints never jump, and a quadrotor can follow them.
 
 **Last filter** (after deflection, spacing and the step cap, live and offline alike): a setpoint never
 enters any pole's keep-out (pole radius + ``DRONE_RADIUS_M``, the contact distance) nor comes closer than
@@ -34,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.follower.flyable import brake_for_drones, brake_for_poles, toward
 from services.follower.impedance import ImpedanceLink
 from shared.freshness import OrderedStream
 from shared.numeric import cap_norm, row_norm
@@ -42,6 +47,11 @@ from shared.scenario import DRONE_RADIUS_M, FollowerParams, ImpedanceParams, Sce
 
 SPEED_AVERAGE_TAU_S = 1.0
 SIDE_KEEP_FRACTION = 0.5
+BRAKE_PASSES = 3
+"""Alternations of the drone and pole braking: each can undo a little of the other, three settle them."""
+CLOSING_TOLERANCE_M = 1e-4
+"""The last filter's closing test ignores a step closing a pair by less than this [m, per tick]: what three
+braking passes leave over, which would otherwise hold two drones beside a pole waiting for each other."""
 
 
 @dataclass(frozen=True)
@@ -72,11 +82,14 @@ class FollowerBatch:
         self.trail_gain, self.max_speed = col("trail_gain"), col("max_speed")
         self.min_separation, self.max_spread = col("min_separation"), col("max_spread")
         self.deflection_lead_s = col("deflection_lead_s")
+        self.max_accel, self.brake_accel = col("max_accel"), col("brake_accel")
         self.heading = np.asarray(headings, dtype=float).reshape(r, 2)
         self.x = np.zeros((r, n, 3))
         self.v = np.zeros((r, n, 3))
         self.equilibrium = np.zeros((r, n, 3))
         self.setpoint: np.ndarray | None = None
+        self.velocity = np.zeros((r, n, 3))
+        self._desired: np.ndarray | None = None
         self.avg_speed = np.zeros((r, n))
         self.links = np.full((r, n), -1)
         self.sides = np.ones((r, n))
@@ -193,13 +206,27 @@ class FollowerBatch:
             then, now = (here, new) if partner == "group" else (others, others)
             dist_new = row_norm(new[:, :, None] - now[:, None])                    # (R, N, K)
             dist_old = row_norm(here[:, :, None] - then[:, None])
-            closing = (dist_new < self.min_separation[..., None]) & (dist_new < dist_old)
+            closing = (dist_new < self.min_separation[..., None]) & (dist_new < dist_old - CLOSING_TOLERANCE_M)
             if partner == "group":
                 closing &= own
             waiting = closing.any(axis=2)
             if waiting.any():
                 step = np.where(waiting[..., None], 0.0, step)
         return step
+
+    def _flyable_velocity(self, desired: np.ndarray, dt: float, others: np.ndarray | None) -> np.ndarray:
+        """Setpoint velocity (R, N, 3) [m/s] toward ``desired`` (R, N, 3) [m] that a quadrotor can fly and that
+        brakes in time for poles and drones (see :mod:`services.follower.flyable`)."""
+        previous = self.setpoint if self._desired is None else self._desired
+        self._desired = desired
+        desired_velocity = cap_norm((desired - previous) / dt, self.max_speed[..., None])
+        velocity = toward(self.velocity, self.setpoint, desired, desired_velocity, self.max_speed, self.max_accel, dt)
+        for _ in range(BRAKE_PASSES):
+            velocity = brake_for_drones(velocity, self.setpoint, self.min_separation, self.max_spread,
+                                        self.brake_accel, others)
+            velocity = brake_for_poles(velocity, self.setpoint, self.field.centers, self.field.radius,
+                                       self.brake_accel)
+        return cap_norm(velocity, self.max_speed[..., None])
 
     def step(self, dt: float, leader_position: np.ndarray, leader_velocity: np.ndarray,
              others: np.ndarray | None = None) -> FollowerOutput:
@@ -220,9 +247,9 @@ class FollowerBatch:
         self.x, self.v = self.link.step(self.x, self.v, force, dt)
 
         desired = self._keep_spacing(nominal + self.x, others)
-        step = self._last_filter(cap_norm(desired - self.setpoint, self.max_speed[..., None] * dt), others)
-        self.setpoint = self.setpoint + step
-        velocity = step / dt
+        velocity = self._last_filter(self._flyable_velocity(desired, dt, others) * dt, others) / dt
+        self.setpoint = self.setpoint + velocity * dt
+        self.velocity = velocity
         blend = 1.0 - np.exp(-dt / SPEED_AVERAGE_TAU_S)
         self.avg_speed += blend * (row_norm(velocity) - self.avg_speed)
         return FollowerOutput(self.setpoint.copy(), velocity, self.x.copy(), self.links.copy())

@@ -1,0 +1,95 @@
+"""Setpoints a drone can fly: bounded acceleration, and braking in time before poles and other drones.
+
+A follower's desired point can turn or stop within a tick (a deflection switching poles, the spacing rule,
+the last filter's wait). A point-mass follows that; a real quadrotor cannot: its tilt limit bounds its
+acceleration (about ``g * tan(20 deg) = 3.6 m/s^2`` for a Crazyflie), and its position loop lags a
+reference that accelerates (about ``a / omega^2``: 0.2 m at 1 m/s turning sharply, measured on the
+``quadrotor`` model in dense forests). This shapes the setpoint's velocity, per drone, vectorised over
+runs:
+
+* **reach the desired point without overshoot**: the velocity is the desired point's own velocity plus a
+  correction toward it no faster than what ``max_accel`` can stop in the remaining distance;
+* **bounded acceleration**: the velocity changes by at most ``max_accel * dt`` per tick;
+* **brake in time**: the speed toward any pole's keep-out (radius + drone radius + ``BRAKE_MARGIN_M``)
+  and the closing speed toward any other drone (down to ``min_separation``) stay within
+  ``sqrt(2 * brake_accel * gap)``, so the setpoint can always stop before it, at less than ``max_accel``.
+
+Braking wins over the acceleration bound: a drone that must stop, stops.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shared.numeric import cap_norm, row_norm
+from shared.scenario import DRONE_RADIUS_M
+
+BRAKE_MARGIN_M = 0.10
+"""Braking aims this far outside the contact distance [m]: room for the drone's tracking error."""
+
+
+def _stopping_speed(gap: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """Greatest speed [m/s] from which ``accel`` [m/s^2] stops within ``gap`` [m] (0 at or below 0)."""
+    return np.sqrt(2.0 * accel * np.maximum(gap, 0.0))
+
+
+def toward(velocity: np.ndarray, position: np.ndarray, target: np.ndarray, target_velocity: np.ndarray,
+           max_speed: np.ndarray, max_accel: np.ndarray, dt: float) -> np.ndarray:
+    # max_speed, max_accel: (R, 1) [m/s, m/s^2]
+    """Velocity (R, N, 3) [m/s] that takes ``position``, now moving at ``velocity``, to ``target`` (where the
+    target is after this tick of ``dt`` [s], moving at ``target_velocity``): speed at most ``max_speed``,
+    change at most ``max_accel * dt``. A setpoint already on its target keeps the target's velocity."""
+    residual = target - target_velocity * dt - position
+    distance = row_norm(residual)
+    # the greatest speed from which steps shrinking by max_accel * dt each tick stop within the distance
+    per_tick = max_accel * dt
+    ticks = 0.5 * (np.sqrt(1.0 + 8.0 * distance / (per_tick * dt)) - 1.0)
+    correction = np.minimum(distance / dt, ticks * per_tick)
+    wanted = target_velocity + residual / np.maximum(distance, 1e-12)[..., None] * correction[..., None]
+    wanted = cap_norm(wanted, max_speed[..., None])
+    return velocity + cap_norm(wanted - velocity, max_accel[..., None] * dt)
+
+
+def brake_for_poles(velocity: np.ndarray, position: np.ndarray, centers: np.ndarray, radius: np.ndarray,
+                    brake_accel: np.ndarray) -> np.ndarray:
+    """``velocity`` (R, N, 3) with its speed toward each pole (centres (R, M, 2), radii (R, M) [m]) cut to
+    what stops before the pole's keep-out."""
+    if centers.shape[1] == 0:
+        return velocity
+    outward = position[:, :, None, :2] - centers[:, None]                                 # (R, N, M, 2)
+    dist = row_norm(outward)
+    outward = outward / np.maximum(dist, 1e-12)[..., None]
+    gap = dist - (radius[:, None] + DRONE_RADIUS_M + BRAKE_MARGIN_M)
+    approach = -np.einsum("rnmk,rnk->rnm", outward, velocity[..., :2])
+    excess = np.maximum(approach - _stopping_speed(gap, brake_accel[..., None]), 0.0)
+    if not excess.any():
+        return velocity
+    velocity = velocity.copy()
+    velocity[..., :2] += (excess[..., None] * outward).sum(axis=2)
+    return velocity
+
+
+def brake_for_drones(velocity: np.ndarray, position: np.ndarray, min_separation: np.ndarray,
+                     max_spread: np.ndarray, brake_accel: np.ndarray, others: np.ndarray | None) -> np.ndarray:
+    """``velocity`` (R, N, 3) with closing speeds toward the group's other drones (each pair shares the cut)
+    and toward ``others`` (R, K, 3) (at rest, ours takes all of it) cut to what stops at ``min_separation``,
+    and opening speeds within the group to what stops at ``max_spread`` [m] ((R, 1) each)."""
+    n = position.shape[1]
+    for partner, partner_velocity, share in ((position, velocity, 0.5), (others, None, 1.0)):
+        if partner is None or partner.shape[1] == 0 or (partner_velocity is not None and n < 2):
+            continue
+        apart = position[:, :, None] - partner[:, None]                                    # (R, N, K, 3)
+        dist = row_norm(apart)
+        apart = apart / np.maximum(dist, 1e-12)[..., None]
+        relative = velocity[:, :, None] - (0.0 if partner_velocity is None else partner_velocity[:, None])
+        opening = np.einsum("rnkc,rnkc->rnk", apart, relative)
+        closing_excess = np.maximum(-opening - _stopping_speed(dist - min_separation[..., None],
+                                                               brake_accel[..., None]), 0.0)
+        push = closing_excess
+        if partner_velocity is not None:
+            push = push - np.maximum(opening - _stopping_speed(max_spread[..., None] - dist,
+                                                              brake_accel[..., None]), 0.0)
+            push[:, np.arange(n), np.arange(n)] = 0.0
+        if push.any():
+            velocity = velocity + share * (push[..., None] * apart).sum(axis=2)
+    return velocity
