@@ -27,7 +27,7 @@ SCHEMA_VERSION = 1
 MAX_STRING = 256
 MAX_LIST = 10_000
 MAX_INT = 2**63 - 1
-MAX_MAP_KEYS = 16
+MAX_MAP_KEYS = 32
 """No message has more fields than this (the header and ``v`` included)."""
 DEFAULT_MAX_BYTES = 1024
 """Wire size limit [bytes] of a message type that does not state its own ``MAX_BYTES``."""
@@ -199,6 +199,10 @@ class MocapStatus(Message):
             raise DecodeError("bodies, states, rates_hz and ages_s differ in length")
 
 
+MAX_INPUT_TOPICS = 8
+"""A service measures the timeliness of at most this many input topics."""
+
+
 @dataclass(frozen=True, slots=True)
 class ServiceStatus(Message):
     """A service's counters, the answer of its status queryable."""
@@ -215,9 +219,26 @@ class ServiceStatus(Message):
     uptime_s: float = _spec("float", "time since the service started [s]", 1e9)
     clock_skew_s: float = _spec("float", "largest sender clock offset this service corrects for (smallest delay "
                                          "of a key, shared/freshness.py) [s]", 1e9)
+    input_topics: tuple[str, ...] = _spec("str_list", "inputs whose timeliness is measured (shared/latency.py), "
+                                                      "e.g. setpoint, pose, leader")
+    latency_p50_s: tuple[float, ...] = _spec("float_list", "per input topic: median stamp-to-arrival latency over "
+                                                           "the last 2 s [s, this host's clock]", 1e9)
+    latency_p99_s: tuple[float, ...] = _spec("float_list", "per input topic: 99th percentile of that [s]", 1e9)
+    latency_max_s: tuple[float, ...] = _spec("float_list", "per input topic: the largest of that [s]", 1e9)
+    late_inputs: tuple[int, ...] = _spec("uint_list", "per input topic: messages arrived over 20 ms after their "
+                                                      "stamp, since the start")
+    lost_inputs: tuple[int, ...] = _spec("uint_list", "per input topic: messages lost on the way (gaps in seq, "
+                                                      "less those the inbox replaced unread), since the start")
 
     TYPE: ClassVar[str] = "ServiceStatus"
-    MAX_BYTES: ClassVar[int] = 2048
+    MAX_BYTES: ClassVar[int] = 4096
+
+    def _check(self) -> None:
+        lists = (self.latency_p50_s, self.latency_p99_s, self.latency_max_s, self.late_inputs, self.lost_inputs)
+        if any(len(x) != len(self.input_topics) for x in lists):
+            raise DecodeError("input_topics and the latency, late and lost lists differ in length")
+        if len(self.input_topics) > MAX_INPUT_TOPICS:
+            raise DecodeError(f"more than {MAX_INPUT_TOPICS} input topics")
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
@@ -347,6 +368,9 @@ def _validate(name: str, value: Any, meta: Any) -> Any:
         return tuple(_vector(f"{name}[{i}]", x, 3, limit) for i, x in enumerate(_list(name, value)))
     if kind == "float_list":
         return tuple(_number(f"{name}[{i}]", x, limit) for i, x in enumerate(_list(name, value)))
+    if kind == "uint_list":
+        item = {"kind": "uint", "limit": None}
+        return tuple(_validate(f"{name}[{i}]", x, item) for i, x in enumerate(_list(name, value)))
     if kind == "enum_list":
         items = tuple(_string(f"{name}[{i}]", x) for i, x in enumerate(_list(name, value)))
         wrong = [x for x in items if x not in meta["choices"]]
@@ -366,6 +390,7 @@ _JSON_KINDS: dict[str, dict[str, Any]] = {
     "str_list": {"type": "array", "items": {"type": "string"}},
     "vec3_list": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
     "float_list": {"type": "array", "items": {"type": "number"}},
+    "uint_list": {"type": "array", "items": {"type": "integer", "minimum": 0}},
     "enum_list": {"type": "array", "items": {"type": "string"}},
 }
 

@@ -35,6 +35,7 @@ from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys
+from shared.latency import InputMeter
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
 
@@ -61,7 +62,8 @@ class Counters:
             stamp_ns=wall_ns(), seq=seq, service=service, instance=instance, msgs_in=self.msgs_in,
             msgs_out=self.msgs_out, bad_inputs=self.bad_inputs, stale_inputs=self.stale_inputs,
             dropped_inputs=self.dropped_inputs, loop_overruns=self.loop_overruns,
-            uptime_s=time.monotonic() - self.started, clock_skew_s=0.0,
+            uptime_s=time.monotonic() - self.started, clock_skew_s=0.0, input_topics=(), latency_p50_s=(),
+            latency_p99_s=(), latency_max_s=(), late_inputs=(), lost_inputs=(),
         )
 
 
@@ -104,12 +106,18 @@ class Mailbox:
                  max_keys: int = MAILBOX_MAX_KEYS) -> None:
         self._lock = threading.Lock()
         self._latest: dict[str, bytes] = {}
+        self._arrived: dict[str, tuple[int, int]] = {}
+        """Per latest key: when its payload arrived [ns, wall clock] and how many it replaced unread."""
         self._queue: collections.deque[tuple[str, bytes]] = collections.deque()
+        self._queue_arrived: collections.deque[int] = collections.deque()
         self._max_bytes, self._maxlen, self._max_keys = max_bytes, max_queued, max_keys
         self._bytes = 0
         self.overflow = 0
         self.oversize = 0
         self.arrived = threading.Event()
+        """Set when anything arrives; cleared by :meth:`take`."""
+        self.queued_arrived = threading.Event()
+        """Set when a queued payload arrives (a node paced by its queued input waits on this one)."""
 
     def _fits(self, sample: zenoh.Sample, max_payload: int) -> bool:
         if len(sample.payload) > max_payload:
@@ -120,6 +128,7 @@ class Mailbox:
     def put_latest(self, sample: zenoh.Sample, max_payload: int = m.DEFAULT_MAX_BYTES) -> None:
         if not self._fits(sample, max_payload):
             return
+        arrival = wall_ns()
         payload = sample.payload.to_bytes()
         key = str(sample.key_expr)
         with self._lock:
@@ -129,33 +138,48 @@ class Mailbox:
                 self.overflow += 1
                 return
             self._latest[key] = payload
+            self._arrived[key] = (arrival, 0 if old is None else self._arrived[key][1] + 1)
             self._bytes = held
         self.arrived.set()
 
     def put_queued(self, sample: zenoh.Sample, max_payload: int = m.DEFAULT_MAX_BYTES) -> None:
         if not self._fits(sample, max_payload):
             return
+        arrival = wall_ns()
         payload = sample.payload.to_bytes()
         with self._lock:
             while self._queue and (len(self._queue) >= self._maxlen or self._bytes + len(payload) > self._max_bytes):
                 self._bytes -= len(self._queue.popleft()[1])
+                self._queue_arrived.popleft()
                 self.overflow += 1
             if self._bytes + len(payload) > self._max_bytes:
                 self.overflow += 1
                 return
             self._queue.append((str(sample.key_expr), payload))
+            self._queue_arrived.append(arrival)
             self._bytes += len(payload)
+        self.queued_arrived.set()
         self.arrived.set()
 
     def take(self) -> tuple[dict[str, bytes], list[tuple[str, bytes]]]:
         """Everything that arrived since the last call: newest payload per latest-key, and the queue."""
+        latest, queued, _, _ = self.take_timed()
+        return latest, queued
+
+    def take_timed(self) -> tuple[dict[str, bytes], list[tuple[str, bytes]], dict[str, tuple[int, int]], list[int]]:
+        """:meth:`take`, with per latest key (arrival [ns, wall clock], payloads it replaced unread) and each
+        queued payload's arrival [ns]: what :class:`shared.latency.InputMeter` needs."""
         with self._lock:
             self.arrived.clear()
+            self.queued_arrived.clear()
             latest, self._latest = self._latest, {}
+            arrived, self._arrived = self._arrived, {}
             queued = list(self._queue)
+            queue_arrived = list(self._queue_arrived)
             self._queue.clear()
+            self._queue_arrived.clear()
             self._bytes = 0
-        return latest, queued
+        return latest, queued, arrived, queue_arrived
 
 
 class Outlet:
@@ -188,6 +212,8 @@ class ServiceContext:
         self._token: object | None = None
         self.clocks = SenderClocks()
         """How far each key's sender clock is from ours: stamps are judged after that correction."""
+        self.meter: InputMeter | None = None
+        """Latency, late and lost of the inputs this service measures (:meth:`measure`), in its status."""
 
     def declare_ready(self) -> None:
         """Declare this service's liveliness token (once): from now on it counts as ready."""
@@ -241,6 +267,19 @@ class ServiceContext:
             return None
         return msg
 
+    def measure(self, *topics: str) -> InputMeter:
+        """Measure the timeliness of these input topics (:mod:`shared.latency`) and report it in the status."""
+        self.meter = InputMeter(topics)
+        return self.meter
+
+    def observe(self, topic: str, key: str, msg: m.Message, arrival: tuple[int, int] | int) -> None:
+        """Feed :attr:`meter` one accepted message: ``arrival`` is the inbox's (arrival [ns], replaced unread)
+        for a latest key, or the arrival [ns] of a queued message."""
+        if self.meter is None:
+            return
+        arrived, superseded = (arrival, 0) if isinstance(arrival, int) else arrival
+        self.meter.observe(topic, key, msg.seq, msg.stamp_ns, arrived, superseded)
+
     def skew_ns(self, key: str, stamp_ns: int, now_ns: int) -> int:
         """What to add to a stamp on ``key`` to put it on this clock (:class:`~shared.freshness.SenderClocks`)."""
         return self.clocks.skew_ns(key, stamp_ns, now_ns)
@@ -254,9 +293,16 @@ class ServiceContext:
         """The counters as a ``ServiceStatus``, with what the mailbox refused or dropped."""
         status = self.counters.status(self.name, self.instance, seq)
         skews = list(self.clocks.offsets_s().values())
-        return dataclasses.replace(status, bad_inputs=status.bad_inputs + self.mailbox.oversize,
-                                   dropped_inputs=status.dropped_inputs + self.mailbox.overflow,
-                                   clock_skew_s=max(skews, key=abs, default=0.0))
+        status = dataclasses.replace(status, bad_inputs=status.bad_inputs + self.mailbox.oversize,
+                                     dropped_inputs=status.dropped_inputs + self.mailbox.overflow,
+                                     clock_skew_s=max(skews, key=abs, default=0.0))
+        if self.meter is None:
+            return status
+        figures = self.meter.figures(wall_ns())
+        column = lambda name: tuple(getattr(f, name) for f in figures.values())  # noqa: E731
+        return dataclasses.replace(status, input_topics=tuple(figures), latency_p50_s=column("p50_s"),
+                                   latency_p99_s=column("p99_s"), latency_max_s=column("max_s"),
+                                   late_inputs=column("late"), lost_inputs=column("lost"))
 
     def undeclare_all(self) -> None:
         for entity in reversed(self._declared):

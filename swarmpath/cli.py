@@ -10,6 +10,7 @@
     swarmpath router [--listen ENDPOINT]                a Zenoh router
     swarmpath cmd takeoff|start|pause|land|estop        send a mission command
     swarmpath status                                    every service's counters
+    swarmpath bench [--drones 4,16,50,200]              the live stack's latency, losses and CPU
     swarmpath secure init DIR [--hosts NAME=ADDR ...]   certificates and configs for a secured bus
     swarmpath planner|follower|mocap|radio|dashboard    run one service (same flags as swarmpath-<name>)
 """
@@ -41,6 +42,8 @@ COMMANDS = {
     "forest": ("swarmpath.forest", "add_forest_args", "forest", "write a random pole-forest scenario"),
     "cmd": ("swarmpath.commands", "add_cmd_args", "send_command", "send a mission command"),
     "status": ("swarmpath.commands", "add_status_args", "show_status", "show every service's counters"),
+    "bench": ("swarmpath.bench", "add_bench_args", "bench",
+              "measure the live stack: latency, losses and CPU at 4-200 drones, against the bus's floor"),
     "check": ("swarmpath.check", "add_check_args", "check", "preflight: every Crazyflie and the mocap, not flying"),
     "secure": ("swarmpath.secure", "add_secure_args", "secure",
                "write certificates and Zenoh configs for a bus with mutual TLS and access control"),

@@ -78,6 +78,14 @@ def send_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _timeliness(status: m.ServiceStatus) -> str:
+    """Per measured input: latency p99 / max over the last 2 s [ms], late and lost since the start."""
+    parts = [f"{topic} p99 {p99 * 1000:.1f}/max {top * 1000:.1f} ms late {late} lost {lost}"
+             for topic, p99, top, late, lost in zip(status.input_topics, status.latency_p99_s, status.latency_max_s,
+                                                    status.late_inputs, status.lost_inputs, strict=True)]
+    return "  " + "; ".join(parts) if parts else ""
+
+
 def show_status(args: argparse.Namespace) -> int:
     session = _open(args)
     if session is None:
@@ -119,7 +127,8 @@ def show_status(args: argparse.Namespace) -> int:
         for s in statuses:
             offset_ms = offsets[(s.service, s.instance)] * 1000
             print(f"{s.service:<12}{s.instance:<16}{s.msgs_in:>9}{s.msgs_out:>9}{s.bad_inputs:>6}{s.stale_inputs:>7}"
-                  f"{s.dropped_inputs:>9}{s.loop_overruns:>10}{s.uptime_s:>8.0f}s{offset_ms:>+8.0f}ms")
+                  f"{s.dropped_inputs:>9}{s.loop_overruns:>10}{s.uptime_s:>8.0f}s{offset_ms:>+8.0f}ms"
+                  f"{_timeliness(s)}")
     for (service, instance), offset in sorted(offsets.items()):
         if abs(offset) > CLOCK_WARN_S:
             print(f"swarmpath status: warning: {service}/{instance}'s clock is {abs(offset):.2f} s "

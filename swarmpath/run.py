@@ -168,6 +168,8 @@ class Mission:
         self.ready = False
         self._missing_since: dict[str, float] = {}  # liveliness key -> when its token was first missing
         self.lost: list[str] = []  # processes that died (or went out of reach) mid-flight
+        self.without: set[str] = set()
+        """Services neither started nor waited for (the live benchmark leaves out the dashboard)."""
 
     def _check_processes(self) -> None:
         for name, code in self.procs.dead():
@@ -239,11 +241,15 @@ class Mission:
                              ["--drones", ",".join(group), "--instance", instance]))
         for service, instance, module, extra in services:
             name = service if instance == "main" else f"{service}/{instance}"
+            if service in self.without:
+                continue
             self.expected[self.keys.alive(service, instance)] = name
             if service in self.external:
                 log.info("%s runs elsewhere: waiting for its liveliness token", name)
                 continue
             self.procs.start(name, [py, "-m", module, *common, *self._config_args(service), *extra])
+        if "dashboard" in self.without:
+            return connect
         log.info("dashboard: http://127.0.0.1:%d (recording to %s)", port, self.record)
         if not self.args.json:
             print(f"dashboard: http://127.0.0.1:{port}", flush=True)

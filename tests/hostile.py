@@ -42,7 +42,7 @@ def topics(ns: str, obstacle_names: tuple[str, ...]) -> list[tuple[str, type[m.M
 def template(cls: type[m.Message], now_ns: int) -> dict[str, Any]:
     """A valid wire map of ``cls`` stamped ``now_ns``."""
     example = {"uint": 0, "float": 0.5, "vec3": (0.0, 0.0, 1.0), "quat": (0.0, 0.0, 0.0, 1.0), "str": "x",
-               "str_list": ("cf1",), "vec3_list": ((0.0, 0.0, 1.0),), "float_list": (100.0,)}
+               "str_list": ("cf1",), "vec3_list": ((0.0, 0.0, 1.0),), "float_list": (100.0,), "uint_list": (1,)}
     body: dict[str, Any] = {"v": m.SCHEMA_VERSION}
     for f in dataclasses.fields(cls):
         kind = f.metadata["kind"]

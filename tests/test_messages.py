@@ -130,7 +130,8 @@ def test_every_type_s_largest_valid_message_fits_its_byte_limit(cls: type[m.Mess
             "quat": (-1.0,) * 4, "str": "é" * m.MAX_STRING,
             "enum": max(f.metadata["choices"] or ("",), key=len),
         }.get(kind)
-    count = 500 if cls is not m.LeaderPath else 400  # the most drones a scenario has; path preview points
+    # the most drones a scenario has; path preview points; measured input topics
+    count = {m.LeaderPath: 400, m.ServiceStatus: m.MAX_INPUT_TOPICS}.get(cls, 500)
     for f in dataclasses.fields(cls):
         if f.metadata["kind"] == "str_list":
             big[f.name] = tuple("c" * 64 for _ in range(count))
@@ -140,6 +141,8 @@ def test_every_type_s_largest_valid_message_fits_its_byte_limit(cls: type[m.Mess
             big[f.name] = (-f.metadata["limit"],) * count
         elif f.metadata["kind"] == "enum_list":
             big[f.name] = (max(f.metadata["choices"], key=len),) * count
+        elif f.metadata["kind"] == "uint_list":
+            big[f.name] = (m.MAX_INT,) * count
     if cls is m.Command:
         big["command"] = "takeoff"
     msg = cls(**big)

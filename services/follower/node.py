@@ -29,6 +29,7 @@ class FollowerNode:
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status", m.DroneStatus)
         ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
+        ctx.measure("leader", "pose")
         self.others = [d for d in ctx.scenario.drone_ids if d not in drone_ids]
         self.other_positions: dict[str, tuple[float, float, float]] = {}
         self.other_flying: set[str] = set()
@@ -61,7 +62,7 @@ class FollowerNode:
             self._published_links = out.link.copy()
             self._last_link_ns = stamp
 
-    def _on_latest(self, latest: dict[str, bytes]) -> None:
+    def _on_latest(self, latest: dict[str, bytes], arrived: dict[str, tuple[int, int]]) -> None:
         """Poses and states of the drones other processes serve (to keep spacing with those still
         flying) and poses of moving poles."""
         now = wall_ns()
@@ -75,6 +76,7 @@ class FollowerNode:
                     pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now)
                     if pose is not None:
                         self.other_positions[drone] = pose.position
+                        self.ctx.observe("pose", key, pose, arrived[key])
                 elif topic == "status":
                     status = self.ctx.decode_fresh(m.DroneStatus, payload, key, self.pose_rule, now)
                     if status is not None:
@@ -93,11 +95,13 @@ class FollowerNode:
 
     def run(self) -> None:
         while not self.ctx.stop.is_set():
-            if not self.ctx.mailbox.arrived.wait(WAIT_S):
-                continue
-            latest, queued = self.ctx.mailbox.take()
-            self._on_latest(latest)
-            for key, payload in queued:
+            # paced by the leader's ticks: the other drones' poses (thousands a second in a large swarm) are
+            # read with each tick, not each woken for; poles and statuses without ticks every WAIT_S
+            self.ctx.mailbox.queued_arrived.wait(WAIT_S)
+            latest, queued, arrived, queue_arrived = self.ctx.mailbox.take_timed()
+            self._on_latest(latest, arrived)
+            for (key, payload), arrival in zip(queued, queue_arrived, strict=True):
                 leader = self.ctx.decode(m.LeaderState, payload, key)
                 if leader is not None:
+                    self.ctx.observe("leader", key, leader, arrival)
                     self._on_leader(leader, key)

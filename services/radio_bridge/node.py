@@ -49,6 +49,7 @@ class RadioNode:
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint", m.Setpoint)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
         ctx.subscribe_queued(ctx.keys.cmd, m.Command)
+        ctx.measure("setpoint", "pose")
         self.truth_out = ctx.outlet(ctx.keys.sim_truth) if backend.truth() is not None else None
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
         self.stopping = False
@@ -60,7 +61,7 @@ class RadioNode:
         self.ctx.log.warning("%s: %s", drone_id, reason)
 
     def _apply_inputs(self, now_s: float, now_ns: int) -> None:
-        latest, queued = self.ctx.mailbox.take()
+        latest, queued, arrived, _ = self.ctx.mailbox.take_timed()
         for key, payload in queued:
             cmd = self.ctx.decode_fresh(m.Command, payload, key, self.command_rule, now_ns)
             if cmd is None:
@@ -81,10 +82,12 @@ class RadioNode:
                 pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now_ns)
                 if pose is not None:
                     poses.append((i, pose))
+                    self.ctx.observe("pose", key, pose, arrived[key])
             elif topic == "setpoint":  # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
                 sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
                 if sp is not None:
                     setpoints.append((i, sp))
+                    self.ctx.observe("setpoint", key, sp, arrived[key])
         if poses:
             self.core.poses(np.array([i for i, _ in poses]), np.array([p.position for _, p in poses], dtype=float),
                             np.array([p.orientation for _, p in poses], dtype=float), now_s)

@@ -1,0 +1,338 @@
+"""``swarmpath bench``: the live stack's latency, losses and CPU at 4 to 200 drones, against the bus's floor.
+
+For each swarm size it starts the real services as ``swarmpath run`` does (router, planner, sim radio bridge,
+sim mocap, follower processes, and the dashboard unless ``--no-dashboard``), takes off, starts the leader on
+a long straight course past one pole, and for ``--seconds`` of flight reads, once a second, what the radio
+bridge and the followers report of their own inputs (shared/latency.py: stamp to arrival, late, lost) and
+what every process cost (/proc: CPU time and resident memory). The floor is a bare Zenoh ping-pong between
+two processes through a router, as our services talk. Printed as a table (``--json`` for the figures).
+
+The scenario's simulated mocap latency is 0, so "pose" is the pipeline's own latency: frame captured (the
+simulator's truth at the mocap bridge) to pose at the radio bridge or a follower. "setpoint" is the leader
+tick a setpoint answers to that setpoint at the radio bridge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+import zenoh
+
+from shared import messages as m
+from shared.clock import wall_ns
+from shared.keys import Keys
+from shared.scenario import Scenario, load_scenario
+from shared.zenoh_config import zenoh_config
+
+DEFAULT_SIZES = (4, 16, 50, 200)
+WARM_UP_S = 2.0
+"""Flight after the start command before measuring [s]: every follower has its first ticks by then."""
+SLOT_SPACING_M = 0.28
+"""Distance between neighbouring formation slots [m] (the issue's 50 drones on a 2.2 m circle)."""
+TAKEOFF_WAIT_S = 60.0
+CLOCK_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def bench_scenario(drones: int, seconds: float) -> dict:
+    """N drones on a ring round the leader, a course long enough for ``seconds`` of flight, one pole."""
+    radius = max(0.6, drones * SLOT_SPACING_M / (2 * np.pi))
+    course = 0.4 * (WARM_UP_S + seconds + 6.0)  # leader speed 0.4 m/s, with room to spare
+    half = course / 2
+    margin = radius + 1.5
+    return {
+        "name": f"bench-{drones}", "drones": drones, "altitude": 1.0,
+        "start": [-half, 0.0], "goal": [half, 0.0], "formation": {"radius": round(radius, 3), "rotation_deg": 0},
+        "obstacles": [{"name": "pole", "center": [0.0, round(radius, 3)], "radius": 0.05, "r_apf": 0.32,
+                       "r_imp": 0.26}],
+        "arena": {"min": [-half - margin, -margin, 0.0], "max": [half + margin, margin, 3.0]},
+        "mocap": {"latency_s": 0.0},
+    }
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of ``pid`` so far [s] (0 if it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICK
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of ``pid`` [MB] (0 if it is gone)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return 0.0
+
+
+@dataclass
+class TopicResult:
+    """Worst of the once-a-second readings: p50, p99, max latency [s]; late and lost at the end."""
+
+    p50_s: float = 0.0
+    p99_s: float = 0.0
+    max_s: float = 0.0
+    late: int = 0
+    lost: int = 0
+
+
+@dataclass
+class SizeResult:
+    drones: int
+    dashboard: bool
+    topics: dict[str, TopicResult] = field(default_factory=dict)
+    cpu_cores: dict[str, float] = field(default_factory=dict)
+    rss_mb: dict[str, float] = field(default_factory=dict)
+    dropped: int = 0
+    safety_events: int = 0
+    problem: str = ""
+
+    @property
+    def total_cores(self) -> float:
+        return sum(self.cpu_cores.values())
+
+
+def _statuses(session: zenoh.Session, keys: Keys, services: list[tuple[str, str]]) -> list[m.ServiceStatus]:
+    out = []
+    for service, instance in services:
+        for reply in session.get(keys.svc_status(service, instance), timeout=2.0):
+            if reply.ok is not None:
+                try:
+                    out.append(m.decode(m.ServiceStatus, reply.ok.payload.to_bytes()))
+                except m.DecodeError:
+                    pass
+    return out
+
+
+def _fold(result: SizeResult, statuses: list[m.ServiceStatus]) -> None:
+    """Keep the worst latency figures per topic and receiver (``radio:setpoint``, ``follower:pose``)."""
+    result.dropped = sum(s.dropped_inputs for s in statuses)
+    lost: dict[str, int] = {}
+    late: dict[str, int] = {}
+    for s in statuses:
+        for i, topic in enumerate(s.input_topics):
+            name = f"{s.service}:{topic}"
+            t = result.topics.setdefault(name, TopicResult())
+            t.p50_s, t.p99_s = max(t.p50_s, s.latency_p50_s[i]), max(t.p99_s, s.latency_p99_s[i])
+            t.max_s = max(t.max_s, s.latency_max_s[i])
+            lost[name] = lost.get(name, 0) + s.lost_inputs[i]
+            late[name] = late.get(name, 0) + s.late_inputs[i]
+    for name, t in result.topics.items():
+        t.lost, t.late = lost.get(name, t.lost), late.get(name, t.late)
+
+
+def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path) -> SizeResult:
+    """Fly ``drones`` for ``seconds`` on the live stack and measure it."""
+    from swarmpath.run import Mission, MissionWatch, add_run_args
+
+    path = workdir / f"bench-{drones}.yaml"
+    path.write_text(yaml.safe_dump(bench_scenario(drones, seconds)))
+    scenario: Scenario = load_scenario(path)
+    parser = argparse.ArgumentParser()
+    add_run_args(parser)
+    args = parser.parse_args([str(path), "--log-level", "WARNING", "--json",
+                              "--record", str(workdir / f"bench-{drones}-{int(dashboard)}.mcap")])
+    mission = Mission(args, scenario)
+    if not dashboard:
+        mission.without = {"dashboard"}
+    result = SizeResult(drones, dashboard)
+    keys = mission.keys
+    try:
+        connect = mission.start_processes()
+        with zenoh.open(zenoh_config(connect=connect, mode="client")) as session:
+            watch = MissionWatch(session, keys, scenario)
+            cmd = session.declare_publisher(keys.cmd)
+            seq = 0
+
+            def send(command: str) -> None:
+                nonlocal seq
+                cmd.put(m.encode(m.Command(stamp_ns=wall_ns(), seq=seq, command=command, drones=())))
+                seq += 1
+
+            try:
+                mission._wait_ready(watch)
+                mission.ready = True
+                deadline = time.monotonic() + TAKEOFF_WAIT_S
+                while not all(d in watch.pose for d in scenario.drone_ids):  # take off once mocap sees all
+                    mission._watch_once(watch)
+                    if time.monotonic() > deadline:
+                        raise RuntimeError("the motion capture did not see every drone")
+                send("takeoff")
+                mission.airborne = True
+                while not all(watch.status.get(d) is not None and watch.status[d].state == "flying"
+                              for d in scenario.drone_ids):
+                    mission._watch_once(watch)
+                    if time.monotonic() > deadline:
+                        raise RuntimeError("not every drone took off")
+                send("start")
+                started = time.monotonic()
+                while time.monotonic() - started < WARM_UP_S:
+                    mission._watch_once(watch)
+                pids = {c.name: c.proc.pid for c in mission.procs.children}
+                cpu0, t0 = {n: cpu_seconds(p) for n, p in pids.items()}, time.monotonic()
+                services = sorted({tuple(k.split("/")[-2:]) for k in mission.expected})  # (service, instance)
+                measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard")]
+                next_read = t0 + 1.0
+                while time.monotonic() - t0 < seconds:
+                    mission._watch_once(watch)
+                    if time.monotonic() >= next_read:
+                        _fold(result, _statuses(session, keys, measured))
+                        next_read += 1.0
+                elapsed = time.monotonic() - t0
+                result.cpu_cores = {n: (cpu_seconds(p) - cpu0[n]) / elapsed for n, p in pids.items()}
+                result.rss_mb = {n: rss_mb(p) for n, p in pids.items()}
+                _fold(result, _statuses(session, keys, measured))
+                result.safety_events = sum(1 for s in watch.status.values()
+                                           if s.reason.startswith(m.SAFETY_REASON_PREFIX))
+                send("land")
+            finally:
+                cmd.undeclare()
+                watch.close()
+    except Exception as exc:  # a size that fails is reported as such; the next one still runs
+        result.problem = str(exc)[:200]
+    finally:
+        mission.stop()
+    return result
+
+
+PING = r"""
+import sys, time, zenoh
+sys.path.insert(0, {root!r})
+from shared.zenoh_config import zenoh_config
+with zenoh.open(zenoh_config(connect=[{endpoint!r}], mode="client")) as s:
+    pub = s.declare_publisher("bench/pong")
+    s.declare_subscriber("bench/ping", lambda sample: pub.put(sample.payload))
+    print("ready", flush=True)
+    sys.stdin.read()
+"""
+
+
+def floor(count: int = 2000) -> dict[str, float]:
+    """A bare Zenoh round trip between two processes through a router: p50, p99, max of half of it [s]."""
+    import queue
+
+    from swarmpath.processes import ProcessGroup, free_port
+    from swarmpath.router import READY_LINE
+
+    procs = ProcessGroup()
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    root = str(Path(__file__).resolve().parent.parent)
+    try:
+        router = procs.start("router", [sys.executable, "-m", "swarmpath", "router", "--listen", endpoint],
+                             ready_prefix=READY_LINE)
+        procs.wait_ready_line(router, 20.0)
+        echo = subprocess.Popen([sys.executable, "-c", PING.format(root=root, endpoint=endpoint)],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        try:
+            assert echo.stdout is not None and echo.stdout.readline().strip() == "ready"
+            replies: queue.Queue[float] = queue.Queue()
+            with zenoh.open(zenoh_config(connect=[endpoint], mode="client")) as s:
+                s.declare_subscriber("bench/pong", lambda _sample: replies.put(time.perf_counter()))
+                pub = s.declare_publisher("bench/ping")
+                halves = []
+                for i in range(count + 100):
+                    sent = time.perf_counter()
+                    pub.put(b"x" * 100)
+                    try:
+                        back = replies.get(timeout=1.0)
+                    except queue.Empty:
+                        continue  # the first pings go before the echo's subscription is known
+                    if i >= 100:
+                        halves.append((back - sent) / 2)
+                    time.sleep(0.001)
+        finally:
+            echo.stdin.close() if echo.stdin else None
+            echo.wait(timeout=5)
+    finally:
+        procs.stop()
+    values = np.array(halves)
+    return {"p50_s": float(np.percentile(values, 50)), "p99_s": float(np.percentile(values, 99)),
+            "max_s": float(values.max()), "samples": len(values)}
+
+
+def _group_cpu(result: SizeResult) -> dict[str, float]:
+    groups: dict[str, float] = {}
+    for name, cores in result.cpu_cores.items():
+        groups[name.split("/")[0]] = groups.get(name.split("/")[0], 0.0) + cores
+    return groups
+
+
+def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
+    ms = lambda s: f"{s * 1000:.1f}"  # noqa: E731
+    lines = [f"floor (bare Zenoh, one way through a router): p50 {ms(floor_s['p50_s'])} / p99 {ms(floor_s['p99_s'])}"
+             f" / max {ms(floor_s['max_s'])} ms", "",
+             "| drones | dashboard | setpoint at radio p50/p99/max [ms] | pose at radio p50/p99/max [ms] | "
+             "pose at followers p99 [ms] | p99 / floor | lost | late | CPU [cores] | by process [cores] | "
+             "memory [MB] | safety events |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        if r.problem:
+            lines.append(f"| {r.drones} | {'yes' if r.dashboard else 'no'} | failed: {r.problem} |")
+            continue
+        sp, pose = r.topics.get("radio:setpoint", TopicResult()), r.topics.get("radio:pose", TopicResult())
+        fpose = r.topics.get("follower:pose", TopicResult())
+        lost = sum(t.lost for t in r.topics.values()) + r.dropped
+        late = sum(t.late for t in r.topics.values())
+        ratio = max(sp.p99_s, pose.p99_s) / max(floor_s["p99_s"], 1e-9)
+        by = ", ".join(f"{k} {v:.2f}" for k, v in sorted(_group_cpu(r).items(), key=lambda kv: -kv[1]))
+        lines.append(f"| {r.drones} | {'yes' if r.dashboard else 'no'} | {ms(sp.p50_s)} / {ms(sp.p99_s)} / "
+                     f"{ms(sp.max_s)} | {ms(pose.p50_s)} / {ms(pose.p99_s)} / {ms(pose.max_s)} | {ms(fpose.p99_s)} | "
+                     f"{ratio:.0f}x | {lost} | {late} | {r.total_cores:.2f} | {by} | {sum(r.rss_mb.values()):.0f} | "
+                     f"{r.safety_events} |")
+    return "\n".join(lines)
+
+
+def add_bench_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--drones", default=",".join(map(str, DEFAULT_SIZES)),
+                        help="swarm sizes, comma-separated (default %(default)s)")
+    parser.add_argument("--seconds", type=float, default=10.0,
+                        help="measured flight per size [s] (default %(default)s)")
+    parser.add_argument("--no-dashboard", action="store_true", help="leave the dashboard (and recording) out")
+    parser.add_argument("--both", action="store_true", help="each size without and with the dashboard")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def bench(args: argparse.Namespace) -> int:
+    try:
+        sizes = [int(x) for x in args.drones.split(",")]
+        if not sizes or min(sizes) < 1 or max(sizes) > 500:
+            raise ValueError
+    except ValueError:
+        print(f"swarmpath bench: --drones {args.drones!r}: expected sizes 1-500 separated by commas", file=sys.stderr)
+        return 2
+    if not 1.0 <= args.seconds <= 600.0:
+        print("swarmpath bench: --seconds must be within 1-600", file=sys.stderr)
+        return 2
+    import logging
+    logging.basicConfig(level=logging.WARNING)
+    floor_s = floor()
+    variants = (False, True) if args.both else (not args.no_dashboard,)
+    results = []
+    with tempfile.TemporaryDirectory(prefix="swarmpath-bench-") as tmp:
+        for n in sizes:
+            for dashboard in variants:
+                results.append(measure_size(n, args.seconds, dashboard, Path(tmp)))
+                if not args.json:
+                    print(format_table(results[-1:], floor_s).splitlines()[-1], file=sys.stderr, flush=True)
+    if args.json:
+        print(json.dumps({"floor": floor_s, "results": [
+            {"drones": r.drones, "dashboard": r.dashboard, "problem": r.problem, "cpu_cores": r.cpu_cores,
+             "total_cores": r.total_cores, "rss_mb": r.rss_mb, "dropped": r.dropped, "safety_events": r.safety_events,
+             "topics": {k: vars(v) for k, v in r.topics.items()}} for r in results]}))
+    else:
+        print(format_table(results, floor_s))
+    return 1 if any(r.problem for r in results) else 0

@@ -1,0 +1,37 @@
+"""``swarmpath bench`` (swarmpath/bench.py) on the real stack, briefly: it flies, measures its inputs' latency
+and losses from the services' own status, the CPU of every process and the bus's floor, and cleans up."""
+
+from __future__ import annotations
+
+import json
+
+from swarmpath.bench import bench_scenario
+from tests.conftest import run_cli
+
+
+def test_the_bench_scenario_spaces_the_ring_and_fits_the_arena() -> None:
+    for drones in (4, 50, 200):
+        sc = bench_scenario(drones, 10.0)
+        radius = sc["formation"]["radius"]
+        assert radius >= 0.6 and 2 * 3.14159 * radius / drones >= 0.25    # neighbours at least 0.25 m apart
+        assert sc["arena"]["max"][1] > radius and sc["mocap"]["latency_s"] == 0.0
+
+
+def test_bench_flies_four_drones_and_reports_latency_losses_and_cpu() -> None:
+    out = run_cli("bench", "--drones", "4", "--seconds", "2", "--no-dashboard", "--json", timeout=180)
+    assert out.returncode == 0, out.stderr[-2000:]
+    report = json.loads(out.stdout)
+    assert 0 < report["floor"]["p50_s"] < 0.01 and report["floor"]["samples"] > 1000
+    (result,) = report["results"]
+    assert result["problem"] == "" and result["safety_events"] == 0
+    for name in ("radio:setpoint", "radio:pose", "follower:leader", "follower:pose"):
+        topic = result["topics"][name]
+        assert 0 < topic["p50_s"] <= topic["p99_s"] <= topic["max_s"] < 1.0, (name, topic)
+        assert topic["lost"] == 0, (name, topic)
+    assert {"planner", "radio", "mocap", "router"} <= {n.split("/")[0] for n in result["cpu_cores"]}
+    assert 0 < result["total_cores"] < 2.0 and all(v > 0 for v in result["rss_mb"].values())
+
+
+def test_bench_refuses_bad_sizes_in_one_line() -> None:
+    out = run_cli("bench", "--drones", "4,x")
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "--drones" in out.stderr
