@@ -84,6 +84,14 @@ class Keys:
     def mocap_status(self, instance: str) -> str:
         return f"{self.ns}/mocap/{instance}/status"
 
+    def mocap_frame(self, instance: str) -> str:
+        return f"{self.ns}/mocap/{instance}/frame"
+
+    @property
+    def mocap_frames(self) -> str:
+        """Every mocap bridge's frames."""
+        return f"{self.ns}/mocap/*/frame"
+
     def svc_status(self, service: str, instance: str) -> str:
         return f"{self.ns}/svc/{service}/{instance}/status"
 
@@ -120,6 +128,8 @@ class Keys:
             return m.ObstaclePose
         if len(parts) == 3 and parts[0] == "mocap" and parts[2] == "status":
             return m.MocapStatus
+        if len(parts) == 3 and parts[0] == "mocap" and parts[2] == "frame":
+            return m.MocapFrame
         return _FIXED_TOPICS.get(rel)
 
 

@@ -95,6 +95,27 @@ class Pose(Message):
 
 
 @dataclass(frozen=True, slots=True)
+class MocapFrame(Message):
+    """One motion-capture frame: every drone seen in it, at one capture time (the stamp). A drone not seen
+    is not listed. The radio bridge and the followers read poses from frames (one message per frame, not
+    one per drone); the per-drone ``Pose`` keys carry the same poses for tools and recordings."""
+
+    ids: tuple[str, ...] = _spec("str_list", "drone ids, same order as positions and orientations")
+    positions: tuple[Vec3, ...] = _spec("vec3_list", "drone positions [m, world]", POSITION_LIMIT_M)
+    orientations: tuple[Quat, ...] = _spec("quat_list", "attitude quaternions (x, y, z, w) [world from body]",
+                                           1.0 + 1e-6)
+
+    TYPE: ClassVar[str] = "MocapFrame"
+    MAX_BYTES: ClassVar[int] = MAX_LIST * 192
+
+    def _check(self) -> None:
+        if not len(self.ids) == len(self.positions) == len(self.orientations):
+            raise DecodeError("ids, positions and orientations differ in length")
+        if len(set(self.ids)) != len(self.ids):
+            raise DecodeError("a drone id appears twice")
+
+
+@dataclass(frozen=True, slots=True)
 class Setpoint(Message):
     """What a follower asks its drone to be at now."""
 
@@ -242,8 +263,8 @@ class ServiceStatus(Message):
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
-    LeaderState, LeaderPath, Pose, Setpoint, DroneStatus, Link, ObstaclePose, Command, SimTruth, MocapStatus,
-    ServiceStatus,
+    LeaderState, LeaderPath, Pose, MocapFrame, Setpoint, DroneStatus, Link, ObstaclePose, Command, SimTruth,
+    MocapStatus, ServiceStatus,
 )
 
 M = TypeVar("M", bound=Message)
@@ -366,6 +387,8 @@ def _validate(name: str, value: Any, meta: Any) -> Any:
         return tuple(_string(f"{name}[{i}]", x) for i, x in enumerate(_list(name, value)))
     if kind == "vec3_list":
         return tuple(_vector(f"{name}[{i}]", x, 3, limit) for i, x in enumerate(_list(name, value)))
+    if kind == "quat_list":
+        return tuple(_vector(f"{name}[{i}]", x, 4, limit) for i, x in enumerate(_list(name, value)))
     if kind == "float_list":
         return tuple(_number(f"{name}[{i}]", x, limit) for i, x in enumerate(_list(name, value)))
     if kind == "uint_list":
@@ -390,6 +413,7 @@ _JSON_KINDS: dict[str, dict[str, Any]] = {
     "str_list": {"type": "array", "items": {"type": "string"}},
     "vec3_list": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
     "float_list": {"type": "array", "items": {"type": "number"}},
+    "quat_list": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
     "uint_list": {"type": "array", "items": {"type": "integer", "minimum": 0}},
     "enum_list": {"type": "array", "items": {"type": "string"}},
 }

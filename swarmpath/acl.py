@@ -3,7 +3,7 @@
 Default deny. Every authenticated role may subscribe, read status and presence; beyond that a role may
 publish only its own topics:
 
-* mocap bridge: drone poses, obstacle poses, its mocap status;
+* mocap bridge: drone poses (per drone and as frames), obstacle poses, its mocap status;
 * followers: setpoints and links;
 * radio bridge: drone statuses and the simulator's truth;
 * planner: the leader's state and path;
@@ -26,7 +26,7 @@ SERVICE_ROLES = tuple(r for r in ROLES if r != "router")
 PUBLISHES: dict[str, tuple[str, ...]] = {
     "planner": ("leader/state", "leader/path"),
     "follower": ("drone/*/setpoint", "drone/*/link"),
-    "mocap": ("drone/*/pose", "obstacle/*/pose", "mocap/*/status"),
+    "mocap": ("drone/*/pose", "mocap/*/frame", "obstacle/*/pose", "mocap/*/status"),
     "radio": ("drone/*/status", "sim/truth"),
     "dashboard": ("cmd",),
     "operator": ("cmd",),

@@ -31,7 +31,7 @@ def topics(ns: str, obstacle_names: tuple[str, ...]) -> list[tuple[str, type[m.M
     keys: list[tuple[str, type[m.Message] | None]] = [
         (f"{ns}/leader/state", m.LeaderState), (f"{ns}/leader/path", m.LeaderPath), (f"{ns}/cmd", m.Command),
         (f"{ns}/sim/truth", m.SimTruth), (f"{ns}/drone/ghost/pose", m.Pose), (f"{ns}/unknown/thing", None),
-        (f"{ns}/mocap/main/status", m.MocapStatus)]
+        (f"{ns}/mocap/main/status", m.MocapStatus), (f"{ns}/mocap/main/frame", m.MocapFrame)]
     for d in DRONES:
         keys += [(f"{ns}/drone/{d}/pose", m.Pose), (f"{ns}/drone/{d}/setpoint", m.Setpoint),
                  (f"{ns}/drone/{d}/status", m.DroneStatus), (f"{ns}/drone/{d}/link", m.Link)]
@@ -42,7 +42,8 @@ def topics(ns: str, obstacle_names: tuple[str, ...]) -> list[tuple[str, type[m.M
 def template(cls: type[m.Message], now_ns: int) -> dict[str, Any]:
     """A valid wire map of ``cls`` stamped ``now_ns``."""
     example = {"uint": 0, "float": 0.5, "vec3": (0.0, 0.0, 1.0), "quat": (0.0, 0.0, 0.0, 1.0), "str": "x",
-               "str_list": ("cf1",), "vec3_list": ((0.0, 0.0, 1.0),), "float_list": (100.0,), "uint_list": (1,)}
+               "str_list": ("cf1",), "vec3_list": ((0.0, 0.0, 1.0),), "float_list": (100.0,), "uint_list": (1,),
+               "quat_list": ((0.0, 0.0, 0.0, 1.0),)}
     body: dict[str, Any] = {"v": m.SCHEMA_VERSION}
     for f in dataclasses.fields(cls):
         kind = f.metadata["kind"]

@@ -2,7 +2,7 @@
 the host's namespace, where no address of the test's lab exists).
 
     python -m tests.netns_probe count CONFIG KEY SECONDS     print how many samples KEY brought, as JSON
-    python -m tests.netns_probe put CONFIG KEY N             publish N valid setpoints (or poses) on KEY
+    python -m tests.netns_probe put CONFIG KEY N             publish N valid setpoints (or poses, frames) on KEY
     python -m tests.netns_probe states CONFIG SECONDS        print each drone's last status, as JSON
 
 ``count`` prints ``listening`` once its subscriber is declared (a ready line), then its count.
@@ -25,6 +25,9 @@ def _message(key: str, seq: int) -> bytes:
     now = time.time_ns()
     if key.endswith("/pose"):
         return m.encode(m.Pose(stamp_ns=now, seq=seq, position=(0.0, 0.0, 0.0), orientation=m.IDENTITY_QUATERNION))
+    if key.endswith("/frame"):
+        return m.encode(m.MocapFrame(stamp_ns=now, seq=seq, ids=("cf1",), positions=((0.0, 0.0, 0.0),),
+                                     orientations=(m.IDENTITY_QUATERNION,)))
     return m.encode(m.Setpoint(stamp_ns=now, seq=seq, position=(-3.6, 1.5, 1.0), velocity=(0.0, 0.0, 0.0), yaw=0.0))
 
 

@@ -134,13 +134,15 @@ def test_every_type_s_largest_valid_message_fits_its_byte_limit(cls: type[m.Mess
     count = {m.LeaderPath: 400, m.ServiceStatus: m.MAX_INPUT_TOPICS}.get(cls, 500)
     for f in dataclasses.fields(cls):
         if f.metadata["kind"] == "str_list":
-            big[f.name] = tuple("c" * 64 for _ in range(count))
+            big[f.name] = tuple(str(i).rjust(64, "c") for i in range(count))  # distinct ids
         elif f.metadata["kind"] == "vec3_list":
             big[f.name] = tuple((-f.metadata["limit"] * 0.999,) * 3 for _ in range(count))
         elif f.metadata["kind"] == "float_list":
             big[f.name] = (-f.metadata["limit"],) * count
         elif f.metadata["kind"] == "enum_list":
             big[f.name] = (max(f.metadata["choices"], key=len),) * count
+        elif f.metadata["kind"] == "quat_list":
+            big[f.name] = ((-1.0,) * 4,) * count
         elif f.metadata["kind"] == "uint_list":
             big[f.name] = (m.MAX_INT,) * count
     if cls is m.Command:

@@ -34,11 +34,18 @@ class Flight:
         self.seq += 1
         self.bus.put(key, m.encode(msg))
 
+    def truth(self) -> dict[str, tuple[m.Vec3, m.Quat]]:
+        """Every drone's true position, upright."""
+        return {d: (tuple(map(float, self.sim.position[i])), m.IDENTITY_QUATERNION) for i, d in enumerate(self.sim.ids)}
+
+    def frame(self, poses: dict[str, tuple[m.Vec3, m.Quat]], stamp_ns: int | None = None) -> None:
+        """One mocap frame holding ``poses`` (drone id: position, orientation)."""
+        self.send("swarm/mocap/main/frame", m.MocapFrame, stamp_ns, ids=tuple(poses),
+                  positions=tuple(p for p, _ in poses.values()), orientations=tuple(q for _, q in poses.values()))
+
     def mocap(self) -> None:
-        """Every drone's true position as a fresh pose (a perfect motion-capture system)."""
-        for i, d in enumerate(self.sim.ids):
-            self.send(f"swarm/drone/{d}/pose", m.Pose, position=tuple(self.sim.position[i]),
-                      orientation=(0.0, 0.0, 0.0, 1.0))
+        """A fresh frame of every drone's true pose (a perfect motion-capture system)."""
+        self.frame(self.truth())
 
     def step(self, seconds: float, each=None) -> None:
         for _ in range(round(seconds / DT)):
@@ -116,15 +123,13 @@ def test_stale_and_future_poses_do_not_feed_the_mocap_watchdog() -> None:
     flight.take_off()
 
     def old_poses() -> None:  # replayed mocap a second old: the drone has no fresh pose
-        for d in flight.sim.ids:
-            flight.send(f"swarm/drone/{d}/pose", m.Pose, stamp_ns=flight.t_ns - 10**9, position=(0.0, 0.0, 1.0),
-                        orientation=(0.0, 0.0, 0.0, 1.0))
+        flight.frame({d: ((0.0, 0.0, 1.0), m.IDENTITY_QUATERNION) for d in flight.sim.ids}, flight.t_ns - 10**9)
 
     flight.mocap = old_poses  # type: ignore[method-assign]
     flight.step(0.5)
     assert all(flight.sim.state(i) == "landing" for i in range(4))
     assert any("mocap lost" in r for r in flight.reasons("cf1"))
-    assert flight.ctx.counters.stale_inputs >= 4 * 25
+    assert flight.ctx.counters.stale_inputs >= 40  # one stale frame a tick
 
 
 def test_an_oversized_command_is_refused_unread_and_counted() -> None:
@@ -195,10 +200,7 @@ def test_the_bridge_is_ready_only_once_its_backend_is() -> None:
     cf4 = flight.sim.index["cf4"]
 
     def all_but_cf4() -> None:
-        for i, d in enumerate(flight.sim.ids):
-            if i != cf4:
-                flight.send(f"swarm/drone/{d}/pose", m.Pose, position=tuple(flight.sim.position[i]),
-                            orientation=m.IDENTITY_QUATERNION)
+        flight.frame({d: pose for d, pose in flight.truth().items() if d != flight.sim.ids[cf4]})
 
     for _ in range(20):
         flight.t_s += DT
@@ -232,12 +234,11 @@ def test_take_off_is_refused_for_a_drone_whose_mocap_pose_is_not_on_a_z_up_floor
     tilted = (float(np.sin(np.radians(45))), 0.0, 0.0, float(np.cos(np.radians(45))))  # 90 deg about x
 
     def lying() -> None:
-        i, k = flight.sim.index["cf1"], flight.sim.index["cf2"]
-        x, y, _ = flight.sim.position[i]
-        flight.send("swarm/drone/cf1/pose", m.Pose, position=(float(x), 0.0, float(y)),
-                    orientation=m.IDENTITY_QUATERNION)
-        flight.send("swarm/drone/cf2/pose", m.Pose, position=tuple(map(float, flight.sim.position[k])),
-                    orientation=tilted)
+        poses = flight.truth()
+        (x, y, _), _ = poses["cf1"]
+        poses["cf1"] = ((x, 0.0, y), m.IDENTITY_QUATERNION)
+        poses["cf2"] = (poses["cf2"][0], tilted)
+        flight.frame(poses)
 
     flight.step(0.05, lying)
     flight.send("swarm/cmd", m.Command, command="takeoff", drones=())

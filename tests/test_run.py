@@ -191,7 +191,7 @@ def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_f
                                  "replay", "--scenario", str(scenario), "--drones", "cf1,cf2,cf3,cf4"])
         try:
             assert live.wait("replay/alive/follower/cf1_to_cf4")
-            result = run_cli("replay", str(record), "--topics", "swarm/leader/state", "swarm/drone/*/pose",
+            result = run_cli("replay", str(record), "--topics", "swarm/leader/state", "swarm/mocap/*/frame",
                              "--namespace", "replay", "--rate", "1", "--wait-for-subscribers", "--connect", router,
                              timeout=120)
             assert result.returncode == 0, result.stderr

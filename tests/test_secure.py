@@ -120,6 +120,11 @@ def _pose(seq: int) -> bytes:
                            orientation=m.IDENTITY_QUATERNION))
 
 
+def _frame(seq: int) -> bytes:
+    return m.encode(m.MocapFrame(stamp_ns=time.time_ns(), seq=seq, ids=("cf1",), positions=((0.0, 0.0, 0.0),),
+                                 orientations=(m.IDENTITY_QUATERNION,)))
+
+
 def test_without_a_certificate_nothing_connects(bus: SecureBus, keys_dir: Path) -> None:
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
@@ -136,23 +141,25 @@ def test_each_role_publishes_only_its_own_topics_and_the_radio_bridge_never_sees
     """The dashboard's certificate cannot publish a setpoint or a pose, nor declare another service's presence;
     the radio bridge (a real one) counts none of them, while a follower's setpoints reach it."""
     bus.service("radio", "services.radio_bridge", "radio")
-    received: dict[str, int] = {"setpoint": 0, "pose": 0, "cmd": 0}
+    received: dict[str, int] = {"setpoint": 0, "pose": 0, "frame": 0, "cmd": 0}
     with bus.session("radio") as radio_eye, bus.session("dashboard") as dashboard, \
             bus.session("follower") as follower, bus.session("planner") as planner:
         subs = [radio_eye.declare_subscriber(key, counter(received, name)) for name, key in
-                (("setpoint", "swarm/drone/*/setpoint"), ("pose", "swarm/drone/*/pose"), ("cmd", "swarm/cmd"))]
+                (("setpoint", "swarm/drone/*/setpoint"), ("pose", "swarm/drone/*/pose"),
+                 ("frame", "swarm/mocap/*/frame"), ("cmd", "swarm/cmd"))]
         presence = Liveliness(radio_eye)  # another client: the dashboard's own session sees its own tokens
         assert presence.wait("swarm/alive/radio/main", timeout_s=20)
         for seq in range(50):
             dashboard.put("swarm/drone/cf1/setpoint", _setpoint(seq))
             dashboard.put("swarm/drone/cf1/pose", _pose(seq))
+            follower.put("swarm/mocap/main/frame", _frame(seq))   # a follower reads frames, never writes them
             planner.put("swarm/cmd", m.encode(m.Command(stamp_ns=time.time_ns(), seq=seq, command="estop",
                                                         drones=())))
         token = dashboard.liveliness().declare_token("swarm/alive/radio/forged")
         time.sleep(1.0)  # what was refused cannot be waited for: give it the time a delivery takes, many times over
         forged_seen = "swarm/alive/radio/forged" in presence.alive()
         status = query_status(dashboard, "swarm/svc/radio/main/status")
-        assert received == {"setpoint": 0, "pose": 0, "cmd": 0}, received
+        assert received == {"setpoint": 0, "pose": 0, "frame": 0, "cmd": 0}, received
         assert status.msgs_in == 0 and not forged_seen, (status, forged_seen)
         for seq in range(50):
             follower.put("swarm/drone/cf1/setpoint", _setpoint(seq))

@@ -26,11 +26,12 @@ class FollowerNode:
         self.pose_rule = FreshnessRule()
         """Poses and statuses of the other drones: acted on only while fresh."""
         ctx.subscribe_queued(ctx.keys.leader_state, m.LeaderState)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
+        ctx.subscribe_latest(ctx.keys.mocap_frames, m.MocapFrame)
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status", m.DroneStatus)
         ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
         ctx.measure("leader", "pose")
         self.others = [d for d in ctx.scenario.drone_ids if d not in drone_ids]
+        self.other_set = frozenset(self.others)
         self.other_positions: dict[str, tuple[float, float, float]] = {}
         self.other_flying: set[str] = set()
         self.setpoint_out = {d: ctx.outlet(ctx.keys.setpoint(d)) for d in drone_ids}
@@ -70,17 +71,19 @@ class FollowerNode:
             parsed = self.ctx.keys.drone_topic(key)
             if parsed is not None:
                 drone, topic = parsed
-                if drone not in self.others:
+                if drone not in self.others or topic != "status":
                     continue
-                if topic == "pose":
-                    pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now)
-                    if pose is not None:
-                        self.other_positions[drone] = pose.position
-                        self.ctx.observe("pose", key, pose, arrived[key])
-                elif topic == "status":
-                    status = self.ctx.decode_fresh(m.DroneStatus, payload, key, self.pose_rule, now)
-                    if status is not None:
-                        (self.other_flying.add if status.state == "flying" else self.other_flying.discard)(drone)
+                status = self.ctx.decode_fresh(m.DroneStatus, payload, key, self.pose_rule, now)
+                if status is not None:
+                    (self.other_flying.add if status.state == "flying" else self.other_flying.discard)(drone)
+            elif key.endswith("/frame"):
+                frame = self.ctx.decode_fresh(m.MocapFrame, payload, key, self.pose_rule, now)
+                if frame is None:
+                    continue
+                self.ctx.observe("pose", key, frame, arrived[key])
+                for drone, position in zip(frame.ids, frame.positions, strict=True):
+                    if drone in self.other_set:
+                        self.other_positions[drone] = position
             else:
                 obstacle = self.ctx.decode(m.ObstaclePose, payload, key)
                 if obstacle is None:

@@ -47,7 +47,7 @@ class RadioNode:
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
         self.setpoint_rule = FreshnessRule()
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint", m.Setpoint)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/pose", m.Pose)
+        ctx.subscribe_latest(ctx.keys.mocap_frames, m.MocapFrame)
         ctx.subscribe_queued(ctx.keys.cmd, m.Command)
         ctx.measure("setpoint", "pose")
         self.truth_out = ctx.outlet(ctx.keys.sim_truth) if backend.truth() is not None else None
@@ -70,27 +70,35 @@ class RadioNode:
                 continue  # landing before exit: only an emergency stop may still change that
             self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones)[:200] or "all")
             self.core.command(cmd.command, cmd.drones)
-        poses: list[tuple[int, m.Pose]] = []
+        pose_idx: list[int] = []
+        positions: list[m.Vec3] = []
+        orientations: list[m.Quat] = []
         setpoints: list[tuple[int, m.Setpoint]] = []
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
-            if parsed is None or parsed[0] not in self.drones.index:
+            if parsed is None:  # a mocap frame; a stale one is not seen: the mocap watchdog keeps counting
+                frame = self.ctx.decode_fresh(m.MocapFrame, payload, key, self.pose_rule, now_ns)
+                if frame is None:
+                    continue
+                self.ctx.observe("pose", key, frame, arrived[key])
+                for drone_id, position, orientation in zip(frame.ids, frame.positions, frame.orientations,
+                                                           strict=True):
+                    i = self.drones.index.get(drone_id)
+                    if i is not None:
+                        pose_idx.append(i)
+                        positions.append(position)
+                        orientations.append(orientation)
                 continue
-            drone_id, topic = parsed
-            i = self.drones.index[drone_id]
-            if topic == "pose":  # a stale pose is not seen: the mocap watchdog keeps counting
-                pose = self.ctx.decode_fresh(m.Pose, payload, key, self.pose_rule, now_ns)
-                if pose is not None:
-                    poses.append((i, pose))
-                    self.ctx.observe("pose", key, pose, arrived[key])
-            elif topic == "setpoint":  # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
-                sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
-                if sp is not None:
-                    setpoints.append((i, sp))
-                    self.ctx.observe("setpoint", key, sp, arrived[key])
-        if poses:
-            self.core.poses(np.array([i for i, _ in poses]), np.array([p.position for _, p in poses], dtype=float),
-                            np.array([p.orientation for _, p in poses], dtype=float), now_s)
+            if parsed[0] not in self.drones.index or parsed[1] != "setpoint":
+                continue
+            # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
+            sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
+            if sp is not None:
+                setpoints.append((self.drones.index[parsed[0]], sp))
+                self.ctx.observe("setpoint", key, sp, arrived[key])
+        if pose_idx:
+            self.core.poses(np.array(pose_idx), np.array(positions, dtype=float),
+                            np.array(orientations, dtype=float), now_s)
         if setpoints:
             self.core.setpoints(np.array([i for i, _ in setpoints]),
                                 np.array([s.position for _, s in setpoints], dtype=float),
