@@ -135,7 +135,7 @@ def _fold(result: SizeResult, statuses: list[m.ServiceStatus]) -> None:
         t.lost, t.late = lost.get(name, t.lost), late.get(name, t.late)
 
 
-def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path) -> SizeResult:
+def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0) -> SizeResult:
     """Fly ``drones`` for ``seconds`` on the live stack and measure it."""
     from swarmpath.run import Mission, MissionWatch, add_run_args
 
@@ -144,7 +144,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path) ->
     scenario: Scenario = load_scenario(path)
     parser = argparse.ArgumentParser()
     add_run_args(parser)
-    args = parser.parse_args([str(path), "--log-level", "WARNING", "--json",
+    args = parser.parse_args([str(path), "--log-level", "WARNING", "--json", "--drones-per-follower", str(per_follower),
                               "--record", str(workdir / f"bench-{drones}-{int(dashboard)}.mcap")])
     mission = Mission(args, scenario)
     if not dashboard:
@@ -303,6 +303,8 @@ def add_bench_args(parser: argparse.ArgumentParser) -> None:
                         help="measured flight per size [s] (default %(default)s)")
     parser.add_argument("--no-dashboard", action="store_true", help="leave the dashboard (and recording) out")
     parser.add_argument("--both", action="store_true", help="each size without and with the dashboard")
+    parser.add_argument("--drones-per-follower", type=int, default=0,
+                        help="drones per follower process, as swarmpath run takes it (default: run's own choice)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -325,7 +327,7 @@ def bench(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="swarmpath-bench-") as tmp:
         for n in sizes:
             for dashboard in variants:
-                results.append(measure_size(n, args.seconds, dashboard, Path(tmp)))
+                results.append(measure_size(n, args.seconds, dashboard, Path(tmp), args.drones_per_follower))
                 if not args.json:
                     print(format_table(results[-1:], floor_s).splitlines()[-1], file=sys.stderr, flush=True)
     if args.json:

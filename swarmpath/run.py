@@ -43,7 +43,7 @@ READY_TIMEOUT_S = 30.0
 TAKEOFF_TIMEOUT_S = 30.0
 LAND_TIMEOUT_S = 30.0
 AUTO_GROUPING_ABOVE = 8
-AUTO_GROUP_SIZE = 10
+AUTO_GROUP_SIZE = 50
 FRESH = FreshnessRule()
 EXTERNAL_SERVICES = ("planner", "radio", "mocap")
 """Services ``--external`` may leave to other machines (the dashboard records and followers are grouped here)."""
