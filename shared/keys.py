@@ -84,6 +84,14 @@ class Keys:
     def mocap_status(self, instance: str) -> str:
         return f"{self.ns}/mocap/{instance}/status"
 
+    def setpoint_batch(self, instance: str) -> str:
+        """A follower process's setpoints, one message a tick for the drones it serves."""
+        return f"{self.ns}/follower/{instance}/setpoints"
+
+    @property
+    def setpoint_batches(self) -> str:
+        return f"{self.ns}/follower/*/setpoints"
+
     def mocap_frame(self, instance: str) -> str:
         return f"{self.ns}/mocap/{instance}/frame"
 
@@ -130,6 +138,8 @@ class Keys:
             return m.MocapStatus
         if len(parts) == 3 and parts[0] == "mocap" and parts[2] == "frame":
             return m.MocapFrame
+        if len(parts) == 3 and parts[0] == "follower" and parts[2] == "setpoints":
+            return m.SetpointBatch
         return _FIXED_TOPICS.get(rel)
 
 

@@ -126,6 +126,32 @@ class Setpoint(Message):
     TYPE: ClassVar[str] = "Setpoint"
 
 
+@dataclass(frozen=True, slots=True)
+class SetpointBatch(Message):
+    """What a follower process asks each of its drones to be at now: one message per leader tick for the
+    drones it serves, on ``{ns}/follower/{instance}/setpoints`` (the radio bridge also takes a single
+    ``Setpoint`` per drone, from tools and tests)."""
+
+    ids: tuple[str, ...] = _spec("str_list", "drone ids, same order as the other lists")
+    positions: tuple[Vec3, ...] = _spec("vec3_list", "desired positions [m, world]", POSITION_LIMIT_M)
+    velocities: tuple[Vec3, ...] = _spec("vec3_list", "desired velocities [m/s, world]", VELOCITY_LIMIT_MPS)
+    yaws: tuple[float, ...] = _spec("float_list", "desired yaws [rad, world, about z]", 4 * math.pi)
+
+    TYPE: ClassVar[str] = "SetpointBatch"
+    MAX_BYTES: ClassVar[int] = MAX_LIST * 192
+
+    def _check(self) -> None:
+        if not len(self.ids) == len(self.positions) == len(self.velocities) == len(self.yaws):
+            raise DecodeError("ids, positions, velocities and yaws differ in length")
+        if len(set(self.ids)) != len(self.ids):
+            raise DecodeError("a drone id appears twice")
+
+    def setpoints(self) -> list[tuple[str, Setpoint]]:
+        """Each drone's ``Setpoint`` (with this batch's stamp and seq)."""
+        return [(d, Setpoint(stamp_ns=self.stamp_ns, seq=self.seq, position=p, velocity=v, yaw=y))
+                for d, p, v, y in zip(self.ids, self.positions, self.velocities, self.yaws, strict=True)]
+
+
 DRONE_STATES = ("landed", "taking_off", "flying", "landing", "emergency")
 SAFETY_REASON_PREFIX = "safety: "
 """A ``DroneStatus.reason`` starting with this is an event of the radio bridge's safety rules."""
@@ -263,8 +289,8 @@ class ServiceStatus(Message):
 
 
 ALL_TYPES: tuple[type[Message], ...] = (
-    LeaderState, LeaderPath, Pose, MocapFrame, Setpoint, DroneStatus, Link, ObstaclePose, Command, SimTruth,
-    MocapStatus, ServiceStatus,
+    LeaderState, LeaderPath, Pose, MocapFrame, Setpoint, SetpointBatch, DroneStatus, Link, ObstaclePose, Command,
+    SimTruth, MocapStatus, ServiceStatus,
 )
 
 M = TypeVar("M", bound=Message)

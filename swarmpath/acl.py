@@ -4,7 +4,7 @@ Default deny. Every authenticated role may subscribe, read status and presence; 
 publish only its own topics:
 
 * mocap bridge: drone poses (per drone and as frames), obstacle poses, its mocap status;
-* followers: setpoints and links;
+* followers: setpoints (per drone, or a batch per follower process) and links;
 * radio bridge: drone statuses and the simulator's truth;
 * planner: the leader's state and path;
 * dashboard and operator: mission commands (``{ns}/cmd``);
@@ -25,7 +25,7 @@ ROLES = ("router", "planner", "follower", "mocap", "radio", "dashboard", "operat
 SERVICE_ROLES = tuple(r for r in ROLES if r != "router")
 PUBLISHES: dict[str, tuple[str, ...]] = {
     "planner": ("leader/state", "leader/path"),
-    "follower": ("drone/*/setpoint", "drone/*/link"),
+    "follower": ("drone/*/setpoint", "follower/*/setpoints", "drone/*/link"),
     "mocap": ("drone/*/pose", "mocap/*/frame", "obstacle/*/pose", "mocap/*/status"),
     "radio": ("drone/*/status", "sim/truth"),
     "dashboard": ("cmd",),
@@ -53,7 +53,7 @@ def access_control(keys: Keys, common_name: Callable[[str], str]) -> dict:
         {"id": "learn interest", "permission": "allow", "flows": ["egress"],  # who listens (a publisher needs
          "messages": [*CONTROL, "declare_queryable"], "key_exprs": [f"{ns}/**"]},  # it to send), never what
         {"id": "receive setpoints", "permission": "allow", "flows": ["egress"], "messages": ["put"],
-         "key_exprs": [f"{ns}/drone/*/setpoint"]},
+         "key_exprs": [f"{ns}/drone/*/setpoint", f"{ns}/follower/*/setpoints"]},
     ]
     subjects = [{"id": role, "cert_common_names": [common_name(role)]} for role in ROLES]
     policies = [{"rules": ["routers"], "subjects": ["router"]}]

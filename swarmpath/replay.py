@@ -4,8 +4,8 @@
                                  [--topics GLOB ...] [--exclude GLOB ...] [--remap OLD=NEW ...] [--namespace NS]
 
 Messages go out with their recorded spacing (log time), scaled by ``--rate`` (0: as fast as
-possible). Control topics (``{ns}/cmd``, ``{ns}/drone/*/setpoint``) are left out unless
-``--include-control``: old take-offs and setpoints must not reach a live swarm by accident. Live
+possible). Control topics (``{ns}/cmd``, ``{ns}/drone/*/setpoint``, ``{ns}/follower/*/setpoints``) are
+left out unless ``--include-control``: old take-offs and setpoints must not reach a live swarm by accident. Live
 services refuse stale stamps, so each message's ``stamp_ns`` is moved onto the replay's clock
 (recorded spacing kept, divided by ``--rate``); ``--keep-stamps`` sends the recorded bytes unchanged.
 ``--start``/``--end`` are seconds from the first message. Topic globs are shell-style over
@@ -41,7 +41,7 @@ log = logging.getLogger("swarmpath.replay")
 DISCOVERY_TIMEOUT_S = 5.0
 
 
-CONTROL_TOPICS = ("{ns}/cmd", "{ns}/drone/*/setpoint")
+CONTROL_TOPICS = ("{ns}/cmd", "{ns}/drone/*/setpoint", "{ns}/follower/*/setpoints")
 """Keys that command drones: replayed only with ``--include-control``."""
 
 

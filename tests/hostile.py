@@ -31,7 +31,8 @@ def topics(ns: str, obstacle_names: tuple[str, ...]) -> list[tuple[str, type[m.M
     keys: list[tuple[str, type[m.Message] | None]] = [
         (f"{ns}/leader/state", m.LeaderState), (f"{ns}/leader/path", m.LeaderPath), (f"{ns}/cmd", m.Command),
         (f"{ns}/sim/truth", m.SimTruth), (f"{ns}/drone/ghost/pose", m.Pose), (f"{ns}/unknown/thing", None),
-        (f"{ns}/mocap/main/status", m.MocapStatus), (f"{ns}/mocap/main/frame", m.MocapFrame)]
+        (f"{ns}/mocap/main/status", m.MocapStatus), (f"{ns}/mocap/main/frame", m.MocapFrame),
+        (f"{ns}/follower/main/setpoints", m.SetpointBatch)]
     for d in DRONES:
         keys += [(f"{ns}/drone/{d}/pose", m.Pose), (f"{ns}/drone/{d}/setpoint", m.Setpoint),
                  (f"{ns}/drone/{d}/status", m.DroneStatus), (f"{ns}/drone/{d}/link", m.Link)]

@@ -128,5 +128,5 @@ def test_a_forged_leader_tick_does_not_stop_a_live_follower_s_setpoints() -> Non
     tick(2**63 - 1, 1)
     for seq in range(2, 52):
         tick(time.time_ns(), seq)
-    setpoints = bus.messages("swarm/drone/cf1/setpoint", m.Setpoint)
-    assert len(setpoints) == 51 and ctx.counters.stale_inputs == 1
+    batches = bus.messages("swarm/follower/main/setpoints", m.SetpointBatch)
+    assert len(batches) == 51 and all(b.ids == ("cf1",) for b in batches) and ctx.counters.stale_inputs == 1

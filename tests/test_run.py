@@ -66,7 +66,7 @@ def test_run_gate_flies_to_the_goal_and_records_everything(gate_flight, tmp_path
     topics = Counter(r.topic for r in read_records(record))
     for drone_id in ("cf1", "cf2", "cf3", "cf4"):
         assert topics[f"swarm/drone/{drone_id}/pose"] > 500
-        assert topics[f"swarm/drone/{drone_id}/setpoint"] > 500
+        assert topics[f"swarm/follower/{drone_id}/setpoints"] > 500   # one follower process per drone here
         assert topics[f"swarm/drone/{drone_id}/status"] > 10
     assert topics["swarm/leader/state"] > 500 and topics["swarm/cmd"] >= 3
     commands = [m.decode(m.Command, r.data).command for r in read_records(record) if r.topic == "swarm/cmd"]
@@ -172,10 +172,9 @@ def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_f
     scenario, record, _, _ = gate_flight
     recorded: dict[tuple[str, int], tuple[float, ...]] = {}
     for r in read_records(record):
-        parts = r.topic.split("/")
-        if len(parts) == 4 and parts[3] == "setpoint":
-            sp = m.decode(m.Setpoint, r.data)
-            recorded[(parts[2], sp.stamp_ns)] = sp.position
+        if r.topic.endswith("/setpoints"):
+            for drone_id, sp in m.decode(m.SetpointBatch, r.data).setpoints():
+                recorded[(drone_id, sp.stamp_ns)] = sp.position
 
     fresh: dict[tuple[str, int], tuple[float, ...]] = {}
     procs = ProcessGroup()
@@ -183,10 +182,10 @@ def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_f
         live = Liveliness(session, "replay")
 
         def on_setpoint(sample) -> None:
-            sp = m.decode(m.Setpoint, sample.payload.to_bytes())
-            fresh[(str(sample.key_expr).split("/")[2], sp.stamp_ns)] = sp.position
+            for drone_id, sp in m.decode(m.SetpointBatch, sample.payload.to_bytes()).setpoints():
+                fresh[(drone_id, sp.stamp_ns)] = sp.position
 
-        sub = session.declare_subscriber("replay/drone/*/setpoint", on_setpoint)
+        sub = session.declare_subscriber("replay/follower/*/setpoints", on_setpoint)
         procs.start("follower", [sys.executable, "-m", "services.follower", "--connect", router, "--namespace",
                                  "replay", "--scenario", str(scenario), "--drones", "cf1,cf2,cf3,cf4"])
         try:

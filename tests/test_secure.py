@@ -120,6 +120,11 @@ def _pose(seq: int) -> bytes:
                            orientation=m.IDENTITY_QUATERNION))
 
 
+def _batch(seq: int) -> bytes:
+    return m.encode(m.SetpointBatch(stamp_ns=time.time_ns(), seq=seq, ids=("cf1",), positions=((-3.6, 1.5, 1.0),),
+                                    velocities=((0.0, 0.0, 0.0),), yaws=(0.0,)))
+
+
 def _frame(seq: int) -> bytes:
     return m.encode(m.MocapFrame(stamp_ns=time.time_ns(), seq=seq, ids=("cf1",), positions=((0.0, 0.0, 0.0),),
                                  orientations=(m.IDENTITY_QUATERNION,)))
@@ -141,16 +146,18 @@ def test_each_role_publishes_only_its_own_topics_and_the_radio_bridge_never_sees
     """The dashboard's certificate cannot publish a setpoint or a pose, nor declare another service's presence;
     the radio bridge (a real one) counts none of them, while a follower's setpoints reach it."""
     bus.service("radio", "services.radio_bridge", "radio")
-    received: dict[str, int] = {"setpoint": 0, "pose": 0, "frame": 0, "cmd": 0}
+    received: dict[str, int] = {"setpoint": 0, "batch": 0, "pose": 0, "frame": 0, "cmd": 0}
     with bus.session("radio") as radio_eye, bus.session("dashboard") as dashboard, \
             bus.session("follower") as follower, bus.session("planner") as planner:
         subs = [radio_eye.declare_subscriber(key, counter(received, name)) for name, key in
-                (("setpoint", "swarm/drone/*/setpoint"), ("pose", "swarm/drone/*/pose"),
+                (("setpoint", "swarm/drone/*/setpoint"), ("batch", "swarm/follower/*/setpoints"),
+                 ("pose", "swarm/drone/*/pose"),
                  ("frame", "swarm/mocap/*/frame"), ("cmd", "swarm/cmd"))]
         presence = Liveliness(radio_eye)  # another client: the dashboard's own session sees its own tokens
         assert presence.wait("swarm/alive/radio/main", timeout_s=20)
         for seq in range(50):
             dashboard.put("swarm/drone/cf1/setpoint", _setpoint(seq))
+            dashboard.put("swarm/follower/cf1/setpoints", _batch(seq))
             dashboard.put("swarm/drone/cf1/pose", _pose(seq))
             follower.put("swarm/mocap/main/frame", _frame(seq))   # a follower reads frames, never writes them
             planner.put("swarm/cmd", m.encode(m.Command(stamp_ns=time.time_ns(), seq=seq, command="estop",
@@ -159,7 +166,7 @@ def test_each_role_publishes_only_its_own_topics_and_the_radio_bridge_never_sees
         time.sleep(1.0)  # what was refused cannot be waited for: give it the time a delivery takes, many times over
         forged_seen = "swarm/alive/radio/forged" in presence.alive()
         status = query_status(dashboard, "swarm/svc/radio/main/status")
-        assert received == {"setpoint": 0, "pose": 0, "frame": 0, "cmd": 0}, received
+        assert received == {"setpoint": 0, "batch": 0, "pose": 0, "frame": 0, "cmd": 0}, received
         assert status.msgs_in == 0 and not forged_seen, (status, forged_seen)
         for seq in range(50):
             follower.put("swarm/drone/cf1/setpoint", _setpoint(seq))
@@ -176,13 +183,15 @@ def test_setpoints_reach_only_the_radio_bridge_and_the_recorder(bus: SecureBus) 
     got: dict[str, int] = {"radio": 0, "dashboard": 0, "planner": 0, "mocap": 0}
     sessions = {role: bus.session(role) for role in got}
     try:
-        subs = [s.declare_subscriber("swarm/drone/*/setpoint", counter(got, role)) for role, s in sessions.items()]
+        subs = [s.declare_subscriber(key, counter(got, role)) for role, s in sessions.items()
+                for key in ("swarm/drone/*/setpoint", "swarm/follower/*/setpoints")]
         with bus.session("follower") as follower:
-            publisher = follower.declare_publisher("swarm/drone/cf2/setpoint")
-            assert wait_until(lambda: publisher.matching_status.matching, 10)
-            for seq in range(20):
-                publisher.put(_setpoint(seq))
-            assert wait_until(lambda: got["radio"] == 20 and got["dashboard"] == 20, 10), got
+            for key, payload in (("swarm/drone/cf2/setpoint", _setpoint), ("swarm/follower/cf2/setpoints", _batch)):
+                publisher = follower.declare_publisher(key)
+                assert wait_until(lambda: publisher.matching_status.matching, 10)  # noqa: B023
+                for seq in range(20):
+                    publisher.put(payload(seq))
+            assert wait_until(lambda: got["radio"] == 40 and got["dashboard"] == 40, 10), got
             time.sleep(0.5)  # the refused deliveries, had they happened, would have arrived with the others
         assert got["planner"] == 0 and got["mocap"] == 0, got
         for sub in subs:

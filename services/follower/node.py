@@ -1,4 +1,4 @@
-"""Zenoh wiring of a follower group: leader ticks in, one setpoint per drone per tick out."""
+"""Zenoh wiring of a follower group: leader ticks in, one ``SetpointBatch`` per tick out (every drone it serves)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,9 @@ class FollowerNode:
         self.other_set = frozenset(self.others)
         self.other_positions: dict[str, tuple[float, float, float]] = {}
         self.other_flying: set[str] = set()
-        self.setpoint_out = {d: ctx.outlet(ctx.keys.setpoint(d)) for d in drone_ids}
+        self.setpoint_out = ctx.outlet(ctx.keys.setpoint_batch(ctx.instance))
+        self.ids = tuple(drone_ids)
+        self.yaws = (0.0,) * len(drone_ids)
         self.link_out = {d: ctx.outlet(ctx.keys.link(d)) for d in drone_ids}
         self._published_links = np.full(len(drone_ids), -2)
         self._last_link_ns = 0
@@ -48,10 +50,10 @@ class FollowerNode:
         if out is None:
             self.ctx.drop_stale("leader tick", key, self.group.last_drop or "")
             return
-        stamp = leader.stamp_ns
-        for i, drone_id in enumerate(self.group.ids):
-            self.setpoint_out[drone_id].publish(m.Setpoint, stamp, position=tuple(out.setpoint[i].tolist()),
-                                                velocity=tuple(out.velocity[i].tolist()), yaw=0.0)
+        stamp = leader.stamp_ns  # a setpoint answers its leader tick: the radio bridge measures tick to setpoint
+        self.setpoint_out.publish(m.SetpointBatch, stamp, ids=self.ids,
+                                  positions=tuple(map(tuple, out.setpoint.tolist())),
+                                  velocities=tuple(map(tuple, out.velocity.tolist())), yaws=self.yaws)
         due = stamp - self._last_link_ns >= LINK_PERIOD_NS
         if due or not np.array_equal(out.link, self._published_links):
             for i, drone_id in enumerate(self.group.ids):

@@ -47,6 +47,7 @@ class RadioNode:
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
         self.setpoint_rule = FreshnessRule()
         ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint", m.Setpoint)
+        ctx.subscribe_latest(ctx.keys.setpoint_batches, m.SetpointBatch)
         ctx.subscribe_latest(ctx.keys.mocap_frames, m.MocapFrame)
         ctx.subscribe_queued(ctx.keys.cmd, m.Command)
         ctx.measure("setpoint", "pose")
@@ -76,6 +77,13 @@ class RadioNode:
         setpoints: list[tuple[int, m.Setpoint]] = []
         for key, payload in latest.items():
             parsed = self.ctx.keys.drone_topic(key)
+            if parsed is None and key.endswith("/setpoints"):  # a follower process's batch
+                batch = self.ctx.decode_fresh(m.SetpointBatch, payload, key, self.setpoint_rule, now_ns)
+                if batch is None:
+                    continue
+                self.ctx.observe("setpoint", key, batch, arrived[key])
+                setpoints += [(self.drones.index[d], sp) for d, sp in batch.setpoints() if d in self.drones.index]
+                continue
             if parsed is None:  # a mocap frame; a stale one is not seen: the mocap watchdog keeps counting
                 frame = self.ctx.decode_fresh(m.MocapFrame, payload, key, self.pose_rule, now_ns)
                 if frame is None:
