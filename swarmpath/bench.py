@@ -56,6 +56,8 @@ def bench_scenario(drones: int, seconds: float) -> dict:
                        "r_imp": 0.26}],
         "arena": {"min": [-half - margin, -margin, 0.0], "max": [half + margin, margin, 3.0]},
         "mocap": {"latency_s": 0.0},
+        # the ring's far side is its diameter away: the spread limit must allow the formation itself
+        "follower": {"max_spread": round(2 * radius + 0.5, 3)},
     }
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.follower.flyable import BRAKE_MARGIN_M, brake_for_drones, brake_for_poles, toward
+from services.follower.flyable import BRAKE_MARGIN_M, brake_for_drones, brake_for_poles, neighbours, toward
 from shared.numeric import row_norm
 from shared.scenario import DRONE_RADIUS_M
 
@@ -63,7 +63,7 @@ def test_two_setpoints_flown_at_each_other_stop_at_min_separation_and_apart_at_m
         position = np.array([[[-start / 2, 0.0, 0.0], [start / 2, 0.0, 0.0]]])
         wanted = np.array([[[push, 0.0, 0.0], [-push, 0.0, 0.0]]])   # toward each other, or apart
         for _ in range(500):
-            velocity = brake_for_drones(wanted, position, lo, hi, BRAKE, None)
+            velocity = brake_for_drones(wanted, neighbours(position, lo, hi, BRAKE, None))
             position = position + velocity * DT
         gap = position[0, 1, 0] - position[0, 0, 0]
         assert abs(gap - stop) < 0.02, (start, gap)
@@ -74,6 +74,6 @@ def test_a_drone_closing_on_a_drone_of_another_process_stops_alone_at_min_separa
     others = np.array([[[1.0, 0.0, 1.0]]])
     position = np.array([[[0.0, 0.0, 1.0]]])
     for _ in range(500):
-        velocity = brake_for_drones(np.array([[[1.0, 0.0, 0.0]]]), position, lo, hi, BRAKE, others)
+        velocity = brake_for_drones(np.array([[[1.0, 0.0, 0.0]]]), neighbours(position, lo, hi, BRAKE, others))
         position = position + velocity * DT
     assert abs((1.0 - position[0, 0, 0]) - 0.25) < 0.02

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.follower.flyable import brake_for_drones, brake_for_poles, toward
+from services.follower.flyable import brake_for_drones, brake_for_poles, neighbours, toward
 from services.follower.impedance import ImpedanceLink
 from shared.freshness import OrderedStream
 from shared.numeric import cap_norm, row_norm
@@ -221,9 +221,9 @@ class FollowerBatch:
         self._desired = desired
         desired_velocity = cap_norm((desired - previous) / dt, self.max_speed[..., None])
         velocity = toward(self.velocity, self.setpoint, desired, desired_velocity, self.max_speed, self.max_accel, dt)
+        around = neighbours(self.setpoint, self.min_separation, self.max_spread, self.brake_accel, others)
         for _ in range(BRAKE_PASSES):
-            velocity = brake_for_drones(velocity, self.setpoint, self.min_separation, self.max_spread,
-                                        self.brake_accel, others)
+            velocity = brake_for_drones(velocity, around)
             velocity = brake_for_poles(velocity, self.setpoint, self.field.centers, self.field.radius,
                                        self.brake_accel)
         return cap_norm(velocity, self.max_speed[..., None])

@@ -19,6 +19,8 @@ Braking wins over the acceleration bound: a drone that must stop, stops.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from shared.numeric import cap_norm, row_norm
@@ -69,27 +71,51 @@ def brake_for_poles(velocity: np.ndarray, position: np.ndarray, centers: np.ndar
     return velocity
 
 
-def brake_for_drones(velocity: np.ndarray, position: np.ndarray, min_separation: np.ndarray,
-                     max_spread: np.ndarray, brake_accel: np.ndarray, others: np.ndarray | None) -> np.ndarray:
-    """``velocity`` (R, N, 3) with closing speeds toward the group's other drones (each pair shares the cut)
-    and toward ``others`` (R, K, 3) (at rest, ours takes all of it) cut to what stops at ``min_separation``,
-    and opening speeds within the group to what stops at ``max_spread`` [m] ((R, 1) each)."""
+@dataclass(frozen=True)
+class Neighbours:
+    """Where the other drones are, for :func:`brake_for_drones`: computed once a tick, used by every braking
+    pass (positions do not change between passes, only velocities)."""
+
+    apart: list[np.ndarray]            # per partner set: unit vectors from each partner to each drone (R, N, K, 3)
+    closing_limit: list[np.ndarray]    # greatest closing speed toward each partner (R, N, K) [m/s]
+    opening_limit: list[np.ndarray | None]  # greatest opening speed (group only) (R, N, N) [m/s]
+    in_group: list[bool]               # partners of the group (they move too, and share the cut) or others
+
+
+def neighbours(position: np.ndarray, min_separation: np.ndarray, max_spread: np.ndarray, brake_accel: np.ndarray,
+               others: np.ndarray | None) -> Neighbours:
+    """Setpoints (R, N, 3) [m] of the group, ``others`` (R, K, 3) [m] served elsewhere (or None);
+    ``min_separation``, ``max_spread`` [m] and ``brake_accel`` [m/s^2], each (R, 1)."""
+    out = Neighbours([], [], [], [])
     n = position.shape[1]
-    for partner, partner_velocity, share in ((position, velocity, 0.5), (others, None, 1.0)):
-        if partner is None or partner.shape[1] == 0 or (partner_velocity is not None and n < 2):
+    for partner, in_group in ((position, True), (others, False)):
+        if partner is None or partner.shape[1] == 0 or (in_group and n < 2):
             continue
         apart = position[:, :, None] - partner[:, None]                                    # (R, N, K, 3)
         dist = row_norm(apart)
-        apart = apart / np.maximum(dist, 1e-12)[..., None]
-        relative = velocity[:, :, None] - (0.0 if partner_velocity is None else partner_velocity[:, None])
+        out.apart.append(apart / np.maximum(dist, 1e-12)[..., None])
+        closing = _stopping_speed(dist - min_separation[..., None], brake_accel[..., None])
+        opening = _stopping_speed(max_spread[..., None] - dist, brake_accel[..., None]) if in_group else None
+        if in_group:  # a drone is not its own neighbour
+            closing[:, np.arange(n), np.arange(n)] = np.inf
+            opening[:, np.arange(n), np.arange(n)] = np.inf
+        out.closing_limit.append(closing)
+        out.opening_limit.append(opening)
+        out.in_group.append(in_group)
+    return out
+
+
+def brake_for_drones(velocity: np.ndarray, around: Neighbours) -> np.ndarray:
+    """``velocity`` (R, N, 3) with closing speeds toward the group's other drones (each pair shares the cut)
+    and toward drones served elsewhere (taken as still: ours takes all of it) cut to what stops at
+    ``min_separation``, and opening speeds within the group to what stops at ``max_spread``."""
+    for apart, closing_limit, opening_limit, in_group in zip(around.apart, around.closing_limit,
+                                                             around.opening_limit, around.in_group, strict=True):
+        relative = velocity[:, :, None] - velocity[:, None] if in_group else velocity[:, :, None]
         opening = np.einsum("rnkc,rnkc->rnk", apart, relative)
-        closing_excess = np.maximum(-opening - _stopping_speed(dist - min_separation[..., None],
-                                                               brake_accel[..., None]), 0.0)
-        push = closing_excess
-        if partner_velocity is not None:
-            push = push - np.maximum(opening - _stopping_speed(max_spread[..., None] - dist,
-                                                              brake_accel[..., None]), 0.0)
-            push[:, np.arange(n), np.arange(n)] = 0.0
+        push = np.maximum(-opening - closing_limit, 0.0)
+        if opening_limit is not None:
+            push = push - np.maximum(opening - opening_limit, 0.0)
         if push.any():
-            velocity = velocity + share * (push[..., None] * apart).sum(axis=2)
+            velocity = velocity + (0.5 if in_group else 1.0) * (push[..., None] * apart).sum(axis=2)
     return velocity
