@@ -97,8 +97,8 @@ class Pose(Message):
 @dataclass(frozen=True, slots=True)
 class MocapFrame(Message):
     """One motion-capture frame: every drone seen in it, at one capture time (the stamp). A drone not seen
-    is not listed. The radio bridge and the followers read poses from frames (one message per frame, not
-    one per drone); the per-drone ``Pose`` keys carry the same poses for tools and recordings."""
+    is not listed. Every service reads poses from frames (one message per frame, not one per drone); the
+    mocap bridge also publishes them per drone as ``Pose`` only when asked (``--per-drone-poses``)."""
 
     ids: tuple[str, ...] = _spec("str_list", "drone ids, same order as positions and orientations")
     positions: tuple[Vec3, ...] = _spec("vec3_list", "drone positions [m, world]", POSITION_LIMIT_M)
@@ -113,6 +113,11 @@ class MocapFrame(Message):
             raise DecodeError("ids, positions and orientations differ in length")
         if len(set(self.ids)) != len(self.ids):
             raise DecodeError("a drone id appears twice")
+
+    def poses(self) -> list[tuple[str, Pose]]:
+        """Each drone's ``Pose`` (with this frame's stamp and seq)."""
+        return [(d, Pose(stamp_ns=self.stamp_ns, seq=self.seq, position=p, orientation=q))
+                for d, p, q in zip(self.ids, self.positions, self.orientations, strict=True)]
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,7 +5,8 @@ Foxglove does not decode msgpack, so the copy carries Foxglove's own schemas (fr
 * ``/scene`` (SceneUpdate, 10 Hz): poles as cylinders (with their ``r_imp`` ring), drones as
   spheres with a short trail, each drone's current link (to the leader, or to the pole it is
   deflecting from) as a line, the virtual leader and its planned path;
-* ``/drone/{id}/pose`` (PoseInFrame): every recorded pose, in frame ``world``.
+* ``/drone/{id}/pose`` (PoseInFrame): every recorded pose (from the mocap frames, or per-drone poses), in
+  frame ``world``.
 """
 
 from __future__ import annotations
@@ -66,13 +67,17 @@ def export(src: Path, dst: Path, scenario_file: str | None = None) -> int:
             except m.DecodeError:
                 continue
             parsed = keys.drone_topic(rec.topic)
-            if isinstance(msg, m.Pose) and parsed and parsed[0] in pose_channels:
-                latest[parsed[0]] = msg.position
-                trails[parsed[0]].append(msg.position)
-                ts = fm.Timestamp(sec=msg.stamp_ns // 1_000_000_000, nsec=msg.stamp_ns % 1_000_000_000)
-                pose_channels[parsed[0]].log(fm.PoseInFrame(timestamp=ts, frame_id="world", pose=at(msg.position)),
-                                             log_time=rec.log_time_ns)
-            elif isinstance(msg, m.Link) and parsed:
+            poses = msg.poses() if isinstance(msg, m.MocapFrame) else \
+                [(parsed[0], msg)] if isinstance(msg, m.Pose) and parsed else []
+            for drone_id, pose in poses:
+                if drone_id not in pose_channels:
+                    continue
+                latest[drone_id] = pose.position
+                trails[drone_id].append(pose.position)
+                ts = fm.Timestamp(sec=pose.stamp_ns // 1_000_000_000, nsec=pose.stamp_ns % 1_000_000_000)
+                pose_channels[drone_id].log(fm.PoseInFrame(timestamp=ts, frame_id="world", pose=at(pose.position)),
+                                            log_time=rec.log_time_ns)
+            if isinstance(msg, m.Link) and parsed:
                 links[parsed[0]] = msg
             elif isinstance(msg, m.LeaderState):
                 leader = msg.position

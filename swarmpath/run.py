@@ -105,7 +105,8 @@ class MissionWatch:
             session.declare_subscriber(keys.leader_state, self.mailbox.put_latest),
             session.declare_subscriber(f"{keys.ns}/drone/*/status",
                                        lambda s: self.mailbox.put_latest(s, m.DroneStatus.MAX_BYTES)),
-            session.declare_subscriber(f"{keys.ns}/drone/*/pose", self.mailbox.put_latest),
+            session.declare_subscriber(keys.mocap_frames,
+                                       lambda s: self.mailbox.put_latest(s, m.MocapFrame.MAX_BYTES)),
         ]
         self.clocks = SenderClocks()
         self.leader: m.LeaderState | None = None
@@ -132,8 +133,8 @@ class MissionWatch:
                 self.leader = msg
             elif isinstance(msg, m.DroneStatus) and parsed:
                 self.status[parsed[0]] = msg
-            elif isinstance(msg, m.Pose) and parsed:
-                self.pose[parsed[0]] = msg
+            elif isinstance(msg, m.MocapFrame):
+                self.pose.update(msg.poses())
 
     def missing_tokens(self, expected: set[str]) -> set[str]:
         return self.presence.missing(expected)

@@ -1,4 +1,5 @@
-"""The mission summary, computed from a recording (drone positions from the recorded poses).
+"""The mission summary, computed from a recording (drone positions from the recorded mocap frames, or
+per-drone poses).
 
 Shape (read by outside checks; keep it)::
 
@@ -94,14 +95,22 @@ def load_mission(path: str | Path, scenario: Scenario,
             if status.reason.startswith(m.SAFETY_REASON_PREFIX) and (not seen or seen[-1][1] != status.reason):
                 seen.append((status.stamp_ns, status.reason))
             continue
-        if parsed is None or parsed[1] != "pose":
+        if parsed is None and rec.topic.endswith("/frame"):
+            try:
+                frame = m.decode(m.MocapFrame, rec.data)
+            except m.DecodeError:
+                continue
+            poses = frame.poses()
+        elif parsed is not None and parsed[1] == "pose":  # per-drone poses (mocap --per-drone-poses)
+            try:
+                poses = [(parsed[0], m.decode(m.Pose, rec.data))]
+            except m.DecodeError:
+                continue
+        else:
             continue
-        try:
-            pose = m.decode(m.Pose, rec.data)
-        except m.DecodeError:
-            continue
-        if acted_on(pose, rec.log_time_ns, skew_ns=clocks.skew_ns(rec.topic, pose.stamp_ns, rec.log_time_ns)):
-            frames[pose.stamp_ns][parsed[0]] = pose.position
+        for drone_id, pose in poses:
+            if acted_on(pose, rec.log_time_ns, skew_ns=clocks.skew_ns(rec.topic, pose.stamp_ns, rec.log_time_ns)):
+                frames[pose.stamp_ns][drone_id] = pose.position
     ids = list(scenario.drone_ids)
     stamps = sorted(s for s, frame in frames.items() if all(d in frame for d in ids))
     if start_ns is not None:

@@ -166,22 +166,26 @@ def flight_facts(record: Path, scenario: Scenario, ns: str = "swarm") -> FlightF
     for r in read_records(record):
         last = max(last, r.log_time_ns)
         parts = r.topic.split("/")
+        if len(parts) == 4 and parts[:2] == [ns, "mocap"] and parts[3] == "frame":  # the poses services act on
+            frame = m.decode(m.MocapFrame, r.data)
+            if not acted_on(frame, r.log_time_ns):
+                continue  # a hostile stale or future frame: recorded, but no receiver acted on it
+            for drone, pose in frame.poses():
+                if drone not in events:
+                    continue
+                p = np.array(pose.position)
+                latest[drone] = p
+                outside = max(outside, float(np.max(np.maximum(lo - p, 0) + np.maximum(p - hi, 0))))
+                if len(centers) and p[2] > 0.05:
+                    min_clear = min(min_clear, float(np.min(np.hypot(*(p[:2] - centers).T) - radii)))
+                flying = [latest[d] for d in ids if d != drone and d in latest and latest[d][2] > 0.05]
+                if p[2] > 0.05 and flying:
+                    min_pair = min(min_pair, min(float(np.linalg.norm(p - q)) for q in flying))
+            continue
         if len(parts) != 4 or parts[0] != ns or parts[1] != "drone" or parts[2] not in events:
             continue
         drone, topic = parts[2], parts[3]
-        if topic == "pose":
-            pose = m.decode(m.Pose, r.data)
-            if not acted_on(pose, r.log_time_ns):
-                continue  # a hostile stale or future pose: recorded, but no receiver acted on it
-            p = np.array(pose.position)
-            latest[drone] = p
-            outside = max(outside, float(np.max(np.maximum(lo - p, 0) + np.maximum(p - hi, 0))))
-            if len(centers) and p[2] > 0.05:
-                min_clear = min(min_clear, float(np.min(np.hypot(*(p[:2] - centers).T) - radii)))
-            flying = [latest[d] for d in ids if d != drone and d in latest and latest[d][2] > 0.05]
-            if p[2] > 0.05 and flying:
-                min_pair = min(min_pair, min(float(np.linalg.norm(p - q)) for q in flying))
-        elif topic == "status":
+        if topic == "status":
             status = m.decode(m.DroneStatus, r.data)
             if not acted_on(status, r.log_time_ns):
                 continue

@@ -110,3 +110,18 @@ def test_recording_survives_sigkill(router: str, tmp_path: Path) -> None:
     assert len(records) > 0.4 * sent, f"only {len(records)} of {sent} poses survived the crash"
     seqs = [m.decode(m.Pose, r.data).seq for r in records]
     assert seqs == list(range(len(seqs)))  # a prefix, intact and in order
+
+
+def test_a_mocap_frame_and_a_setpoint_batch_show_per_drone() -> None:
+    state = SwarmState(Keys(), ["cf1", "cf2"])
+    frame = m.MocapFrame(stamp_ns=5, seq=3, ids=("cf1", "cf2", "cf9"), positions=((1.0, 2.0, 1.0), (0.0, 0.5, 1.0),
+                                                                                  (9.0, 9.0, 9.0)),
+                         orientations=(m.IDENTITY_QUATERNION,) * 3)
+    batch = m.SetpointBatch(stamp_ns=6, seq=4, ids=("cf2",), positions=((0.1, 0.5, 1.0),), velocities=((0.0,) * 3,),
+                            yaws=(0.0,))
+    assert state.ingest("swarm/mocap/main/frame", m.encode(frame), time.time_ns())
+    assert state.ingest("swarm/follower/cf2/setpoints", m.encode(batch), time.time_ns())
+    drones = json.loads(state.snapshot_json())["drones"]
+    assert set(drones) == {"cf1", "cf2"}   # a drone outside the scenario is not shown
+    assert drones["cf1"]["pose"]["position"] == [1.0, 2.0, 1.0] and drones["cf2"]["pose"]["seq"] == 3
+    assert drones["cf2"]["setpoint"]["position"] == [0.1, 0.5, 1.0] and "setpoint" not in drones["cf1"]

@@ -93,12 +93,15 @@ def test_moving_poles_are_published_and_a_vanished_body_is_reported_not_held(cap
     script = [(k * 0.01, [Body("cf1", (-3.6 + 0.001 * k, 1.5, 0.0)), Body("gate_left", (-0.12 + 0.001 * k, 0.65, 0.0)),
                           *([Body("cf2", (-3.0, 2.1, 0.0))] if k < 10 else []), Body("unknown", (0.0, 0.0, 0.0))])
               for k in range(40)]
-    node = MocapNode(ctx, ["cf1", "cf2"], ScriptedSource(script, t0))
+    node = MocapNode(ctx, ["cf1", "cf2"], ScriptedSource(script, t0), per_drone_poses=True)
     with caplog.at_level(logging.WARNING):
         for k in range(41):
             node.step(t0 + int(k * 0.01e9))
     cf2 = bus.messages("swarm/drone/cf2/pose", m.Pose)
     assert len(cf2) == 10, "nothing is published for a body once it vanished"
+    frames = bus.messages("swarm/mocap/main/frame", m.MocapFrame)
+    assert len(frames) == 40 and [f.ids for f in frames[9:11]] == [("cf1", "cf2"), ("cf1",)]  # cf2 gone at k=10
+    assert dict(frames[9].poses())["cf2"] == cf2[-1] and "gate_left" not in frames[0].ids  # poles apart
     pole = bus.messages("swarm/obstacle/gate_left/pose", m.ObstaclePose)
     assert len(pole) == 40 and pole[-1].position[0] == pytest.approx(-0.12 + 0.039)
     assert pole[-1].radius == scenario.obstacles[0].radius
@@ -123,8 +126,8 @@ def test_the_bridge_streams_the_mock_system_onto_the_bus(router: str) -> None:
     try:
         with open_session(router) as session:
             assert Liveliness(session).wait("swarm/alive/mocap/main")
-            subs = [session.declare_subscriber("swarm/drone/cf1/pose", lambda s: (got["pose"].append(
-                        m.decode(m.Pose, s.payload.to_bytes())), arrived.set())),
+            subs = [session.declare_subscriber("swarm/mocap/main/frame", lambda s: (got["pose"].append(
+                        dict(m.decode(m.MocapFrame, s.payload.to_bytes()).poses())["cf1"]), arrived.set())),
                     session.declare_subscriber("swarm/obstacle/gate_left/pose", lambda s: got["pole"].append(
                         m.decode(m.ObstaclePose, s.payload.to_bytes())))]
             assert wait_until(lambda: len(got["pose"]) >= 20 and len(got["pole"]) >= 20, 10, arrived)

@@ -65,9 +65,10 @@ def test_run_gate_flies_to_the_goal_and_records_everything(gate_flight, tmp_path
 
     topics = Counter(r.topic for r in read_records(record))
     for drone_id in ("cf1", "cf2", "cf3", "cf4"):
-        assert topics[f"swarm/drone/{drone_id}/pose"] > 500
+        assert f"swarm/drone/{drone_id}/pose" not in topics   # poses travel as frames (mocap --per-drone-poses)
         assert topics[f"swarm/follower/{drone_id}/setpoints"] > 500   # one follower process per drone here
         assert topics[f"swarm/drone/{drone_id}/status"] > 10
+    assert topics["swarm/mocap/main/frame"] > 500
     assert topics["swarm/leader/state"] > 500 and topics["swarm/cmd"] >= 3
     commands = [m.decode(m.Command, r.data).command for r in read_records(record) if r.topic == "swarm/cmd"]
     assert commands[:3] == ["takeoff", "start", "land"]
@@ -130,9 +131,8 @@ def test_a_follower_dying_mid_flight_lands_its_drone_and_the_others_finish(tmp_p
 
     final = {}
     for r in read_records(record):
-        parsed = r.topic.split("/")
-        if len(parsed) == 4 and parsed[3] == "pose":
-            final[parsed[2]] = m.decode(m.Pose, r.data).position
+        if r.topic.endswith("/frame"):
+            final.update((d, pose.position) for d, pose in m.decode(m.MocapFrame, r.data).poses())
     from shared.scenario import load_scenario
 
     slots = dict(zip(("cf1", "cf2", "cf3", "cf4"), load_scenario(scenario).goal_slots(), strict=True))

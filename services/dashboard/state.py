@@ -77,6 +77,10 @@ class SwarmState:
             self.samples += 1
             if parsed is not None:
                 self._drones.setdefault(parsed[0], {})[parsed[1]] = (msg, recv_ns)
+            elif isinstance(msg, m.MocapFrame):  # shown per drone, as if each pose had come alone
+                for drone_id, pose in msg.poses():
+                    if self._drone_known(drone_id):
+                        self._drones.setdefault(drone_id, {})["pose"] = (pose, recv_ns)
             elif isinstance(msg, m.SetpointBatch):  # shown per drone, as if each had come alone
                 for drone_id, setpoint in msg.setpoints():
                     if self._drone_known(drone_id):

@@ -30,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="probability per drone and frame that a dropout starts (default 0)")
     parser.add_argument("--dropout-burst", type=int, dest="dropout_burst", help="dropout length [frames] (default 1)")
     parser.add_argument("--seed", type=int, help="random seed for noise and dropouts (default 0)")
+    parser.add_argument("--per-drone-poses", action="store_true",
+                        help="also publish each drone's pose on {ns}/drone/{id}/pose (every service reads the frames "
+                             "on {ns}/mocap/{instance}/frame; this is for tools wanting one key per drone)")
     args = parser.parse_args(argv)
     try:
         drones = [check_name("drone id", d.strip()) for d in args.drones.split(",")] if args.drones else None
@@ -50,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
             source = SOURCES[args.source](ctx.scenario, ids, effects, args)
         except SourceError as exc:
             raise ValueError(str(exc)) from None  # one line, exit 2
-        return MocapNode(ctx, ids, source)
+        return MocapNode(ctx, ids, source, per_drone_poses=args.per_drone_poses)
 
     return run_service("mocap", args, make)
 

@@ -1,7 +1,7 @@
 """Zenoh wiring of the mocap bridge: frames from a pose source out as one ``{ns}/mocap/{instance}/frame``
-(every drone in the frame: what the radio bridge and the followers read), ``{ns}/drone/{id}/pose`` (the same,
-per drone, for tools and recordings) and ``{ns}/obstacle/{name}/pose``. A pose's stamp is its frame's
-(capture time, or arrival for real systems).
+(every drone in the frame: what every service reads), ``{ns}/drone/{id}/pose`` (the same per drone, only
+with ``--per-drone-poses``, for tools that want one key per drone) and ``{ns}/obstacle/{name}/pose``. A pose's
+stamp is its frame's (capture time, or arrival for real systems).
 
 Bodies are matched by name: a tracked drone's id, or a scenario pole's name (published with the pole's
 radius); any other body is ignored. A body not seen for ``VANISHED_AFTER_S`` is reported (logged once, and
@@ -32,12 +32,14 @@ RATE_WINDOW_S = 1.0
 class MocapNode:
     """Publishes each frame's bodies as they become ready; reports bodies that vanish."""
 
-    def __init__(self, ctx: ServiceContext, drone_ids: list[str], source: PoseSource) -> None:
+    def __init__(self, ctx: ServiceContext, drone_ids: list[str], source: PoseSource,
+                 per_drone_poses: bool = False) -> None:
         assert ctx.scenario is not None
         self.ctx, self.source = ctx, source
         if source.needs_truth:
             ctx.subscribe_latest(ctx.keys.sim_truth, m.SimTruth)
-        self.pose_out = {d: ctx.outlet(ctx.keys.pose(d)) for d in drone_ids}
+        self.tracked = frozenset(drone_ids)
+        self.pose_out = {d: ctx.outlet(ctx.keys.pose(d)) for d in drone_ids} if per_drone_poses else {}
         self.frame_out = ctx.outlet(ctx.keys.mocap_frame(ctx.instance))
         self.poles = {o.name: o for o in ctx.scenario.obstacles}
         self.pole_out = {name: ctx.outlet(ctx.keys.obstacle_pose(name)) for name in self.poles}
@@ -50,15 +52,16 @@ class MocapNode:
         self._next_status_ns = 0
 
     def _publish(self, frame: Frame) -> None:
-        drones = [body for body in frame.bodies if body.name in self.pose_out]
-        if drones:  # first the one message the radio bridge and the followers read
+        drones = [body for body in frame.bodies if body.name in self.tracked]
+        if drones:  # the one message every service reads
             self.frame_out.publish(m.MocapFrame, frame.stamp_ns, ids=tuple(b.name for b in drones),
                                    positions=tuple(b.position for b in drones),
                                    orientations=tuple(b.orientation for b in drones))
         for body in frame.bodies:
-            if body.name in self.pose_out:
-                self.pose_out[body.name].publish(m.Pose, frame.stamp_ns, position=body.position,
-                                                 orientation=body.orientation)
+            if body.name in self.tracked:
+                if self.pose_out:
+                    self.pose_out[body.name].publish(m.Pose, frame.stamp_ns, position=body.position,
+                                                     orientation=body.orientation)
             elif body.name in self.pole_out:
                 self.pole_out[body.name].publish(m.ObstaclePose, frame.stamp_ns, position=body.position,
                                                  radius=self.poles[body.name].radius)
