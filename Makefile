@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint setup clean browser safety scenes
+.PHONY: demo test lint setup clean browser safety scenes bench
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ safety: $(STAMP) browser
 # The clutter campaign: 100 scenes of each kind, both drone models (about 2 minutes) -> docs/results.md
 scenes: $(STAMP)
 	$(BIN)/python docs/make_scenes.py
+
+# The live stack at 4, 16, 50 and 200 drones, with and without the dashboard (about 5 minutes) -> docs/speed.md
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_live.py --drones 4,16,50,200 --seconds 10 --both
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
