@@ -286,13 +286,14 @@ def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
             lines.append(f"| {r.drones} | {'yes' if r.dashboard else 'no'} | failed: {r.problem} |")
             continue
         sp, pose = r.topics.get("radio:setpoint", TopicResult()), r.topics.get("radio:pose", TopicResult())
-        fpose = r.topics.get("follower:pose", TopicResult())
+        fpose = r.topics.get("follower:pose")  # none when one follower process serves every drone
         lost = sum(t.lost for t in r.topics.values()) + r.dropped
         late = sum(t.late for t in r.topics.values())
         ratio = max(sp.p99_s, pose.p99_s) / max(floor_s["p99_s"], 1e-9)
         by = ", ".join(f"{k} {v:.2f}" for k, v in sorted(_group_cpu(r).items(), key=lambda kv: -kv[1]))
         lines.append(f"| {r.drones} | {'yes' if r.dashboard else 'no'} | {ms(sp.p50_s)} / {ms(sp.p99_s)} / "
-                     f"{ms(sp.max_s)} | {ms(pose.p50_s)} / {ms(pose.p99_s)} / {ms(pose.max_s)} | {ms(fpose.p99_s)} | "
+                     f"{ms(sp.max_s)} | {ms(pose.p50_s)} / {ms(pose.p99_s)} / {ms(pose.max_s)} | "
+                     f"{ms(fpose.p99_s) if fpose else '-'} | "
                      f"{ratio:.0f}x | {lost} | {late} | {r.total_cores:.2f} | {by} | {sum(r.rss_mb.values()):.0f} | "
                      f"{r.safety_events} |")
     return "\n".join(lines)

@@ -25,12 +25,13 @@ class FollowerNode:
         self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, wall_ns())
         self.pose_rule = FreshnessRule()
         """Poses and statuses of the other drones: acted on only while fresh."""
-        ctx.subscribe_queued(ctx.keys.leader_state, m.LeaderState)
-        ctx.subscribe_latest(ctx.keys.mocap_frames, m.MocapFrame)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status", m.DroneStatus)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
-        ctx.measure("leader", "pose")
         self.others = [d for d in ctx.scenario.drone_ids if d not in drone_ids]
+        ctx.subscribe_queued(ctx.keys.leader_state, m.LeaderState)
+        if self.others:  # where the drones other processes serve are, and whether they fly
+            ctx.subscribe_latest(ctx.keys.mocap_frames, m.MocapFrame)
+            ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status", m.DroneStatus)
+        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
+        ctx.measure("leader", *(("pose",) if self.others else ()))
         self.other_set = frozenset(self.others)
         self.other_positions: dict[str, tuple[float, float, float]] = {}
         self.other_flying: set[str] = set()
