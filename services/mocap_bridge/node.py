@@ -74,10 +74,15 @@ class MocapNode:
                 self.ctx.log.info("body %s is back", body.name)
 
     def _report_vanished(self, now_ns: int) -> None:
-        for name, seen in self.last_seen_ns.items():
-            if name not in self.vanished and now_ns - seen > VANISHED_AFTER_S * 1e9:
-                self.vanished.add(name)
-                self.ctx.log.warning("body %s vanished: not seen for %.2f s", name, (now_ns - seen) / 1e9)
+        """Log, in one line per step, the bodies that just vanished (a whole swarm's, when the source stops)."""
+        gone = [(name, seen) for name, seen in self.last_seen_ns.items()
+                if name not in self.vanished and now_ns - seen > VANISHED_AFTER_S * 1e9]
+        if not gone:
+            return
+        self.vanished.update(name for name, _ in gone)
+        names = ", ".join(name for name, _ in gone[:10]) + (f" and {len(gone) - 10} more" if len(gone) > 10 else "")
+        self.ctx.log.warning("%s %s vanished: not seen for %.2f s", "body" if len(gone) == 1 else "bodies", names,
+                             (now_ns - max(seen for _, seen in gone)) / 1e9)
 
     def body_states(self, now_ns: int) -> tuple[tuple[str, ...], tuple[float, ...], tuple[float, ...]]:
         """Per expected body: state (one of ``BODY_STATES``), rate [Hz] over the last window, age [s] (-1: never)."""
