@@ -121,20 +121,21 @@ def _statuses(session: zenoh.Session, keys: Keys, services: list[tuple[str, str]
 
 
 def _fold(result: SizeResult, statuses: list[m.ServiceStatus]) -> None:
-    """Keep the worst latency figures per topic and receiver (``radio:setpoint``, ``follower:pose``)."""
+    """Keep the worst latency figures per topic and receiver (``radio:setpoint``, ``follower:pose``); late and
+    lost are counts since each service started, summed over the services answering this reading."""
     result.dropped = sum(s.dropped_inputs for s in statuses)
-    lost: dict[str, int] = {}
-    late: dict[str, int] = {}
+    counted: set[str] = set()
     for s in statuses:
         for i, topic in enumerate(s.input_topics):
             name = f"{s.service}:{topic}"
             t = result.topics.setdefault(name, TopicResult())
             t.p50_s, t.p99_s = max(t.p50_s, s.latency_p50_s[i]), max(t.p99_s, s.latency_p99_s[i])
             t.max_s = max(t.max_s, s.latency_max_s[i])
-            lost[name] = lost.get(name, 0) + s.lost_inputs[i]
-            late[name] = late.get(name, 0) + s.late_inputs[i]
-    for name, t in result.topics.items():
-        t.lost, t.late = lost.get(name, t.lost), late.get(name, t.late)
+            if name not in counted:  # the first answer of this reading replaces the last reading's counts
+                t.lost, t.late = 0, 0
+                counted.add(name)
+            t.lost += s.lost_inputs[i]
+            t.late += s.late_inputs[i]
 
 
 def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0) -> SizeResult:
@@ -166,31 +167,31 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
                 seq += 1
 
             try:
-                mission._wait_ready(watch)
+                mission.wait_ready(watch)
                 mission.ready = True
                 deadline = time.monotonic() + TAKEOFF_WAIT_S
                 while not all(d in watch.pose for d in scenario.drone_ids):  # take off once mocap sees all
-                    mission._watch_once(watch)
+                    mission.watch_once(watch)
                     if time.monotonic() > deadline:
                         raise RuntimeError("the motion capture did not see every drone")
                 send("takeoff")
                 mission.airborne = True
                 while not all(watch.status.get(d) is not None and watch.status[d].state == "flying"
                               for d in scenario.drone_ids):
-                    mission._watch_once(watch)
+                    mission.watch_once(watch)
                     if time.monotonic() > deadline:
                         raise RuntimeError("not every drone took off")
                 send("start")
                 started = time.monotonic()
                 while time.monotonic() - started < WARM_UP_S:
-                    mission._watch_once(watch)
+                    mission.watch_once(watch)
                 pids = {c.name: c.proc.pid for c in mission.procs.children}
                 cpu0, t0 = {n: cpu_seconds(p) for n, p in pids.items()}, time.monotonic()
                 services = sorted({tuple(k.split("/")[-2:]) for k in mission.expected})  # (service, instance)
                 measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard")]
                 next_read = t0 + 1.0
                 while time.monotonic() - t0 < seconds:
-                    mission._watch_once(watch)
+                    mission.watch_once(watch)
                     if time.monotonic() >= next_read:
                         _fold(result, _statuses(session, keys, measured))
                         next_read += 1.0

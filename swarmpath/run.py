@@ -202,16 +202,16 @@ class Mission:
                 continue
             raise RunError(f"lost sight of {name}: its liveliness token is gone", EXIT_PROCESS_FAILED)
 
-    def _watch_once(self, watch: MissionWatch) -> None:
+    def watch_once(self, watch: MissionWatch) -> None:
         """Wait briefly for news; fail the run if a process died or a service went out of reach."""
         watch.refresh(0.05)
         self._check_processes()
         self._check_presence(watch)
 
-    def _wait_ready(self, watch: MissionWatch) -> None:
+    def wait_ready(self, watch: MissionWatch) -> None:
         deadline = time.monotonic() + READY_TIMEOUT_S
         while watch.missing_tokens(set(self.expected)):
-            self._watch_once(watch)
+            self.watch_once(watch)
             if time.monotonic() > deadline:
                 missing = sorted(self.expected[k] for k in watch.missing_tokens(set(self.expected)))
                 raise RunError(f"timed out after {READY_TIMEOUT_S:.0f} s waiting for services to become ready: "
@@ -302,11 +302,11 @@ class Mission:
             sequence = MissionSequence(1, self.scenario.goal_slots()[None], MissionTimes(
                 takeoff_timeout_s=TAKEOFF_TIMEOUT_S, time_limit_s=self.args.timeout, land_timeout_s=LAND_TIMEOUT_S))
             try:
-                self._wait_ready(watch)
+                self.wait_ready(watch)
                 log.info("all %d services ready", len(self.expected))
                 self.ready = True
                 while not sequence.done:  # the mission steps of swarmpath experiment, on the wall clock
-                    self._watch_once(watch)
+                    self.watch_once(watch)
                     for _, command in sequence.step(time.monotonic(), watch.view()):
                         if command == "land" and sequence.failure[0] is None:
                             log.info("goal reached after %.1f s", time.monotonic() - sequence.start_s[0])

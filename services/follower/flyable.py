@@ -37,10 +37,10 @@ def _stopping_speed(gap: np.ndarray, accel: np.ndarray) -> np.ndarray:
 
 def toward(velocity: np.ndarray, position: np.ndarray, target: np.ndarray, target_velocity: np.ndarray,
            max_speed: np.ndarray, max_accel: np.ndarray, dt: float) -> np.ndarray:
-    # max_speed, max_accel: (R, 1) [m/s, m/s^2]
     """Velocity (R, N, 3) [m/s] that takes ``position``, now moving at ``velocity``, to ``target`` (where the
-    target is after this tick of ``dt`` [s], moving at ``target_velocity``): speed at most ``max_speed``,
-    change at most ``max_accel * dt``. A setpoint already on its target keeps the target's velocity."""
+    target is after this tick of ``dt`` [s], moving at ``target_velocity``): speed at most ``max_speed``
+    (R, 1) [m/s], change at most ``max_accel`` (R, 1) [m/s^2] times ``dt``. A setpoint already on its target
+    keeps the target's velocity."""
     residual = target - target_velocity * dt - position
     distance = row_norm(residual)
     # the greatest speed from which steps shrinking by max_accel * dt each tick stop within the distance

@@ -71,15 +71,15 @@ class FollowerNode:
         flying) and poses of moving poles."""
         now = wall_ns()
         for key, payload in latest.items():
-            parsed = self.ctx.keys.drone_topic(key)
-            if parsed is not None:
-                drone, topic = parsed
-                if drone not in self.others or topic != "status":
+            cls = self.ctx.keys.message_type(key)
+            if cls is m.DroneStatus:
+                drone = key.split("/")[-2]
+                if drone not in self.other_set:
                     continue
                 status = self.ctx.decode_fresh(m.DroneStatus, payload, key, self.pose_rule, now)
                 if status is not None:
                     (self.other_flying.add if status.state == "flying" else self.other_flying.discard)(drone)
-            elif key.endswith("/frame"):
+            elif cls is m.MocapFrame:
                 frame = self.ctx.decode_fresh(m.MocapFrame, payload, key, self.pose_rule, now)
                 if frame is None:
                     continue

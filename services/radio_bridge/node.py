@@ -29,6 +29,27 @@ STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
 NOT_READY_LOG_PERIOD_S = 5.0
 
 
+class _Rows:
+    """Per-drone rows gathered from this tick's messages: drone index and two 3- or 4-vectors each."""
+
+    def __init__(self) -> None:
+        self.idx: list[int] = []
+        self.first: list[tuple[float, ...]] = []
+        self.second: list[tuple[float, ...]] = []
+
+    def add(self, index: dict[str, int], ids: tuple[str, ...], first: tuple, second: tuple) -> None:
+        """The rows of the drones in ``ids`` this bridge flies (``index``: id -> drone index); others ignored."""
+        for drone_id, a, b in zip(ids, first, second, strict=True):
+            i = index.get(drone_id)
+            if i is not None:
+                self.idx.append(i)
+                self.first.append(a)
+                self.second.append(b)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.array(self.idx), np.array(self.first, dtype=float), np.array(self.second, dtype=float)
+
+
 class RadioNode:
     """Runs the radio core over the backend at ``rate_hz``; its dt is the loop's measured period. Publishes
     ground truth only if the backend has one (a simulator). Ready (its liveliness token declared) once the
@@ -71,46 +92,32 @@ class RadioNode:
                 continue  # landing before exit: only an emergency stop may still change that
             self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones)[:200] or "all")
             self.core.command(cmd.command, cmd.drones)
-        pose_idx: list[int] = []
-        positions: list[m.Vec3] = []
-        orientations: list[m.Quat] = []
-        setpoints: list[tuple[int, m.Setpoint]] = []
+        poses = _Rows()
+        setpoints = _Rows()
         for key, payload in latest.items():
-            parsed = self.ctx.keys.drone_topic(key)
-            if parsed is None and key.endswith("/setpoints"):  # a follower process's batch
-                batch = self.ctx.decode_fresh(m.SetpointBatch, payload, key, self.setpoint_rule, now_ns)
-                if batch is None:
-                    continue
-                self.ctx.observe("setpoint", key, batch, arrived[key])
-                setpoints += [(self.drones.index[d], sp) for d, sp in batch.setpoints() if d in self.drones.index]
-                continue
-            if parsed is None:  # a mocap frame; a stale one is not seen: the mocap watchdog keeps counting
+            cls = self.ctx.keys.message_type(key)
+            if cls is m.MocapFrame:  # a stale frame is not seen: the mocap watchdog keeps counting
                 frame = self.ctx.decode_fresh(m.MocapFrame, payload, key, self.pose_rule, now_ns)
-                if frame is None:
-                    continue
-                self.ctx.observe("pose", key, frame, arrived[key])
-                for drone_id, position, orientation in zip(frame.ids, frame.positions, frame.orientations,
-                                                           strict=True):
-                    i = self.drones.index.get(drone_id)
-                    if i is not None:
-                        pose_idx.append(i)
-                        positions.append(position)
-                        orientations.append(orientation)
-                continue
-            if parsed[0] not in self.drones.index or parsed[1] != "setpoint":
+                if frame is not None:
+                    self.ctx.observe("pose", key, frame, arrived[key])
+                    poses.add(self.drones.index, frame.ids, frame.positions, frame.orientations)
                 continue
             # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
-            sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
-            if sp is not None:
-                setpoints.append((self.drones.index[parsed[0]], sp))
-                self.ctx.observe("setpoint", key, sp, arrived[key])
-        if pose_idx:
-            self.core.poses(np.array(pose_idx), np.array(positions, dtype=float),
-                            np.array(orientations, dtype=float), now_s)
-        if setpoints:
-            self.core.setpoints(np.array([i for i, _ in setpoints]),
-                                np.array([s.position for _, s in setpoints], dtype=float),
-                                np.array([s.velocity for _, s in setpoints], dtype=float), now_s)
+            if cls is m.SetpointBatch:  # a follower process's drones
+                batch = self.ctx.decode_fresh(m.SetpointBatch, payload, key, self.setpoint_rule, now_ns)
+                if batch is not None:
+                    self.ctx.observe("setpoint", key, batch, arrived[key])
+                    setpoints.add(self.drones.index, batch.ids, batch.positions, batch.velocities)
+            elif cls is m.Setpoint:  # one drone (tools, tests)
+                drone_id = key.split("/")[-2]
+                sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
+                if sp is not None:
+                    self.ctx.observe("setpoint", key, sp, arrived[key])
+                    setpoints.add(self.drones.index, (drone_id,), (sp.position,), (sp.velocity,))
+        if poses.idx:
+            self.core.poses(*poses.arrays(), now_s)
+        if setpoints.idx:
+            self.core.setpoints(*setpoints.arrays(), now_s)
 
     def _snapshots(self) -> list[DroneSnapshot]:
         return [self.drones.snapshot(i) for i in range(len(self.drones.ids))]
