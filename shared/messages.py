@@ -15,6 +15,7 @@ Units are SI; the world frame is x forward, y left, z up. ``stamp_ns`` is the se
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -395,8 +396,38 @@ def _list(name: str, value: Any) -> tuple[Any, ...]:
     return tuple(value)
 
 
+_FAST_LIST_KINDS = frozenset({"str_list", "float_list", "vec3_list", "quat_list"})
+_ROW_SIZES = {"vec3_list": 3, "quat_list": 4}
+
+
+def _floats_fine(values: Any, limit: float | None) -> bool:
+    """True if every item of ``values`` is a float (not an int, a bool or anything else), finite and within
+    ``limit``; a few C-level passes instead of a Python call per number."""
+    if set(map(type, values)) != {float} or not all(map(math.isfinite, values)):
+        return False
+    return limit is None or max(map(abs, values)) <= limit
+
+
+def _list_fast(kind: str, value: Any, limit: float | None) -> bool:
+    """True if a list field's ``value`` is certainly valid as it stands (the common case: a well-formed
+    message from our own encoder); False sends it to the item-by-item check, which names the fault or
+    converts integers to floats."""
+    if type(value) is not tuple or not value or len(value) > MAX_LIST:
+        return False
+    if kind == "str_list":
+        return set(map(type, value)) == {str} and max(map(len, value)) <= MAX_STRING
+    if kind == "float_list":
+        return _floats_fine(value, limit)
+    size = _ROW_SIZES.get(kind)
+    if size is None or set(map(type, value)) != {tuple} or set(map(len, value)) != {size}:
+        return False
+    return _floats_fine(tuple(itertools.chain.from_iterable(value)), limit)
+
+
 def _validate(name: str, value: Any, meta: Any) -> Any:
     kind, limit = meta["kind"], meta["limit"]
+    if kind in _FAST_LIST_KINDS and _list_fast(kind, value, limit):
+        return value
     if kind == "uint":
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_INT:
             raise DecodeError(f"{name}: expected an integer in [0, 2^63)")

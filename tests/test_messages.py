@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import math
+from unittest import mock
 
 import msgpack
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shared import messages as m
 
@@ -150,3 +153,29 @@ def test_every_type_s_largest_valid_message_fits_its_byte_limit(cls: type[m.Mess
     msg = cls(**big)
     assert len(m.encode(msg)) <= cls.MAX_BYTES, (cls.TYPE, len(m.encode(msg)))
     assert m.decode(cls, m.encode(msg)) == msg
+
+
+_ITEMS = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.integers(-3000, 3000),
+                   st.booleans(), st.text(max_size=3), st.none())
+
+
+@settings(max_examples=300, deadline=None)
+@given(rows=st.lists(st.lists(_ITEMS, min_size=2, max_size=5), max_size=6),
+       ids=st.lists(st.one_of(st.text(max_size=300), st.integers(-5, 5)), max_size=6))
+def test_the_fast_list_check_agrees_with_the_item_by_item_one(rows: list, ids: list) -> None:
+    """A list field (a frame's ids and positions) is accepted by the C-speed check only when the item-by-item
+    check would accept it too, and decodes to the same message; anything else gets the same error."""
+    body = {"v": m.SCHEMA_VERSION, "stamp_ns": 1, "seq": 2, "ids": ids, "positions": rows,
+            "orientations": [[0.0, 0.0, 0.0, 1.0]] * len(rows)}
+    payload = msgpack.packb(body)
+
+    def outcome() -> object:
+        try:
+            return m.decode(m.MocapFrame, payload)
+        except m.DecodeError as exc:
+            return str(exc)
+
+    fast = outcome()
+    with mock.patch.object(m, "_FAST_LIST_KINDS", frozenset()):
+        slow = outcome()
+    assert fast == slow
