@@ -302,12 +302,21 @@ ALL_TYPES: tuple[type[Message], ...] = (
 M = TypeVar("M", bound=Message)
 
 
+_FIELD_ORDER: dict[type, tuple[str, ...]] = {}
+
+
+def to_dict(msg: Message) -> dict[str, Any]:
+    """Field name -> value (lists stay tuples): what ``dataclasses.asdict`` gives for these flat messages,
+    without its deep copy (a tenth of the cost)."""
+    names = _FIELD_ORDER.get(type(msg))
+    if names is None:
+        names = _FIELD_ORDER[type(msg)] = tuple(f.name for f in dataclasses.fields(msg))
+    return {name: getattr(msg, name) for name in names}
+
+
 def encode(msg: Message) -> bytes:
     """Serialise ``msg`` to its msgpack wire form."""
-    body: dict[str, Any] = {"v": SCHEMA_VERSION}
-    for f in dataclasses.fields(msg):
-        body[f.name] = getattr(msg, f.name)
-    return msgpack.packb(body, use_bin_type=True)
+    return msgpack.packb({"v": SCHEMA_VERSION, **to_dict(msg)}, use_bin_type=True)
 
 
 class OversizeError(DecodeError):

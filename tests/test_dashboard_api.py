@@ -97,10 +97,12 @@ def test_websocket_streams_the_latest_state(setup) -> None:
         state.ingest("swarm/drone/cf1/pose", m.encode(m.Pose(stamp_ns=2, seq=1, position=(1.5, 2.0, 1.0),
                                                              orientation=(0.0, 0.0, 0.0, 1.0))), time.time_ns())
         for _ in range(10):
+            ws.send_text("next")  # the page asks for the next snapshot once it has drawn the last
             frame = ws.receive_json()
             if frame["drones"]["cf1"]["pose"]["seq"] == 1:
                 break
         assert frame["drones"]["cf1"]["pose"]["position"] == [1.5, 2.0, 1.0]
+        assert abs(frame["built_s"] - time.time()) < 5
 
 
 def test_page_scenario_and_openapi(setup) -> None:
@@ -109,3 +111,20 @@ def test_page_scenario_and_openapi(setup) -> None:
     assert page.status_code == 200 and "<canvas id=\"top\"" in page.text
     assert client.get("/api/scenario").json()["obstacles"][0]["name"] == "gate_left"
     assert "/api/cmd/{command}" in client.get("/openapi.json").json()["paths"]
+
+
+def test_a_client_that_has_not_drawn_gets_nothing_more_then_the_latest(setup) -> None:
+    """The page is paced: nothing queues up for a page that is slow to draw (the backlog an operator saw
+    as 6 s old poses); when it asks again it gets the state as it is now."""
+    client, state, _, _ = setup
+    with client.websocket_connect("ws://127.0.0.1/ws") as ws:
+        ws.receive_json()
+        for seq in range(1, 6):  # the swarm moves on while the page is busy
+            state.ingest("swarm/drone/cf1/pose", m.encode(m.Pose(stamp_ns=seq, seq=seq, position=(float(seq), 0, 1.0),
+                                                                 orientation=(0.0, 0.0, 0.0, 1.0))), time.time_ns())
+            time.sleep(0.05)
+        asked = time.time()
+        ws.send_text("next")
+        frame = ws.receive_json()
+        assert frame["drones"]["cf1"]["pose"]["seq"] == 5
+        assert frame["built_s"] >= asked - 0.05  # built for this request (within one snapshot period)

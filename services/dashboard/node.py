@@ -27,6 +27,8 @@ MAX_BACKLOG = 500_000
 MAX_BACKLOG_BYTES = 256 * 1024 * 1024
 """Most payload bytes waiting for the ingest thread; past it (or ``MAX_BACKLOG`` samples) new ones are dropped."""
 WAIT_S = 0.1
+WS_MAX_MESSAGE_BYTES = 4096
+"""Longest message a live client may send (it only ever says "next")."""
 SERVER_START_TIMEOUT_S = 10.0
 
 
@@ -99,7 +101,7 @@ class DashboardNode:
         app = create_app(self.state, settings, self.recordings, self.send_command,
                          scenario_view(ctx.scenario) if ctx.scenario else None)
         config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning", access_log=False,
-                                ws="websockets-sansio")
+                                ws="websockets-sansio", ws_max_size=WS_MAX_MESSAGE_BYTES)
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, name="dashboard-http", daemon=True)
         self.thread.start()

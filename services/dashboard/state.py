@@ -6,7 +6,6 @@ cannot grow the state or the page. One JSON snapshot is built per update period,
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import threading
 import time
@@ -42,6 +41,11 @@ class SwarmState:
         """Valid samples not kept: drone ids outside the scenario, or past ``MAX_DRONES``."""
         self._lock = threading.Lock()
         self._drones: dict[str, dict[str, tuple[m.Message, int]]] = {}
+        """Per drone, per topic: its latest per-drone message and when it arrived [ns, wall]."""
+        self._frames: dict[str, tuple[m.MocapFrame, int]] = {}
+        self._batches: dict[str, tuple[m.SetpointBatch, int]] = {}
+        """Latest swarm-wide frame per mocap bridge and setpoint batch per follower process, kept whole and
+        shown per drone only when a snapshot is built (25 times a second, not 100 times 50)."""
         self._leader: m.LeaderState | None = None
         self._path: m.LeaderPath | None = None
         self._alive: dict[tuple[str, str], bool] = {}
@@ -77,14 +81,14 @@ class SwarmState:
             self.samples += 1
             if parsed is not None:
                 self._drones.setdefault(parsed[0], {})[parsed[1]] = (msg, recv_ns)
-            elif isinstance(msg, m.MocapFrame):  # shown per drone, as if each pose had come alone
-                for drone_id, pose in msg.poses():
-                    if self._drone_known(drone_id):
-                        self._drones.setdefault(drone_id, {})["pose"] = (pose, recv_ns)
-            elif isinstance(msg, m.SetpointBatch):  # shown per drone, as if each had come alone
-                for drone_id, setpoint in msg.setpoints():
-                    if self._drone_known(drone_id):
-                        self._drones.setdefault(drone_id, {})["setpoint"] = (setpoint, recv_ns)
+            elif isinstance(msg, (m.MocapFrame, m.SetpointBatch)):  # shown per drone, as if each had come alone
+                kept = self._frames if isinstance(msg, m.MocapFrame) else self._batches
+                if key in kept or len(kept) < MAX_SERVICES:
+                    kept[key] = (msg, recv_ns)
+                if self.drone_ids is None:  # no scenario: the ids seen first are the ones shown
+                    for drone_id in msg.ids:
+                        if drone_id not in self._drones and self._drone_known(drone_id):
+                            self._drones[drone_id] = {}
             elif isinstance(msg, m.LeaderState):
                 self._leader = msg
             elif isinstance(msg, m.LeaderPath):
@@ -125,25 +129,43 @@ class SwarmState:
                                 "status_age_s": (now - recv) / 1e9}
         return dict(sorted(bodies.items()))
 
+    def _per_drone(self) -> dict[str, dict[str, tuple[dict[str, Any], int]]]:
+        """Per shown drone, per topic: its latest message as a dict and its arrival [ns], from per-drone
+        messages and swarm-wide frames and batches, the newest winning. Call with the lock held."""
+        views = {drone_id: {topic: (m.to_dict(msg), recv) for topic, (msg, recv) in topics.items()}
+                 for drone_id, topics in self._drones.items()}
+        known = self.drone_ids if self.drone_ids is not None else views.keys()
+        for topic, kept in (("pose", self._frames), ("setpoint", self._batches)):
+            for msg, recv in kept.values():
+                for drone_id, row in zip(msg.ids, _rows(msg), strict=True):
+                    if drone_id not in known:
+                        continue
+                    view = views.setdefault(drone_id, {})
+                    if topic not in view or view[topic][1] < recv:
+                        view[topic] = (row, recv)
+        return views
+
     def swarm(self) -> dict[str, Any]:
         """JSON-ready snapshot: per-drone latest messages with their age [s], the leader and its path,
-        the mission (last command, elapsed time since start [s]), the mocap bodies and services."""
+        the mission (last command, elapsed time since start [s]), the mocap bodies and services, and when
+        it was built (``built_s`` [s since the Unix epoch], so a page can tell how old what it shows is)."""
         now = wall_ns()
         with self._lock:
-            drones = {
-                drone_id: {
-                    **{topic: dataclasses.asdict(msg) for topic, (msg, _) in topics.items()},
-                    **{f"{topic}_age_s": (now - recv) / 1e9 for topic, (_, recv) in topics.items()},
-                }
-                for drone_id, topics in sorted(self._drones.items())
-            }
-            leader = dataclasses.asdict(self._leader) if self._leader else None
+            per_drone = self._per_drone()
+            leader = m.to_dict(self._leader) if self._leader else None
             path = [list(p) for p in self._path.points] if self._path else []
             mission = {"last_command": self._last_command, "phase": leader["phase"] if leader else None,
                        "elapsed_s": (now - self._started_ns) / 1e9 if self._started_ns else None}
             bodies = self._bodies(now)
+        drones = {
+            drone_id: {
+                **{topic: row for topic, (row, _) in topics.items()},
+                **{f"{topic}_age_s": (now - recv) / 1e9 for topic, (_, recv) in topics.items()},
+            }
+            for drone_id, topics in sorted(per_drone.items())
+        }
         return {"drones": drones, "leader": leader, "path": path, "mission": mission, "mocap": bodies,
-                "services": self.services()}
+                "services": self.services(), "built_s": now / 1e9}
 
     def snapshot_json(self, now_s: float | None = None) -> str:
         """:meth:`swarm` as JSON, built at most once per ``snapshot_period_s`` and shared by every client."""
@@ -152,3 +174,14 @@ class SwarmState:
             if self._snapshot is None or now_s - self._snapshot[0] >= self.snapshot_period_s:
                 self._snapshot = (now_s, json.dumps(self.swarm()))
             return self._snapshot[1]
+
+
+def _rows(msg: m.MocapFrame | m.SetpointBatch) -> list[dict[str, Any]]:
+    """Each drone's part of a frame (a pose) or a batch (a setpoint), with the message's stamp and seq, in
+    the shape of a per-drone ``Pose`` or ``Setpoint``."""
+    head = {"stamp_ns": msg.stamp_ns, "seq": msg.seq}
+    if isinstance(msg, m.MocapFrame):
+        return [{**head, "position": p, "orientation": q} for p, q in zip(msg.positions, msg.orientations,
+                                                                          strict=True)]
+    return [{**head, "position": p, "velocity": v, "yaw": y}
+            for p, v, y in zip(msg.positions, msg.velocities, msg.yaws, strict=True)]
