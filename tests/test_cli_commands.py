@@ -32,7 +32,8 @@ def test_cmd_reaches_the_radio_and_status_lists_services(router: str, gate_path)
             result = run_cli("cmd", "takeoff", "--drones", "cf3", "--connect", router)
             assert result.returncode == 0, result.stderr
             assert wait_until(lambda: states.get("swarm/drone/cf3/status") == "taking_off", poll=changed)
-            assert states["swarm/drone/cf1/status"] == "landed"
+            # the others' statuses come at least once a second (radio_bridge STATUS_PERIOD_S)
+            assert wait_until(lambda: states.get("swarm/drone/cf1/status") == "landed", 3, poll=changed)
             sub.undeclare()
 
         status = run_cli("status", "--json", "--connect", router)

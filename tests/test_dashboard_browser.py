@@ -131,3 +131,76 @@ def test_the_page_survives_hostile_drone_ids(router: str, tmp_path: Path) -> Non
     finally:
         procs.stop()
     assert errors == [], errors
+
+
+PAGES = 3
+BIG_SWARM = 50
+AGE_P99_LIMIT_S = 0.100
+"""Issue 12: with 50 drones and three pages open, pose ages stay under this (p99), in the API and on the page."""
+PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')]"
+                ".map(td => td.textContent).filter(t => t.endsWith(' ms')).map(t => parseFloat(t) / 1000)")
+
+
+def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(tmp_path: Path) -> None:
+    """``swarmpath run`` flies 50 drones (take-off, the course, landing) while three browser pages watch:
+    every pose age the API gives and every one the pages show stays under 100 ms at the 99th percentile
+    (the issue saw 6 s old poses on one page: a backlog in ingestion and in the page's feed)."""
+    import subprocess
+    import time
+
+    import numpy as np
+    import yaml
+    from playwright.sync_api import sync_playwright
+
+    from swarmpath.bench import bench_scenario
+
+    scenario = tmp_path / "fifty.yaml"
+    scenario.write_text(yaml.safe_dump(bench_scenario(BIG_SWARM, 2.0)))
+    port = free_port()
+    run = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(scenario), "--dashboard-port", str(port),
+                            "--record", str(tmp_path / "fifty.mcap"), "--timeout", "90"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    api_ages: list[float] = []
+    page_ages: list[list[float]] = [[] for _ in range(PAGES)]
+    try:
+        assert wait_until(lambda: _answers(port), 60), "the dashboard never answered"
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", "--no-first-run"])
+            pages = [browser.new_page(viewport={"width": 1500, "height": 950}) for _ in range(PAGES)]
+            for page in pages:
+                page.goto(f"http://127.0.0.1:{port}/")
+                page.wait_for_selector(f"#drones tbody tr[data-drone='cf{BIG_SWARM}']")
+            flown = False
+            while run.poll() is None:  # the whole mission: until the drones are down again
+                snapshot = swarm(port)
+                drones = snapshot["drones"].values()
+                up = {d.get("status", {}).get("state") for d in drones} - {"landed", None}
+                flown = flown or bool(up)
+                if flown and not up:
+                    break
+                if flown:
+                    api_ages += [d["pose_age_s"] for d in drones if "pose_age_s" in d]
+                    for ages, page in zip(page_ages, pages, strict=True):
+                        ages += page.evaluate(PAGE_AGES_JS)
+                time.sleep(0.1)
+            browser.close()
+        assert run.wait(timeout=60) == 0, "the mission did not complete"
+    finally:
+        if run.poll() is None:
+            run.terminate()
+            run.wait(timeout=30)
+    assert len(api_ages) > 20 * BIG_SWARM and all(len(ages) > 20 * BIG_SWARM for ages in page_ages)
+    api_p99 = float(np.percentile(api_ages, 99))
+    page_p99 = [float(np.percentile(ages, 99)) for ages in page_ages]
+    print(f"pose age p99: API {api_p99 * 1e3:.0f} ms, pages {', '.join(f'{a * 1e3:.0f}' for a in page_p99)} ms")
+    assert api_p99 < AGE_P99_LIMIT_S, f"API pose age p99 {api_p99 * 1e3:.0f} ms"
+    assert max(page_p99) < AGE_P99_LIMIT_S, f"page pose age p99 {max(page_p99) * 1e3:.0f} ms"
+
+
+def _answers(port: int) -> bool:
+    try:
+        return bool(swarm(port)["drones"])
+    except OSError:
+        return False

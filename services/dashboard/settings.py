@@ -28,5 +28,5 @@ class DashboardSettings:
     flush_period_s: float = 0.5
     rotate_bytes: int = 512 * 1024 * 1024
     storage: StorageLimits = field(default_factory=StorageLimits)
-    update_hz: float = 25.0
+    update_hz: float = 10.0
     max_ws_clients: int = 16

@@ -10,7 +10,9 @@ from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, PoleReports
 from shared.runtime import ServiceContext
 
-LINK_PERIOD_NS = 200_000_000
+LINK_PERIOD_NS = 1_000_000_000
+"""A drone's link goes out when it changes (leader or which pole), else at least this often [ns] (its offset);
+the drones' turns are spread over the period."""
 WAIT_S = 0.05
 
 
@@ -40,7 +42,7 @@ class FollowerNode:
         self.yaws = (0.0,) * len(drone_ids)
         self.link_out = {d: ctx.outlet(ctx.keys.link(d)) for d in drone_ids}
         self._published_links = np.full(len(drone_ids), -2)
-        self._last_link_ns = 0
+        self._link_due_ns: np.ndarray | None = None  # per drone, from the first tick's stamp
 
     def _on_leader(self, leader: m.LeaderState, key: str) -> None:
         others = np.array([self.other_positions[d] for d in self.others
@@ -55,16 +57,20 @@ class FollowerNode:
         self.setpoint_out.publish(m.SetpointBatch, stamp, ids=self.ids,
                                   positions=tuple(map(tuple, out.setpoint.tolist())),
                                   velocities=tuple(map(tuple, out.velocity.tolist())), yaws=self.yaws)
-        due = stamp - self._last_link_ns >= LINK_PERIOD_NS
-        if due or not np.array_equal(out.link, self._published_links):
-            for i, drone_id in enumerate(self.group.ids):
-                obstacle = int(out.link[i])
-                self.link_out[drone_id].publish(
-                    m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
-                    target=self.obstacle_names[obstacle] if obstacle >= 0 else "",
-                    offset=tuple(out.offset[i].tolist()))
-            self._published_links = out.link.copy()
-            self._last_link_ns = stamp
+        self._publish_links(stamp, out.link, out.offset)
+
+    def _publish_links(self, stamp: int, links: np.ndarray, offsets: np.ndarray) -> None:
+        """The links of the drones whose link changed, or whose turn it is (``LINK_PERIOD_NS``)."""
+        if self._link_due_ns is None:
+            self._link_due_ns = stamp + LINK_PERIOD_NS * np.arange(len(links)) // max(len(links), 1)
+        due = stamp >= self._link_due_ns
+        for i in np.flatnonzero(due | (links != self._published_links)):
+            obstacle = int(links[i])
+            self.link_out[self.group.ids[i]].publish(
+                m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
+                target=self.obstacle_names[obstacle] if obstacle >= 0 else "", offset=tuple(offsets[i].tolist()))
+        self._published_links = links.copy()
+        self._link_due_ns[due] = stamp + LINK_PERIOD_NS
 
     def _on_latest(self, latest: dict[str, bytes], arrived: dict[str, tuple[int, int]]) -> None:
         """Poses and states of the drones other processes serve (to keep spacing with those still

@@ -20,7 +20,9 @@ from shared.clock import wall_ns
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
 from shared.runtime import RateLoop, ServiceContext
 
-STATUS_PERIOD_S = 0.1
+STATUS_PERIOD_S = 1.0
+"""A drone's status goes out when its state or reason changes, else at least this often [s] (its battery and
+link readings); the drones' turns are spread over the period, not sent in one burst."""
 STOP_LANDING_TIMEOUT_S = 20.0
 """Longest the bridge keeps landing its drones after a stop signal [s] (a landing from 2 m takes ~8 s)."""
 STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
@@ -76,8 +78,9 @@ class RadioNode:
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
         self.stopping = False
         self._not_ready_logged_s = -1e9
-        self._last_status = -1e9
-        self._previous = self._state_and_reason()
+        count = len(backend.ids)
+        self._status_due = time.monotonic() + STATUS_PERIOD_S * np.arange(count) / max(count, 1)
+        self._previous: list[tuple[str, str] | None] = [None] * count  # the first tick tells every state
 
     def _log_event(self, drone_id: str, reason: str, _now_s: float) -> None:
         self.ctx.log.warning("%s: %s", drone_id, reason)
@@ -122,14 +125,18 @@ class RadioNode:
     def _snapshots(self) -> list[DroneSnapshot]:
         return [self.drones.snapshot(i) for i in range(len(self.drones.ids))]
 
-    def _state_and_reason(self) -> list[tuple[str, str]]:
-        return [(s.state, s.reason) for s in self._snapshots()]
-
-    def _publish_status(self, stamp: int, snapshots: list[DroneSnapshot]) -> None:
-        for drone_id, snap in zip(self.drones.ids, snapshots, strict=True):
+    def _publish_status(self, now_s: float, stamp: int, snapshots: list[DroneSnapshot]) -> None:
+        """Each drone whose state or reason changed, or whose turn it is (``STATUS_PERIOD_S``)."""
+        for i, (drone_id, snap) in enumerate(zip(self.drones.ids, snapshots, strict=True)):
+            due = now_s >= self._status_due[i]
+            if (snap.state, snap.reason) == self._previous[i] and not due:
+                continue
             self.status_out[drone_id].publish(m.DroneStatus, stamp, state=snap.state, battery_v=snap.battery_v,
                                               link_quality=snap.link_quality,
                                               link_latency_s=snap.link_latency_s, reason=snap.reason)
+            self._previous[i] = (snap.state, snap.reason)
+            if due:  # a change does not move the drone's turn: the turns stay spread
+                self._status_due[i] = now_s + STATUS_PERIOD_S
 
     def _declare_ready_when_backend_is(self, now_s: float) -> None:
         waiting = self.drones.not_ready()
@@ -152,7 +159,7 @@ class RadioNode:
 
     def tick(self, now_s: float, now_ns: int, dt: float) -> None:
         """One loop iteration at ``now_s`` [s, monotonic] / ``now_ns`` [ns, wall clock]: read inputs, apply
-        the safety rules, advance the backend by ``dt`` [s], publish truth and (when due) statuses."""
+        the safety rules, advance the backend by ``dt`` [s], publish truth and the statuses due."""
         self._apply_inputs(now_s, now_ns)
         self.core.step(now_s, dt)
         if not self.ctx.ready:
@@ -162,12 +169,7 @@ class RadioNode:
             self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids,
                                    positions=tuple(map(tuple, truth.positions.tolist())),
                                    velocities=tuple(map(tuple, truth.velocities.tolist())))
-        snapshots = self._snapshots()
-        now_state = [(s.state, s.reason) for s in snapshots]
-        if now_state != self._previous or now_s - self._last_status >= STATUS_PERIOD_S:
-            self._publish_status(now_ns, snapshots)
-            self._last_status = now_s
-            self._previous = now_state
+        self._publish_status(now_s, now_ns, self._snapshots())
 
     def run(self) -> None:
         loop = RateLoop(self.rate_hz, self.ctx)
