@@ -170,7 +170,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
                 mission.wait_ready(watch)
                 mission.ready = True
                 deadline = time.monotonic() + TAKEOFF_WAIT_S
-                while not all(d in watch.pose for d in scenario.drone_ids):  # take off once mocap sees all
+                while not all(d in watch.position for d in scenario.drone_ids):  # take off once mocap sees all
                     mission.watch_once(watch)
                     if time.monotonic() > deadline:
                         raise RuntimeError("the motion capture did not see every drone")

@@ -13,6 +13,7 @@ import json
 import logging
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -94,13 +95,19 @@ def follower_groups(drone_ids: tuple[str, ...], per_process: int) -> list[list[s
     return [list(drone_ids[i:i + per_process]) for i in range(0, len(drone_ids), per_process)]
 
 
+WATCH_PERIOD_S = 0.05
+"""The run looks at the bus 20 times a second (a service coming or going at once): the mission's steps need
+no more, and looking at every frame and tick cost it 0.13 of a core at 50 drones."""
+
+
 class MissionWatch:
     """The run's view of the bus: leader, drone status and poses (keep-latest), liveliness."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, scenario: Scenario) -> None:
         self.keys, self.scenario = keys, scenario
         self.mailbox = Mailbox()
-        self.presence = Presence(session, keys.alive_all, on_change=self.mailbox.arrived.set)
+        self._presence_changed = threading.Event()
+        self.presence = Presence(session, keys.alive_all, on_change=self._presence_changed.set)
         self._entities = [
             session.declare_subscriber(keys.leader_state, self.mailbox.put_latest),
             session.declare_subscriber(f"{keys.ns}/drone/*/status",
@@ -111,11 +118,18 @@ class MissionWatch:
         self.clocks = SenderClocks()
         self.leader: m.LeaderState | None = None
         self.status: dict[str, m.DroneStatus] = {}
-        self.pose: dict[str, m.Pose] = {}
+        self.position: dict[str, tuple[float, float, float]] = {}
+        """Each drone's latest position [m, world] in a mocap frame."""
+        self._next_look_s = 0.0
 
-    def refresh(self, timeout_s: float) -> None:
-        """Wait up to ``timeout_s`` for news, then decode what arrived."""
-        self.mailbox.arrived.wait(timeout_s)
+    def refresh(self, period_s: float) -> None:
+        """Look at the bus at most once per ``period_s`` [s] (sooner only for a service coming or going):
+        decode what arrived since, the latest of each key."""
+        wait = self._next_look_s - time.monotonic()
+        if wait > 0:
+            self._presence_changed.wait(wait)
+        self._presence_changed.clear()
+        self._next_look_s = time.monotonic() + period_s
         latest, _ = self.mailbox.take()
         now = wall_ns()
         for key, payload in latest.items():
@@ -134,7 +148,7 @@ class MissionWatch:
             elif isinstance(msg, m.DroneStatus) and parsed:
                 self.status[parsed[0]] = msg
             elif isinstance(msg, m.MocapFrame):
-                self.pose.update(msg.poses())
+                self.position.update(zip(msg.ids, msg.positions, strict=True))
 
     def missing_tokens(self, expected: set[str]) -> set[str]:
         return self.presence.missing(expected)
@@ -145,7 +159,7 @@ class MissionWatch:
         state = np.array([[m.DRONE_STATES.index(self.status[d].state) if d in self.status else UNKNOWN
                            for d in ids]])
         reasons = [self.status[d].reason if d in self.status else "" for d in ids]
-        position = np.array([[self.pose[d].position if d in self.pose else (np.nan,) * 3 for d in ids]], dtype=float)
+        position = np.array([[self.position.get(d, (np.nan,) * 3) for d in ids]], dtype=float)
         reached = np.array([self.leader is not None and self.leader.phase == "reached"])
         return MissionView(state, reasons, position, reached)
 
@@ -204,7 +218,7 @@ class Mission:
 
     def watch_once(self, watch: MissionWatch) -> None:
         """Wait briefly for news; fail the run if a process died or a service went out of reach."""
-        watch.refresh(0.05)
+        watch.refresh(WATCH_PERIOD_S)
         self._check_processes()
         self._check_presence(watch)
 
