@@ -32,13 +32,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--min-free-mb", type=float, default=512,
                         help="stop recording when the disk has less than this free [MB] (default %(default)s)")
     parser.add_argument("--max-clients", type=int, default=16, help="live WebSocket clients at most (default 16)")
+    parser.add_argument("--update-hz", type=float, default=DashboardSettings.update_hz,
+                        help="live page updates per second at most (default %(default)s; a page that draws "
+                             "slower gets fewer, never older ones)")
     parser.add_argument("--token", default=os.environ.get("SWARMPATH_TOKEN"),
                         help="bearer token for the controls (default: $SWARMPATH_TOKEN, else a random one, printed)")
     args = parser.parse_args(argv)
     if not 0 < args.port < 65536:
         parser.error("--port must be 1..65535")
-    for flag in ("rotate_mb", "max_total_mb", "max_clients"):
-        if getattr(args, flag) <= 0:
+    for flag in ("rotate_mb", "max_total_mb", "max_clients", "update_hz"):
+        if not getattr(args, flag) > 0:  # NaN too
             parser.error(f"--{flag.replace('_', '-')} must be positive")
     if args.min_free_mb < 0:
         parser.error("--min-free-mb must not be negative")
@@ -53,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
                                  record_now=args.record_now,
                                  rotate_bytes=int(args.rotate_mb * MB), max_ws_clients=args.max_clients,
                                  storage=StorageLimits(int(args.max_total_mb * MB), int(args.min_free_mb * MB)),
-                                 **extra)
+                                 update_hz=args.update_hz, **extra)
     return run_service("dashboard", args, lambda ctx: DashboardNode(ctx, settings))
 
 
