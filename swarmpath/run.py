@@ -44,7 +44,10 @@ READY_TIMEOUT_S = 30.0
 TAKEOFF_TIMEOUT_S = 30.0
 LAND_TIMEOUT_S = 30.0
 AUTO_GROUPING_ABOVE = 8
-AUTO_GROUP_SIZE = 50
+AUTO_GROUP_SIZE = 200
+"""Above ``AUTO_GROUPING_ABOVE`` drones one follower process serves up to this many (measured, docs/speed.md:
+200 drones in one process take 0.4 of a core, in four processes of 50 1.2, each keeping clear of the
+others' drones from their poses)."""
 FRESH = FreshnessRule()
 EXTERNAL_SERVICES = ("planner", "radio", "mocap")
 """Services ``--external`` may leave to other machines (the dashboard records and followers are grouped here)."""

@@ -4,6 +4,8 @@ in time before poles and drones; and the quadrotor model following them in a den
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from services.follower.flyable import BRAKE_MARGIN_M, brake_for_drones, brake_for_poles, neighbours, toward
 from shared.numeric import row_norm
@@ -77,3 +79,42 @@ def test_a_drone_closing_on_a_drone_of_another_process_stops_alone_at_min_separa
         velocity = brake_for_drones(np.array([[[1.0, 0.0, 0.0]]]), neighbours(position, lo, hi, BRAKE, others))
         position = position + velocity * DT
     assert abs((1.0 - position[0, 0, 0]) - 0.25) < 0.02
+
+
+def _brake_every_pair(velocity: np.ndarray, position: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                      others: np.ndarray | None) -> np.ndarray:
+    """The drone braking computed for every pair, as the rule states it: the reference the fast version
+    (which skips drones no cut can reach) must match."""
+    for partner, in_group in ((position, True), (others, False)):
+        if partner is None:
+            continue
+        apart = position[:, :, None] - partner[:, None]
+        dist = np.linalg.norm(apart, axis=-1)
+        apart = apart / np.maximum(dist, 1e-12)[..., None]
+        closing_limit = np.sqrt(2 * 1.0 * np.maximum(dist - lo[..., None], 0.0))
+        relative = velocity[:, :, None] - velocity[:, None] if in_group else velocity[:, :, None]
+        opening = (apart * relative).sum(axis=-1)
+        push = np.maximum(-opening - closing_limit, 0.0)
+        if in_group:
+            opening_limit = np.sqrt(2 * 1.0 * np.maximum(hi[..., None] - dist, 0.0))
+            push = push - np.maximum(opening - opening_limit, 0.0)
+            n = position.shape[1]
+            push[:, np.arange(n), np.arange(n)] = 0.0
+        velocity = velocity + (0.5 if in_group else 1.0) * (push[..., None] * apart).sum(axis=2)
+    return velocity
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), drones=st.integers(2, 30), spread=st.floats(0.3, 4.0),
+       speed=st.floats(0.0, 2.0), with_others=st.booleans())
+def test_braking_only_the_drones_a_cut_can_reach_equals_braking_every_pair(seed: int, drones: int, spread: float,
+                                                                            speed: float, with_others: bool) -> None:
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([[0.25], [0.3]]), np.array([[1.35], [2.0]])
+    position = rng.uniform(-spread, spread, (2, drones, 3))
+    common = rng.normal(0, 1, (2, 1, 3))  # formation flight: a shared velocity and small deviations from it
+    velocity = common + speed * rng.normal(0, 1, (2, drones, 3))
+    others = rng.uniform(-spread, spread, (2, 5, 3)) if with_others else None
+    brake = np.array([[1.0], [1.0]])
+    fast = brake_for_drones(velocity, neighbours(position, lo, hi, brake, others))
+    assert np.allclose(fast, _brake_every_pair(velocity, position, lo, hi, others), rtol=0, atol=1e-12)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.follower.flyable import brake_for_drones, brake_for_poles, neighbours, toward
+from services.follower.flyable import Neighbours, brake_for_drones, brake_for_poles, neighbours, toward, within_reach
 from services.follower.impedance import ImpedanceLink
 from shared.freshness import OrderedStream
 from shared.numeric import cap_norm, row_norm
@@ -150,25 +150,28 @@ class FollowerBatch:
         deflection[..., :2] = across[..., None] * normal[:, None, :]
         return deflection
 
-    def _keep_spacing(self, desired: np.ndarray, others: np.ndarray | None) -> np.ndarray:
+    def _keep_spacing(self, desired: np.ndarray, around: Neighbours) -> np.ndarray:
         """Keep every pair of drones between ``min_separation`` and ``max_spread`` [m] apart: a pair in
-        the group moves half-way each, a drone another process serves is not moved (ours moves fully)."""
-        lo, hi = self.min_separation[..., None], self.max_spread[..., None]                 # (R, 1, 1)
-        n = desired.shape[1]
-        off_diagonal = ~np.eye(n, dtype=bool)
+        the group moves half-way each, a drone another process serves is not moved (ours moves fully).
+        Only the drones with a pair that may be out of bounds are computed (:func:`within_reach`)."""
         for _ in range(2):
             moved = False
-            for partner, share, mask in ((desired, 0.5, off_diagonal), (others, 1.0, None)):
-                if partner is None or partner.shape[1] == 0 or (mask is not None and n < 2):
+            for in_group, share in ((True, 0.5), (False, 1.0)):
+                lag = row_norm(desired - self.setpoint)                                    # (R, N) [m]
+                runs, drones, k = within_reach(around, in_group, lag, self.min_separation, self.max_spread)
+                if len(runs) == 0:
                     continue
-                diff = desired[:, :, None, :] - partner[:, None, :, :]                     # (R, N, K, 3)
+                partner = desired if in_group else around.partners[k]
+                diff = desired[runs, drones][:, None] - partner[runs]                       # (A, K, 3)
                 dist = row_norm(diff)
-                error = np.clip(lo - dist, 0.0, None) - np.clip(dist - hi, 0.0, None)      # + push, - pull
-                if mask is not None:
-                    error = np.where(mask, error, 0.0)
+                error = (np.clip(self.min_separation[runs] - dist, 0.0, None)
+                         - np.clip(dist - self.max_spread[runs], 0.0, None))                # + push, - pull
+                if in_group:
+                    error[np.arange(len(runs)), drones] = 0.0  # a drone and itself
                 if error.any():
                     unit = diff / np.maximum(dist, 1e-9)[..., None]
-                    desired = desired + share * (unit * error[..., None]).sum(axis=2)
+                    desired = desired.copy()
+                    desired[runs, drones] += share * (unit * error[..., None]).sum(axis=1)
                     moved = True
             if not moved:
                 break
@@ -182,7 +185,7 @@ class FollowerBatch:
             return np.zeros(points.shape[:2], bool), np.zeros(points.shape[:2], int)
         return (gap < 0).any(axis=2), gap.argmin(axis=2)
 
-    def _last_filter(self, step: np.ndarray, others: np.ndarray | None) -> np.ndarray:
+    def _last_filter(self, step: np.ndarray, around: Neighbours) -> np.ndarray:
         """``step`` (R, N, 3) [m] from the current setpoints, made safe (see the module docstring)."""
         here = self.setpoint
         inside, pole = self._inside_poles(here + step)
@@ -197,31 +200,31 @@ class FollowerBatch:
             step[r_idx, n_idx] = s
             still, _ = self._inside_poles(here + step)
             step[still & inside] = 0.0  # no safe point this tick: wait
-        n = here.shape[1]
-        own = ~np.eye(n, dtype=bool)
-        for partner in ("group", "others"):
-            if partner == "others" and (others is None or others.shape[1] == 0):
+        for in_group in (True, False):  # a step closing a pair under min_separation waits
+            runs, drones, k = within_reach(around, in_group, row_norm(step), self.min_separation)
+            if len(runs) == 0:
                 continue
             new = here + step
-            then, now = (here, new) if partner == "group" else (others, others)
-            dist_new = row_norm(new[:, :, None] - now[:, None])                    # (R, N, K)
-            dist_old = row_norm(here[:, :, None] - then[:, None])
-            closing = (dist_new < self.min_separation[..., None]) & (dist_new < dist_old - CLOSING_TOLERANCE_M)
-            if partner == "group":
-                closing &= own
-            waiting = closing.any(axis=2)
+            partner_then = here if in_group else around.partners[k]
+            partner_now = new if in_group else partner_then
+            dist_new = row_norm(new[runs, drones][:, None] - partner_now[runs])              # (A, K)
+            dist_old = around.dist[k][runs, drones]
+            closing = (dist_new < self.min_separation[runs]) & (dist_new < dist_old - CLOSING_TOLERANCE_M)
+            if in_group:
+                closing[np.arange(len(runs)), drones] = False
+            waiting = closing.any(axis=1)
             if waiting.any():
-                step = np.where(waiting[..., None], 0.0, step)
+                step = step.copy()
+                step[runs[waiting], drones[waiting]] = 0.0
         return step
 
-    def _flyable_velocity(self, desired: np.ndarray, dt: float, others: np.ndarray | None) -> np.ndarray:
+    def _flyable_velocity(self, desired: np.ndarray, dt: float, around: Neighbours) -> np.ndarray:
         """Setpoint velocity (R, N, 3) [m/s] toward ``desired`` (R, N, 3) [m] that a quadrotor can fly and that
         brakes in time for poles and drones (see :mod:`services.follower.flyable`)."""
         previous = self.setpoint if self._desired is None else self._desired
         self._desired = desired
         desired_velocity = cap_norm((desired - previous) / dt, self.max_speed[..., None])
         velocity = toward(self.velocity, self.setpoint, desired, desired_velocity, self.max_speed, self.max_accel, dt)
-        around = neighbours(self.setpoint, self.min_separation, self.max_spread, self.brake_accel, others)
         for _ in range(BRAKE_PASSES):
             velocity = brake_for_drones(velocity, around)
             velocity = brake_for_poles(velocity, self.setpoint, self.field.centers, self.field.radius,
@@ -246,8 +249,9 @@ class FollowerBatch:
         force = stiffness * self.equilibrium + damping * rate
         self.x, self.v = self.link.step(self.x, self.v, force, dt)
 
-        desired = self._keep_spacing(nominal + self.x, others)
-        velocity = self._last_filter(self._flyable_velocity(desired, dt, others) * dt, others) / dt
+        around = neighbours(self.setpoint, self.min_separation, self.max_spread, self.brake_accel, others)
+        desired = self._keep_spacing(nominal + self.x, around)
+        velocity = self._last_filter(self._flyable_velocity(desired, dt, around) * dt, around) / dt
         self.setpoint = self.setpoint + velocity * dt
         self.velocity = velocity
         blend = 1.0 - np.exp(-dt / SPEED_AVERAGE_TAU_S)

@@ -73,49 +73,107 @@ def brake_for_poles(velocity: np.ndarray, position: np.ndarray, centers: np.ndar
 
 @dataclass(frozen=True)
 class Neighbours:
-    """Where the other drones are, for :func:`brake_for_drones`: computed once a tick, used by every braking
-    pass (positions do not change between passes, only velocities)."""
+    """Where the other drones are, for :func:`brake_for_drones` and the pair rules: computed once a tick, used
+    by every braking pass (positions do not change between passes, only velocities)."""
 
-    apart: list[np.ndarray]            # per partner set: unit vectors from each partner to each drone (R, N, K, 3)
-    closing_limit: list[np.ndarray]    # greatest closing speed toward each partner (R, N, K) [m/s]
-    opening_limit: list[np.ndarray | None]  # greatest opening speed (group only) (R, N, N) [m/s]
+    position: np.ndarray               # the group's setpoints (R, N, 3) [m]
+    partners: list[np.ndarray]         # per partner set: their positions (R, K, 3) [m]
+    dist: list[np.ndarray]             # distance from each drone to each partner (R, N, K) [m]
+    closing_room: list[np.ndarray]     # 2 * brake_accel * (dist - min_separation), at least 0 (R, N, K) [m^2/s^2]:
+    opening_room: list[np.ndarray | None]  # the squares of the closing and (group only) opening speed limits
     in_group: list[bool]               # partners of the group (they move too, and share the cut) or others
+    min_separation: np.ndarray         # (R, 1) [m]
+    max_spread: np.ndarray             # (R, 1) [m]
+    brake_accel: np.ndarray            # (R, 1) [m/s^2]
 
 
 def neighbours(position: np.ndarray, min_separation: np.ndarray, max_spread: np.ndarray, brake_accel: np.ndarray,
                others: np.ndarray | None) -> Neighbours:
     """Setpoints (R, N, 3) [m] of the group, ``others`` (R, K, 3) [m] served elsewhere (or None);
     ``min_separation``, ``max_spread`` [m] and ``brake_accel`` [m/s^2], each (R, 1)."""
-    out = Neighbours([], [], [], [])
+    out = Neighbours(position, [], [], [], [], [], min_separation, max_spread, brake_accel)
     n = position.shape[1]
+    twice_accel = 2.0 * brake_accel[..., None]
     for partner, in_group in ((position, True), (others, False)):
         if partner is None or partner.shape[1] == 0 or (in_group and n < 2):
             continue
-        apart = position[:, :, None] - partner[:, None]                                    # (R, N, K, 3)
-        dist = row_norm(apart)
-        out.apart.append(apart / np.maximum(dist, 1e-12)[..., None])
-        closing = _stopping_speed(dist - min_separation[..., None], brake_accel[..., None])
-        opening = _stopping_speed(max_spread[..., None] - dist, brake_accel[..., None]) if in_group else None
+        dist = row_norm(position[:, :, None] - partner[:, None])                          # (R, N, K)
+        closing = twice_accel * np.maximum(dist - min_separation[..., None], 0.0)
+        opening = twice_accel * np.maximum(max_spread[..., None] - dist, 0.0) if in_group else None
         if in_group:  # a drone is not its own neighbour
             closing[:, np.arange(n), np.arange(n)] = np.inf
             opening[:, np.arange(n), np.arange(n)] = np.inf
-        out.closing_limit.append(closing)
-        out.opening_limit.append(opening)
+        out.partners.append(partner)
+        out.dist.append(dist)
+        out.closing_room.append(closing)
+        out.opening_room.append(opening)
         out.in_group.append(in_group)
     return out
+
+
+ROOM_TOLERANCE = 1e-9
+"""A pair counts as reachable a hair before its bound reaches its limit: rounding never skips a cut."""
 
 
 def brake_for_drones(velocity: np.ndarray, around: Neighbours) -> np.ndarray:
     """``velocity`` (R, N, 3) with closing speeds toward the group's other drones (each pair shares the cut)
     and toward drones served elsewhere (taken as still: ours takes all of it) cut to what stops at
-    ``min_separation``, and opening speeds within the group to what stops at ``max_spread``."""
-    for apart, closing_limit, opening_limit, in_group in zip(around.apart, around.closing_limit,
-                                                             around.opening_limit, around.in_group, strict=True):
-        relative = velocity[:, :, None] - velocity[:, None] if in_group else velocity[:, :, None]
-        opening = np.einsum("rnkc,rnkc->rnk", apart, relative)
+    ``min_separation``, and opening speeds within the group to what stops at ``max_spread``.
+
+    Only the drones a cut may reach are computed: a pair's relative speed is at most the sum of the two
+    drones' speeds relative to the group's mean velocity (ours alone against a still drone), so a drone
+    whose every pair has a limit above that bound is left as it is, exactly as the full computation would.
+    In formation flight that is most drones: the pairs cost a comparison each, not a vector computation."""
+    for k, (partner, in_group) in enumerate(zip(around.partners, around.in_group, strict=True)):
+        if in_group:
+            deviation = row_norm(velocity - velocity.mean(axis=1, keepdims=True))           # (R, N)
+            bound = deviation[:, :, None] + deviation[:, None, :]                            # (R, N, N)
+        else:
+            bound = row_norm(velocity)[:, :, None]                                           # (R, N, 1)
+        bound_squared = bound * bound * (1.0 + ROOM_TOLERANCE)
+        reachable = bound_squared >= around.closing_room[k]
+        if in_group:
+            reachable |= bound_squared >= around.opening_room[k]
+        runs, drones = np.nonzero(reachable.any(axis=2) & (bound.max(axis=2) > 0.0))
+        if len(runs) == 0:
+            continue
+        apart = around.position[runs, drones][:, None] - partner[runs]                      # (A, K, 3)
+        dist = around.dist[k][runs, drones]
+        apart /= np.maximum(dist, 1e-12)[..., None]
+        accel = around.brake_accel[runs]                                                     # (A, 1)
+        closing_limit = _stopping_speed(dist - around.min_separation[runs], accel)
+        relative = velocity[runs, drones][:, None] - (velocity[runs] if in_group else 0.0)
+        opening = np.einsum("akc,akc->ak", apart, relative)
+        if in_group:  # a drone is not its own neighbour
+            closing_limit[np.arange(len(runs)), drones] = np.inf
         push = np.maximum(-opening - closing_limit, 0.0)
-        if opening_limit is not None:
+        if in_group:
+            opening_limit = _stopping_speed(around.max_spread[runs] - dist, accel)
+            opening_limit[np.arange(len(runs)), drones] = np.inf
             push = push - np.maximum(opening - opening_limit, 0.0)
         if push.any():
-            velocity = velocity + (0.5 if in_group else 1.0) * (push[..., None] * apart).sum(axis=2)
+            velocity = velocity.copy()
+            velocity[runs, drones] += (0.5 if in_group else 1.0) * (push[..., None] * apart).sum(axis=1)
     return velocity
+
+
+def within_reach(around: Neighbours, in_group: bool, slack: np.ndarray, near: np.ndarray,
+                 far: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """The drones (run and drone indices, each (A,)) with a partner of the set (``in_group``, else the drones
+    served elsewhere) that may come nearer than ``near`` or farther than ``far`` (R, 1) [m] once each drone
+    has moved up to ``slack`` (R, N) [m] from its setpoint (the partners of the group too; the others stay);
+    and which of ``around``'s sets that is (None: no such partners). The pair rules need look at no other
+    drone: for every other pair, nothing can change."""
+    if in_group not in around.in_group:
+        return np.zeros(0, int), np.zeros(0, int), None
+    k = around.in_group.index(in_group)
+    dist = around.dist[k]
+    margin = slack[:, :, None] + slack[:, None, :] if in_group else slack[:, :, None]
+    reach = dist - margin < near[..., None]
+    if far is not None:
+        reach |= dist + margin > far[..., None]
+    if in_group:
+        n = dist.shape[1]
+        reach[:, np.arange(n), np.arange(n)] = False
+    runs, drones = np.nonzero(reach.any(axis=2))
+    return runs, drones, k
