@@ -15,8 +15,8 @@ from shared.mcap_writer import McapRecorder
 from swarmpath.offline import OfflineBatch, TickFrame
 
 PATH_EVERY_TICKS = 100      # 1 Hz, as the planner node
-STATUS_EVERY_TICKS = 10     # 10 Hz, as the radio bridge
-LINK_EVERY_TICKS = 20       # 5 Hz, as the follower node
+STATUS_EVERY_TICKS = 100    # 1 Hz and on change, as the radio bridge
+LINK_EVERY_TICKS = 100      # 1 Hz and on change, as the follower node
 OFFLINE_METADATA = "swarmpath.offline"
 
 
@@ -57,21 +57,22 @@ class FrameRecorder:
             if self._ticks % PATH_EVERY_TICKS == 0:
                 points = tuple(map(tuple, self.batch.planner.preview(r).tolist()))
                 self._put(k.leader_path, m.LeaderPath, stamp, points=points)
-        links_changed = not np.array_equal(frame.link[r], self._links)
+        links_due = (frame.link[r] != self._links) | (self._ticks % LINK_EVERY_TICKS == 0)
         reasons = frame.reasons[r * len(self.ids):(r + 1) * len(self.ids)]
-        status_due = (not np.array_equal(frame.mode[r], self._modes) or reasons != self._reasons
-                      or self._ticks % STATUS_EVERY_TICKS == 0)
+        status_due = (frame.mode[r] != self._modes) | (self._ticks % STATUS_EVERY_TICKS == 0)
+        if self._reasons:
+            status_due |= np.array([now != before for now, before in zip(reasons, self._reasons, strict=True)])
         for i, drone in enumerate(self.ids):
             self._put(k.setpoint(drone), m.Setpoint, stamp, position=tuple(frame.setpoint[r, i].tolist()),
                       velocity=tuple(frame.setpoint_velocity[r, i].tolist()), yaw=0.0)
             self._put(k.pose(drone), m.Pose, stamp, position=tuple(frame.position[r, i].tolist()),
                       orientation=m.IDENTITY_QUATERNION)
-            if links_changed or self._ticks % LINK_EVERY_TICKS == 0:
+            if links_due[i]:
                 obstacle = int(frame.link[r, i])
                 self._put(k.link(drone), m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
                           target=self.obstacle_names[obstacle] if obstacle >= 0 else "",
                           offset=tuple(frame.offset[r, i].tolist()))
-            if status_due:
+            if status_due[i]:
                 self._put(k.status(drone), m.DroneStatus, stamp, state=m.DRONE_STATES[frame.mode[r, i]],
                           battery_v=FULL_BATTERY_V, link_quality=1.0, link_latency_s=0.0, reason=reasons[i])
         self._put(k.sim_truth, m.SimTruth, stamp, ids=tuple(self.ids),
