@@ -79,8 +79,8 @@ class Neighbours:
     position: np.ndarray               # the group's setpoints (R, N, 3) [m]
     partners: list[np.ndarray]         # per partner set: their positions (R, K, 3) [m]
     dist: list[np.ndarray]             # distance from each drone to each partner (R, N, K) [m]
-    closing_room: list[np.ndarray]     # 2 * brake_accel * (dist - min_separation), at least 0 (R, N, K) [m^2/s^2]:
-    opening_room: list[np.ndarray | None]  # the squares of the closing and (group only) opening speed limits
+    closing_room: list[np.ndarray]     # squared closing speed limit, 2 a max(dist - min_separation, 0) [m^2/s^2]
+    opening_room: list[np.ndarray | None]  # squared opening speed limit (group only), 2 a max(max_spread - dist, 0)
     in_group: list[bool]               # partners of the group (they move too, and share the cut) or others
     min_separation: np.ndarray         # (R, 1) [m]
     max_spread: np.ndarray             # (R, 1) [m]
