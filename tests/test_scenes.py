@@ -77,7 +77,12 @@ def test_each_kind_is_flown_round_or_through_without_touching_a_pole(kind: str, 
     assert reached >= 0.95 * len(results), f"{kind}: {reached}/{len(results)} reached the goal"
 
 
-@pytest.mark.parametrize("kind", ["door", "u"])
+LIVE_KINDS = ["u", "door"] if os.environ.get("SWARMPATH_CAMPAIGN") == "full" else ["u"]
+"""Scenes flown live by ``swarmpath run`` (30 s each): the U (the hardest trap) in the suite, the door too in
+the full campaign; every kind is flown offline above, through the same adapters."""
+
+
+@pytest.mark.parametrize("kind", LIVE_KINDS)
 def test_swarmpath_run_flies_a_door_and_a_u_scene(kind: str, tmp_path: Path) -> None:
     scenario = tmp_path / f"{kind}.yaml"
     assert run_cli("forest", "--kind", kind, "--seed", "1", "--out", str(scenario)).returncode == 0
