@@ -6,6 +6,7 @@ Needs /usr/bin/chromium: ``make test`` installs Debian's ``chromium`` package wh
 from __future__ import annotations
 
 import json
+import os
 import sys
 import urllib.request
 from pathlib import Path
@@ -139,7 +140,7 @@ API_AGE_P99_LIMIT_S = 0.100
 """Issue 12: with 50 drones and three pages open, pose ages in the API stay under this (p99)."""
 PAGE_AGE_MEDIAN_LIMIT_S = 0.25
 PAGE_AGE_P99_LIMIT_S = 1.0
-"""What the pages show, held here (the issue saw 6 s, growing): medians 20-90 ms and p99 70-350 ms measured;
+"""What the pages show, held here (the issue saw 6 s, growing): medians 17-85 ms and p99 51-338 ms measured;
 docs/speed.md says why not 100 ms p99 on this machine (the three pages' own rendering takes 0.8 of its 2
 cores)."""
 PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')]"
@@ -151,9 +152,10 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     the pose ages the API gives stay under 100 ms at the 99th percentile, and what the pages show never
     backs up (the issue saw poses 6 s old on one page, and growing: a backlog in ingestion and in the feed).
 
-    The browser runs at low priority (nice 10): it stands in for operators' laptops, and on this 2-core machine
-    three software-rendered pages at normal priority take the CPU the flight stack needs (safety landings
-    followed in some runs). Starved, the pages draw later, never older snapshots."""
+    The browser runs on one core at low priority (taskset, nice 10): it stands in for operators' laptops, and
+    on this 2-core machine three software-rendered pages (0.8 of a core) otherwise take the CPU the flight
+    stack needs (safety landings followed in some runs). Starved, the pages draw later, never older
+    snapshots."""
     import subprocess
     import time
 
@@ -166,7 +168,8 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     scenario = tmp_path / "fifty.yaml"
     scenario.write_text(yaml.safe_dump(bench_scenario(BIG_SWARM, 2.0)))
     browser_at_low_priority = tmp_path / "chromium"
-    browser_at_low_priority.write_text(f'#!/bin/sh\nexec nice -n 10 {CHROMIUM} "$@"\n')
+    last_cpu = (os.cpu_count() or 1) - 1  # the browser on one core, at low priority: the rest is the stack's
+    browser_at_low_priority.write_text(f'#!/bin/sh\nexec taskset -c {last_cpu} nice -n 10 {CHROMIUM} "$@"\n')
     browser_at_low_priority.chmod(0o755)
     port = free_port()
     run = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(scenario), "--dashboard-port", str(port),
