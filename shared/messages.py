@@ -15,6 +15,7 @@ Units are SI; the world frame is x forward, y left, z up. ``stamp_ns`` is the se
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import json
 import math
@@ -302,16 +303,20 @@ ALL_TYPES: tuple[type[Message], ...] = (
 M = TypeVar("M", bound=Message)
 
 
-_FIELD_ORDER: dict[type, tuple[str, ...]] = {}
+@functools.cache
+def _field_order(cls: type[Message]) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+@functools.cache
+def _field_names(cls: type[Message]) -> frozenset[str]:
+    return frozenset(_field_order(cls))
 
 
 def to_dict(msg: Message) -> dict[str, Any]:
     """Field name -> value (lists stay tuples): what ``dataclasses.asdict`` gives for these flat messages,
     without its deep copy (a tenth of the cost)."""
-    names = _FIELD_ORDER.get(type(msg))
-    if names is None:
-        names = _FIELD_ORDER[type(msg)] = tuple(f.name for f in dataclasses.fields(msg))
-    return {name: getattr(msg, name) for name in names}
+    return {name: getattr(msg, name) for name in _field_order(type(msg))}
 
 
 def encode(msg: Message) -> bytes:
@@ -360,16 +365,6 @@ def decode(cls: type[M], payload: bytes) -> M:
     if check is not None:
         check()
     return msg
-
-
-_FIELD_NAMES: dict[type, frozenset[str]] = {}
-
-
-def _field_names(cls: type[Message]) -> frozenset[str]:
-    names = _FIELD_NAMES.get(cls)
-    if names is None:
-        names = _FIELD_NAMES[cls] = frozenset(f.name for f in dataclasses.fields(cls))
-    return names
 
 
 def _number(name: str, value: Any, limit: float | None) -> float:

@@ -137,12 +137,13 @@ class SwarmState:
         known = self.drone_ids if self.drone_ids is not None else views.keys()
         for topic, kept in (("pose", self._frames), ("setpoint", self._batches)):
             for msg, recv in kept.values():
-                for drone_id, row in zip(msg.ids, _rows(msg), strict=True):
+                rows = msg.poses() if isinstance(msg, m.MocapFrame) else msg.setpoints()
+                for drone_id, row in rows:
                     if drone_id not in known:
                         continue
                     view = views.setdefault(drone_id, {})
                     if topic not in view or view[topic][1] < recv:
-                        view[topic] = (row, recv)
+                        view[topic] = (m.to_dict(row), recv)
         return views
 
     def swarm(self) -> dict[str, Any]:
@@ -175,13 +176,3 @@ class SwarmState:
                 self._snapshot = (now_s, json.dumps(self.swarm()))
             return self._snapshot[1]
 
-
-def _rows(msg: m.MocapFrame | m.SetpointBatch) -> list[dict[str, Any]]:
-    """Each drone's part of a frame (a pose) or a batch (a setpoint), with the message's stamp and seq, in
-    the shape of a per-drone ``Pose`` or ``Setpoint``."""
-    head = {"stamp_ns": msg.stamp_ns, "seq": msg.seq}
-    if isinstance(msg, m.MocapFrame):
-        return [{**head, "position": p, "orientation": q} for p, q in zip(msg.positions, msg.orientations,
-                                                                          strict=True)]
-    return [{**head, "position": p, "velocity": v, "yaw": y}
-            for p, v, y in zip(msg.positions, msg.velocities, msg.yaws, strict=True)]

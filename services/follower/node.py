@@ -9,9 +9,10 @@ from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, PoleReports
 from shared.runtime import ServiceContext
+from shared.turns import Turns
 
-LINK_PERIOD_NS = 1_000_000_000
-"""A drone's link goes out when it changes (leader or which pole), else at least this often [ns] (its offset);
+LINK_PERIOD_S = 1.0
+"""A drone's link goes out when it changes (leader or which pole), else at least this often [s] (its offset);
 the drones' turns are spread over the period."""
 WAIT_S = 0.05
 
@@ -42,7 +43,7 @@ class FollowerNode:
         self.yaws = (0.0,) * len(drone_ids)
         self.link_out = {d: ctx.outlet(ctx.keys.link(d)) for d in drone_ids}
         self._published_links = np.full(len(drone_ids), -2)
-        self._link_due_ns: np.ndarray | None = None  # per drone, from the first tick's stamp
+        self._link_turns = Turns(len(drone_ids), LINK_PERIOD_S)  # on the leader ticks' clock
 
     def _on_leader(self, leader: m.LeaderState, key: str) -> None:
         others = np.array([self.other_positions[d] for d in self.others
@@ -60,17 +61,14 @@ class FollowerNode:
         self._publish_links(stamp, out.link, out.offset)
 
     def _publish_links(self, stamp: int, links: np.ndarray, offsets: np.ndarray) -> None:
-        """The links of the drones whose link changed, or whose turn it is (``LINK_PERIOD_NS``)."""
-        if self._link_due_ns is None:
-            self._link_due_ns = stamp + LINK_PERIOD_NS * np.arange(len(links)) // max(len(links), 1)
-        due = stamp >= self._link_due_ns
+        """The links of the drones whose link changed, or whose turn it is (``LINK_PERIOD_S``)."""
+        due = self._link_turns.due(stamp * 1e-9)
         for i in np.flatnonzero(due | (links != self._published_links)):
             obstacle = int(links[i])
             self.link_out[self.group.ids[i]].publish(
                 m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
                 target=self.obstacle_names[obstacle] if obstacle >= 0 else "", offset=tuple(offsets[i].tolist()))
         self._published_links = links.copy()
-        self._link_due_ns[due] = stamp + LINK_PERIOD_NS
 
     def _on_latest(self, latest: dict[str, bytes], arrived: dict[str, tuple[int, int]]) -> None:
         """Poses and states of the drones other processes serve (to keep spacing with those still

@@ -19,6 +19,7 @@ from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
 from shared.runtime import RateLoop, ServiceContext
+from shared.turns import Turns
 
 STATUS_PERIOD_S = 1.0
 """A drone's status goes out when its state or reason changes, else at least this often [s] (its battery and
@@ -78,9 +79,8 @@ class RadioNode:
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
         self.stopping = False
         self._not_ready_logged_s = -1e9
-        count = len(backend.ids)
-        self._status_due = time.monotonic() + STATUS_PERIOD_S * np.arange(count) / max(count, 1)
-        self._previous: list[tuple[str, str] | None] = [None] * count  # the first tick tells every state
+        self._status_turns = Turns(len(backend.ids), STATUS_PERIOD_S)
+        self._previous: list[tuple[str, str] | None] = [None] * len(backend.ids)  # the first tick tells all
 
     def _log_event(self, drone_id: str, reason: str, _now_s: float) -> None:
         self.ctx.log.warning("%s: %s", drone_id, reason)
@@ -127,16 +127,14 @@ class RadioNode:
 
     def _publish_status(self, now_s: float, stamp: int, snapshots: list[DroneSnapshot]) -> None:
         """Each drone whose state or reason changed, or whose turn it is (``STATUS_PERIOD_S``)."""
+        due = self._status_turns.due(now_s)  # a change does not move a drone's turn: the turns stay spread
         for i, (drone_id, snap) in enumerate(zip(self.drones.ids, snapshots, strict=True)):
-            due = now_s >= self._status_due[i]
-            if (snap.state, snap.reason) == self._previous[i] and not due:
+            if (snap.state, snap.reason) == self._previous[i] and not due[i]:
                 continue
             self.status_out[drone_id].publish(m.DroneStatus, stamp, state=snap.state, battery_v=snap.battery_v,
                                               link_quality=snap.link_quality,
                                               link_latency_s=snap.link_latency_s, reason=snap.reason)
             self._previous[i] = (snap.state, snap.reason)
-            if due:  # a change does not move the drone's turn: the turns stay spread
-                self._status_due[i] = now_s + STATUS_PERIOD_S
 
     def _declare_ready_when_backend_is(self, now_s: float) -> None:
         waiting = self.drones.not_ready()
