@@ -7,7 +7,14 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.follower.flyable import BRAKE_MARGIN_M, brake_for_drones, brake_for_poles, neighbours, toward
+from services.follower.flyable import (
+    BRAKE_MARGIN_M,
+    brake_for_drones,
+    brake_for_poles,
+    neighbours,
+    poles_around,
+    toward,
+)
 from shared.numeric import row_norm
 from shared.scenario import DRONE_RADIUS_M
 
@@ -43,7 +50,7 @@ def test_a_setpoint_flown_at_a_pole_stops_outside_its_keep_out_braking_gently() 
     position, velocity = np.zeros((1, 1, 3)), np.array([[[1.0, 0.0, 0.0]]])
     speeds = []
     for _ in range(500):
-        velocity = brake_for_poles(np.array([[[1.0, 0.0, 0.0]]]), position, centers, radius, BRAKE)
+        velocity = brake_for_poles(np.array([[[1.0, 0.0, 0.0]]]), poles_around(position, centers, radius, BRAKE))
         position = position + velocity * DT
         speeds.append(velocity[0, 0, 0])
     gap = 1.0 - position[0, 0, 0] - radius[0, 0] - DRONE_RADIUS_M
@@ -55,7 +62,7 @@ def test_a_setpoint_flown_at_a_pole_stops_outside_its_keep_out_braking_gently() 
 def test_a_setpoint_beside_a_pole_keeps_its_speed_along_it() -> None:
     centers, radius = np.array([[[0.0, 0.2]]]), np.array([[0.05]])
     velocity = np.array([[[0.8, 0.0, 0.0]]])
-    out = brake_for_poles(velocity, np.zeros((1, 1, 3)), centers, radius, BRAKE)
+    out = brake_for_poles(velocity, poles_around(np.zeros((1, 1, 3)), centers, radius, BRAKE))
     assert np.allclose(out, velocity)                            # passing tangentially: nothing to brake
 
 

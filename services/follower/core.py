@@ -38,7 +38,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.follower.flyable import Neighbours, brake_for_drones, brake_for_poles, neighbours, toward, within_reach
+from services.follower.flyable import (
+    Neighbours,
+    brake_for_drones,
+    brake_for_poles,
+    neighbours,
+    poles_around,
+    toward,
+    within_reach,
+)
 from services.follower.impedance import ImpedanceLink
 from shared.freshness import OrderedStream
 from shared.numeric import cap_norm, row_norm
@@ -225,10 +233,10 @@ class FollowerBatch:
         self._desired = desired
         desired_velocity = cap_norm((desired - previous) / dt, self.max_speed[..., None])
         velocity = toward(self.velocity, self.setpoint, desired, desired_velocity, self.max_speed, self.max_accel, dt)
+        poles = poles_around(self.setpoint, self.field.centers, self.field.radius, self.brake_accel)
         for _ in range(BRAKE_PASSES):
             velocity = brake_for_drones(velocity, around)
-            velocity = brake_for_poles(velocity, self.setpoint, self.field.centers, self.field.radius,
-                                       self.brake_accel)
+            velocity = brake_for_poles(velocity, poles)
         return cap_norm(velocity, self.max_speed[..., None])
 
     def step(self, dt: float, leader_position: np.ndarray, leader_velocity: np.ndarray,

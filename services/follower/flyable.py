@@ -52,22 +52,38 @@ def toward(velocity: np.ndarray, position: np.ndarray, target: np.ndarray, targe
     return velocity + cap_norm(wanted - velocity, max_accel[..., None] * dt)
 
 
-def brake_for_poles(velocity: np.ndarray, position: np.ndarray, centers: np.ndarray, radius: np.ndarray,
-                    brake_accel: np.ndarray) -> np.ndarray:
-    """``velocity`` (R, N, 3) with its speed toward each pole (centres (R, M, 2), radii (R, M) [m]) cut to
-    what stops before the pole's keep-out."""
+@dataclass(frozen=True)
+class Poles:
+    """Where the poles are from each setpoint, for :func:`brake_for_poles`: computed once a tick, used by every
+    braking pass (setpoints do not move between passes, only velocities)."""
+
+    outward: np.ndarray                # unit vector from each pole's axis to each setpoint (R, N, M, 2)
+    stopping_speed: np.ndarray         # speed toward each pole that stops before its keep-out (R, N, M) [m/s]
+
+
+def poles_around(position: np.ndarray, centers: np.ndarray, radius: np.ndarray,
+                 brake_accel: np.ndarray) -> Poles | None:
+    """Setpoints (R, N, 3) [m], pole centres (R, M, 2) and radii (R, M) [m], ``brake_accel`` (R, 1) [m/s^2];
+    None without poles."""
     if centers.shape[1] == 0:
-        return velocity
+        return None
     outward = position[:, :, None, :2] - centers[:, None]                                 # (R, N, M, 2)
     dist = row_norm(outward)
     outward = outward / np.maximum(dist, 1e-12)[..., None]
     gap = dist - (radius[:, None] + DRONE_RADIUS_M + BRAKE_MARGIN_M)
-    approach = -np.einsum("rnmk,rnk->rnm", outward, velocity[..., :2])
-    excess = np.maximum(approach - _stopping_speed(gap, brake_accel[..., None]), 0.0)
+    return Poles(outward, _stopping_speed(gap, brake_accel[..., None]))
+
+
+def brake_for_poles(velocity: np.ndarray, poles: Poles | None) -> np.ndarray:
+    """``velocity`` (R, N, 3) with its speed toward each pole cut to what stops before the pole's keep-out."""
+    if poles is None:
+        return velocity
+    approach = -np.einsum("rnmk,rnk->rnm", poles.outward, velocity[..., :2])
+    excess = np.maximum(approach - poles.stopping_speed, 0.0)
     if not excess.any():
         return velocity
     velocity = velocity.copy()
-    velocity[..., :2] += (excess[..., None] * outward).sum(axis=2)
+    velocity[..., :2] += (excess[..., None] * poles.outward).sum(axis=2)
     return velocity
 
 
