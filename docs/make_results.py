@@ -4,7 +4,7 @@
 
 Tables I-III come from ``swarmpath sweep --json``, the per-scenario comparison and the pictures
 from ``swarmpath experiment --json --plot``, the 100-forest success rates from the same offline
-cores in one batch (``swarmpath.offline.OfflineBatch``, what ``sweep`` uses).
+cores in batches over every core (``swarmpath.offline_pool.run_runs``, what ``sweep`` uses).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from swarmpath.forest import forest_scenario  # noqa: E402
-from swarmpath.offline import OfflineBatch  # noqa: E402
+from swarmpath.offline_pool import run_runs  # noqa: E402
 
 FIGURES = ROOT / "docs" / "figures"
 PAPER_TABLES = {  # per-drone trajectory length [m], the paper's Tables I-III (4 drones, ranges as printed)
@@ -104,7 +104,7 @@ def forests(lines: list[str], law: str) -> None:
     scenarios = [forest_scenario(seed, 6 + seed % 5).with_repulsion(law) for seed in range(100)]
     rows = {}
     for method in ("swarmpath", "apf"):
-        results = [r.summary for r in OfflineBatch(scenarios, method).run()]
+        results = [r.summary for r in run_runs(scenarios, method)]
         ok = [s["reached_goal"] and s["collisions"] == 0 for s in results]
         times = [s["completion_time_s"] for s in results if s["completion_time_s"] is not None]
         rows[method] = (sum(ok), sum(s["reached_goal"] for s in results), sum(s["collisions"] > 0 for s in results),

@@ -17,6 +17,7 @@ sys.path.insert(0, str(ROOT))
 
 from shared.scenario import load_scenario  # noqa: E402
 from swarmpath.offline import OfflineBatch  # noqa: E402
+from swarmpath.offline_pool import run_runs  # noqa: E402
 from swarmpath.scenes import KINDS, scene  # noqa: E402
 
 SCENES = 100
@@ -31,7 +32,7 @@ BEFORE = {  # completion [s] and largest pair [m] before the flyable setpoints (
 
 
 def campaign(kind: str, model: str) -> dict:
-    results = OfflineBatch([scene(kind, seed) for seed in range(SCENES)], time_limit_s=90, model=model).run()
+    results = run_runs([scene(kind, seed) for seed in range(SCENES)], time_limit_s=90, model=model)
     row = {"reached": 0, "contacts": 0, "close_pairs": 0, "spread": 0, "clearance": 9.0, "min_pair": 9.0,
            "max_pair": 0.0, "times": []}
     for r in results:

@@ -1,6 +1,6 @@
 """``swarmpath sweep SCENARIO --set impedance.damping=12.5,12.6 [--set ...]``: a parameter grid, offline.
 
-Every combination of the ``--set`` values is one run; all runs step together as one batch. The
+Every combination of the ``--set`` values is one run; the runs step together, one batch per core. The
 table has one column per combination and, per drone, the path length, then the completion time and
 the largest pair distance: the shape of the paper's Tables I-III.
 """
@@ -15,7 +15,8 @@ import sys
 from typing import Any
 
 from shared.scenario import Scenario, ScenarioError, load_scenario
-from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
+from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS
+from swarmpath.offline_pool import WorkerFailed, run_runs
 
 SECTIONS = ("planner", "impedance", "follower", "formation")
 
@@ -111,14 +112,18 @@ def add_sweep_args(parser: argparse.ArgumentParser) -> None:
     output.add_argument("--json", action="store_true", help="print JSON")
     output.add_argument("--markdown", action="store_true", help="print a Markdown table")
     parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT_S, help="per run [s, simulated]")
+    parser.add_argument("--jobs", type=int, metavar="N",
+                        help="worker processes (default: one per available core; 1: this process only)")
 
 
 def run_grid(scenario: Scenario, sets: list[str], method: str = "swarmpath",
-             time_limit_s: float = DEFAULT_TIME_LIMIT_S, progress: bool = False) -> list[dict[str, Any]]:
-    """Run the grid as one batch; one summary (plus its ``set``) per grid point."""
+             time_limit_s: float = DEFAULT_TIME_LIMIT_S, progress: bool = False,
+             jobs: int | None = None) -> list[dict[str, Any]]:
+    """Run the grid in batches over ``jobs`` worker processes (:func:`~swarmpath.offline_pool.run_runs`); one
+    summary (plus its ``set``) per grid point."""
     grid = expand_grid(scenario, sets)
-    batch = OfflineBatch([sc for _, sc in grid], method, time_limit_s)
-    results = batch.run(on_progress=_progress if progress else None)
+    results = run_runs([sc for _, sc in grid], method, time_limit_s, jobs=jobs,
+                       on_progress=_progress if progress else None)
     if progress:
         _progress(1.0)
     return [{"set": assignment, **res.summary} for (assignment, _), res in zip(grid, results, strict=True)]
@@ -131,7 +136,18 @@ def sweep(args: argparse.Namespace) -> int:
     except (ScenarioError, SweepError) as exc:
         print(f"swarmpath sweep: {exc}", file=sys.stderr)
         return 2
-    results = run_grid(scenario, args.set, args.method, args.time_limit, progress=sys.stderr.isatty())
+    if args.jobs is not None and args.jobs < 1:
+        print(f"swarmpath sweep: --jobs must be at least 1 (got {args.jobs})", file=sys.stderr)
+        return 2
+    try:
+        results = run_grid(scenario, args.set, args.method, args.time_limit, progress=sys.stderr.isatty(),
+                           jobs=args.jobs)
+    except WorkerFailed as exc:
+        print(f"swarmpath sweep: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("swarmpath sweep: interrupted", file=sys.stderr)
+        return 130
     if args.json:
         print(json.dumps({"scenario": scenario.name, "method": args.method, "sets": args.set, "results": results}))
     else:

@@ -14,6 +14,7 @@ from shared.obstacles import ObstacleField
 from shared.scenario import Obstacle, PlannerParams, load_scenario
 from swarmpath.forest import MIN_SPACING_M, forest_dict, forest_scenario
 from swarmpath.offline import OfflineBatch
+from swarmpath.offline_pool import run_runs
 from swarmpath.summary import summarize_recording
 from swarmpath.sweep import run_grid
 from tests.conftest import SCENARIOS, run_cli
@@ -62,7 +63,7 @@ def test_swarmpath_reaches_the_goal_safely_and_compactly(name: str) -> None:
 
 def test_swarmpath_on_forests_of_6_to_10_poles() -> None:
     scenarios = [forest_scenario(seed, k) for seed, k in zip(range(1000, 1010), range(6, 11), strict=False)]
-    for result in OfflineBatch(scenarios).run():
+    for result in run_runs(scenarios):
         s = result.summary
         assert s["reached_goal"] and s["collisions"] == 0, s["scenario"]
         assert max_pair(s) <= 1.5, s["scenario"]
@@ -70,8 +71,8 @@ def test_swarmpath_on_forests_of_6_to_10_poles() -> None:
 
 def test_100_forests_success_rate_of_swarmpath_and_plain_apf() -> None:
     scenarios = [forest_scenario(seed, 6 + seed % 5) for seed in range(100)]
-    ok = [r.summary["reached_goal"] and r.summary["collisions"] == 0 for r in OfflineBatch(scenarios).run()]
-    apf = [r.summary["reached_goal"] and r.summary["collisions"] == 0 for r in OfflineBatch(scenarios, "apf").run()]
+    ok = [r.summary["reached_goal"] and r.summary["collisions"] == 0 for r in run_runs(scenarios)]
+    apf = [r.summary["reached_goal"] and r.summary["collisions"] == 0 for r in run_runs(scenarios, "apf")]
     print(f"success over 100 forests: swarmpath {sum(ok)}%, conventional APF {sum(apf)}%")
     assert sum(ok) >= 95
 

@@ -15,7 +15,7 @@ import pytest
 
 from services.planner.core import scenario_guide
 from services.planner.guide import clusters
-from swarmpath.offline import OfflineBatch
+from swarmpath.offline_pool import run_runs
 from swarmpath.scenes import KINDS, WALL_SPACING_M, scene, scene_dict
 from tests.conftest import ROOT, run_cli
 
@@ -64,7 +64,7 @@ def test_the_paper_s_scenarios_and_the_forests_have_no_walls() -> None:
 @pytest.mark.parametrize("model", ["point", "quadrotor"])
 @pytest.mark.parametrize("kind", KINDS)
 def test_each_kind_is_flown_round_or_through_without_touching_a_pole(kind: str, model: str) -> None:
-    results = OfflineBatch([scene(kind, seed) for seed in range(SHORT)], time_limit_s=90, model=model).run()
+    results = run_runs([scene(kind, seed) for seed in range(SHORT)], time_limit_s=90, model=model)
     reached = 0
     for r in results:
         s = r.summary

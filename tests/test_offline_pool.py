@@ -1,0 +1,99 @@
+"""Offline runs over worker processes: the same results as one batch, and no worker left behind."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmpath import offline_pool
+from swarmpath.forest import forest_scenario
+from swarmpath.offline import OfflineBatch
+from swarmpath.offline_pool import MIN_RUNS_PER_WORKER, WorkerFailed, run_runs, worker_count
+
+
+def _children(pid: int) -> set[int]:
+    """PIDs of ``pid``'s live children."""
+    try:
+        return {int(c) for task in Path(f"/proc/{pid}/task").iterdir() for c in (task / "children").read_text().split()}
+    except OSError:
+        return set()
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def _workers() -> set[int]:
+    """PIDs of live offline workers: forked from this process (its own command line), or by its fork server."""
+    me = os.getpid()
+    direct = _children(me)
+    forked = {pid for pid in direct if _cmdline(pid) == _cmdline(me)}
+    served = {pid for server in direct if b"forkserver" in _cmdline(server) for pid in _children(server)}
+    return forked | served
+
+
+@pytest.mark.parametrize("start", ["fork", "forkserver"])
+def test_runs_split_over_workers_give_the_same_results_to_the_bit_as_one_batch(start: str,
+                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(offline_pool, "_context", lambda: multiprocessing.get_context(start))
+    scenarios = [forest_scenario(seed, 6 + seed % 5) for seed in range(9)]  # 9 runs: parts of 5 and 4
+    split = run_runs(scenarios, jobs=2)
+    together = OfflineBatch(scenarios).run()
+    assert [r.scenario.name for r in split] == [s.name for s in scenarios]
+    for a, b in zip(split, together, strict=True):
+        assert np.array_equal(a.trajectories.positions, b.trajectories.positions), a.scenario.name
+        assert a.summary == b.summary
+    assert not _workers()
+
+
+def test_small_batches_stay_in_this_process_unless_workers_are_asked_for() -> None:
+    cores = len(os.sched_getaffinity(0))
+    assert worker_count(MIN_RUNS_PER_WORKER * 2 - 1) == 1
+    assert worker_count(MIN_RUNS_PER_WORKER * 2) == min(2, cores)
+    assert worker_count(MIN_RUNS_PER_WORKER * 100) == cores
+    assert worker_count(9, jobs=2) == 2
+    assert worker_count(3, jobs=8) == 3
+    assert worker_count(100, jobs=1) == 1
+    assert worker_count(100, jobs=0) == 1
+
+
+def test_a_worker_killed_mid_run_is_named_and_the_others_are_stopped() -> None:
+    scenarios = [forest_scenario(seed, 8) for seed in range(2 * MIN_RUNS_PER_WORKER)]
+    outcome: dict[str, BaseException | object] = {}
+
+    def fly() -> None:
+        try:
+            outcome["result"] = run_runs(scenarios, jobs=2)
+        except BaseException as exc:
+            outcome["error"] = exc
+
+    runner = threading.Thread(target=fly)
+    runner.start()
+    deadline = time.monotonic() + 30.0
+    while len(_workers()) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    victims = sorted(_workers())
+    assert len(victims) == 2, "the two workers never started"
+    os.kill(victims[0], signal.SIGKILL)
+    runner.join(60.0)
+    assert not runner.is_alive()
+    error = outcome.get("error")
+    assert isinstance(error, WorkerFailed), outcome
+    assert "died (exit code -9)" in str(error)
+    assert not _workers(), "a worker outlived the failure"
+
+
+def test_a_bad_argument_fails_in_the_caller_before_any_worker_starts() -> None:
+    with pytest.raises(ValueError, match="unknown method"):
+        run_runs([forest_scenario(seed, 6) for seed in range(8)], method="nope", jobs=2)
+    assert not _workers()
