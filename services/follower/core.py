@@ -235,8 +235,10 @@ class FollowerBatch:
         velocity = toward(self.velocity, self.setpoint, desired, desired_velocity, self.max_speed, self.max_accel, dt)
         poles = poles_around(self.setpoint, self.field.centers, self.field.radius, self.brake_accel)
         for _ in range(BRAKE_PASSES):
-            velocity = brake_for_drones(velocity, around)
-            velocity = brake_for_poles(velocity, poles)
+            before = velocity
+            velocity = brake_for_poles(brake_for_drones(velocity, around), poles)
+            if velocity is before:  # neither cut anything: the passes left would not either
+                break
         return cap_norm(velocity, self.max_speed[..., None])
 
     def step(self, dt: float, leader_position: np.ndarray, leader_velocity: np.ndarray,

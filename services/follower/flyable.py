@@ -142,7 +142,8 @@ def brake_for_drones(velocity: np.ndarray, around: Neighbours) -> np.ndarray:
     In formation flight that is most drones: the pairs cost a comparison each, not a vector computation."""
     for k, (partner, in_group) in enumerate(zip(around.partners, around.in_group, strict=True)):
         if in_group:
-            deviation = row_norm(velocity - velocity.mean(axis=1, keepdims=True))           # (R, N)
+            mean = np.add.reduce(velocity, axis=1, keepdims=True) / velocity.shape[1]        # as np.mean, cheaper
+            deviation = row_norm(velocity - mean)                                            # (R, N)
             bound = deviation[:, :, None] + deviation[:, None, :]                            # (R, N, N)
         else:
             bound = row_norm(velocity)[:, :, None]                                           # (R, N, 1)
@@ -150,7 +151,7 @@ def brake_for_drones(velocity: np.ndarray, around: Neighbours) -> np.ndarray:
         reachable = bound_squared >= around.closing_room[k]
         if in_group:
             reachable |= bound_squared >= around.opening_room[k]
-        runs, drones = np.nonzero(reachable.any(axis=2) & (bound.max(axis=2) > 0.0))
+        runs, drones = np.nonzero(np.logical_or.reduce(reachable, axis=2) & (np.maximum.reduce(bound, axis=2) > 0.0))
         if len(runs) == 0:
             continue
         apart = around.position[runs, drones][:, None] - partner[runs]                      # (A, K, 3)
@@ -191,5 +192,5 @@ def within_reach(around: Neighbours, in_group: bool, slack: np.ndarray, near: np
     if in_group:
         n = dist.shape[1]
         reach[:, np.arange(n), np.arange(n)] = False
-    runs, drones = np.nonzero(reach.any(axis=2))
+    runs, drones = np.nonzero(np.logical_or.reduce(reach, axis=2))
     return runs, drones, k
