@@ -10,6 +10,16 @@ def row_norm(vectors: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
 
 
+def norm_along(vectors: np.ndarray, axis: int) -> np.ndarray:
+    """Euclidean norm along ``axis``: ``np.linalg.norm(vectors, axis=axis)`` to the bit, without its overhead."""
+    return np.sqrt(np.add.reduce(vectors * vectors, axis=axis))
+
+
+def clip(values: np.ndarray, low: np.ndarray | float, high: np.ndarray | float) -> np.ndarray:
+    """``np.clip(values, low, high)`` to the bit for ``low <= high`` (NaN stays NaN), without its overhead."""
+    return np.minimum(np.maximum(values, low), high)
+
+
 def cap_norm(vectors: np.ndarray, limit: float | np.ndarray) -> np.ndarray:
     """Scale each vector (last axis) down to Euclidean norm at most ``limit``."""
     norm = row_norm(vectors)[..., None]

@@ -20,6 +20,7 @@ from functools import cached_property
 import numpy as np
 
 from shared.messages import DRONE_STATES, SAFETY_REASON_PREFIX
+from shared.numeric import norm_along
 
 TAKEOFF, HOVER, MISSION, LANDING, DONE = range(5)
 PHASE_NAMES = ("takeoff", "hover", "mission", "landing", "done")
@@ -74,7 +75,7 @@ def at_goal(view: MissionView, goal_slots: np.ndarray, tolerance_m: float = SETT
     ``goal_slots`` (R, N, 3) [m, world]; true as well when no drone is left flying."""
     known = view.state != UNKNOWN
     flying = ~(known & DOWN[np.maximum(view.state, 0)])
-    settled = np.linalg.norm(view.position - goal_slots, axis=2) <= tolerance_m  # NaN position: not settled
+    settled = norm_along(view.position - goal_slots, axis=2) <= tolerance_m  # NaN position: not settled
     return ~flying.any(axis=1) | (view.leader_reached & (settled | ~flying).all(axis=1))
 
 

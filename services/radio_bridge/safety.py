@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.messages import SAFETY_REASON_PREFIX as REASON_PREFIX
+from shared.numeric import clip, norm_along
 from shared.scenario import Arena
 
 HOLD, LAND = "hold", "land"
@@ -120,7 +121,7 @@ class SafetyMonitor:
         change and one log line, not one each)."""
         lim = self.limits
         safe = np.array(velocities, dtype=float)
-        speed = np.linalg.norm(safe, axis=1)
+        speed = norm_along(safe, axis=1)
         capped = speed > lim.max_speed_mps
         if capped.any():
             safe[capped] *= (lim.max_speed_mps / speed[capped])[:, None]
@@ -141,9 +142,9 @@ class SafetyMonitor:
         drone takes none; a jump of more than ``max_jump_m`` from the last accepted one is refused."""
         idx = np.asarray(idx, dtype=int)
         blocked = self.landing[idx] | ~np.isnan(self.breach_position[idx, 0])
-        clamped = np.clip(positions, self.lo[idx], self.hi[idx])
+        clamped = clip(positions, self.lo[idx], self.hi[idx])
         outside = (clamped != positions).any(axis=1)
-        jump = np.linalg.norm(clamped - self.last_accepted[idx], axis=1)  # NaN: nothing accepted yet
+        jump = norm_along(clamped - self.last_accepted[idx], axis=1)  # NaN: nothing accepted yet
         refused = ~blocked & (jump > self.limits.max_jump_m)
         accepted = ~blocked & ~refused
         taken = idx[accepted]
