@@ -72,6 +72,8 @@ class RunResult:
     trajectories: Trajectories
     leader_path: np.ndarray
     summary: dict = field(default_factory=dict)
+    simulated_s: float = 0.0
+    """How long the run was stepped, from t = 0 until every drone was down (or the batch stopped) [s, simulated]."""
 
 
 class OfflineBatch:
@@ -239,7 +241,8 @@ class OfflineBatch:
             window = (t >= self.start_s[i] - 1e-9) & (t <= end + 1e-9) if started else np.zeros(len(t), bool)
             traj = Trajectories(list(sc.drone_ids), t[window] - (self.start_s[i] if started else 0.0),
                                 all_pos[i][:, window])
-            result = RunResult(sc, self.method, traj, all_leader[i][window])
+            result = RunResult(sc, self.method, traj, all_leader[i][window],
+                               simulated_s=float(t[-1] if np.isnan(self.done_s[i]) else self.done_s[i]))
             origin = self.start_s[i] if started else 0.0  # relative to the start, as from a recording
             events = {d: [{**e, "time_s": round(e["time_s"] - origin, 3)} for e in seen]
                       for d, seen in self.safety_events[i].items()}
