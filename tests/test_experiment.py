@@ -157,6 +157,15 @@ def test_sweep_cli_json_keeps_path_lengths_under_drone_ids() -> None:
     assert bad.returncode == 2 and "impedance has no 'damp'" in bad.stderr and "Traceback" not in bad.stderr
 
 
+def test_sweep_over_two_workers_prints_the_same_table_as_in_one_process() -> None:
+    grid = ("sweep", str(SCENARIOS / "gate.yaml"), "--set", "impedance.damping=12.5,12.8", "--json")
+    one, two = run_cli(*grid, "--jobs", "1"), run_cli(*grid, "--jobs", "2")
+    assert one.returncode == 0 and two.returncode == 0, (one.stderr, two.stderr)
+    assert json.loads(one.stdout) == json.loads(two.stdout)
+    bad = run_cli(*grid, "--jobs", "0")
+    assert bad.returncode == 2 and bad.stderr.strip() == "swarmpath sweep: --jobs must be at least 1 (got 0)"
+
+
 def test_forest_is_seeded_and_keeps_clear_of_start_and_goal(tmp_path: Path) -> None:
     a, b = forest_dict(5, 9), forest_dict(5, 9)
     assert a == b and forest_dict(6, 9) != a
