@@ -27,6 +27,9 @@ MAX_BACKLOG = 500_000
 MAX_BACKLOG_BYTES = 256 * 1024 * 1024
 """Most payload bytes waiting for the ingest thread; past it (or ``MAX_BACKLOG`` samples) new ones are dropped."""
 WAIT_S = 0.1
+INGEST_PERIOD_S = 0.02
+"""The ingest thread takes what has arrived at most this often [s]: at 50 drones some 400 samples a second
+arrive one by one; waking for each cost more than decoding it. Adds at most this much to the ages shown."""
 WS_MAX_MESSAGE_BYTES = 4096
 """Longest message a live client may send (it only ever says "next")."""
 SERVER_START_TIMEOUT_S = 10.0
@@ -143,6 +146,7 @@ class DashboardNode:
             while not self.ctx.stop.is_set():
                 self.samples.arrived.wait(WAIT_S)
                 self._ingest()
+                self.ctx.stop.wait(INGEST_PERIOD_S)  # what arrives meanwhile is taken in one go
         finally:
             self.server.should_exit = True
             self._ingest()
