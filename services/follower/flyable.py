@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.numeric import cap_norm, row_norm
+from shared.numeric import cap_norm, pair_distances, row_norm
 from shared.scenario import DRONE_RADIUS_M
 
 BRAKE_MARGIN_M = 0.10
@@ -113,7 +113,7 @@ def neighbours(position: np.ndarray, min_separation: np.ndarray, max_spread: np.
     for partner, in_group in ((position, True), (others, False)):
         if partner is None or partner.shape[1] == 0 or (in_group and n < 2):
             continue
-        dist = row_norm(position[:, :, None] - partner[:, None])                          # (R, N, K)
+        dist = pair_distances(position, partner)                                          # (R, N, K)
         closing = twice_accel * np.maximum(dist - min_separation[..., None], 0.0)
         opening = twice_accel * np.maximum(max_spread[..., None] - dist, 0.0) if in_group else None
         if in_group:  # a drone is not its own neighbour
