@@ -19,7 +19,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, MutableSequence
 from multiprocessing.connection import Connection, wait
 
 from shared.scenario import Scenario
@@ -30,7 +30,6 @@ MIN_RUNS_PER_WORKER = 24
 plus ~12 us a run (measured, 4-drone forests), so 50 runs in one batch take 0.7 of the time of 100."""
 PROGRESS_POLL_S = 0.5
 """How often the progress callback is told how far the workers are [s, wall clock]."""
-
 
 
 class WorkerFailed(RuntimeError):
@@ -61,9 +60,10 @@ def _context() -> multiprocessing.context.BaseContext:
     return context
 
 
-def _work(sender: Connection, progress, part: int, scenarios: list[Scenario], method: str,
+def _work(sender: Connection, progress: MutableSequence[float], part: int, scenarios: list[Scenario], method: str,
           time_limit_s: float, model: str) -> None:
-    """In a worker: one batch; its results (or its error, as text) through ``sender``. A Ctrl-C reaches the
+    """In a worker: one batch; its results (or its error, as text) through ``sender``, its fraction done in
+    ``progress[part]`` (an array shared with the parent). A Ctrl-C reaches the
     whole process group: the parent stops the workers, they do not each print a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
