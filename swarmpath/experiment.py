@@ -10,7 +10,6 @@ from pathlib import Path
 from services.radio_bridge.sim_backend import MODELS
 from shared.scenario import REPULSION_LAWS, load_scenario_or_report
 from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
-from swarmpath.offline_record import FrameRecorder
 from swarmpath.summary import format_summary
 
 EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE = 0, 1, 2
@@ -45,7 +44,11 @@ def experiment(args: argparse.Namespace) -> int:
     if args.repulsion:
         scenario = scenario.with_repulsion(args.repulsion)
     batch = OfflineBatch([scenario], args.method, args.time_limit, args.model)
-    recorder = FrameRecorder(Path(args.record), batch) if args.record else None
+    recorder = None
+    if args.record:
+        from swarmpath.offline_record import FrameRecorder  # here: MCAP's writer costs start-up time otherwise
+
+        recorder = FrameRecorder(Path(args.record), batch)
     try:
         result = batch.run(on_tick=recorder.record if recorder else None)[0]
     finally:

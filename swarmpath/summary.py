@@ -28,7 +28,6 @@ import numpy as np
 from shared import messages as m
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule, SenderClocks
 from shared.keys import Keys
-from shared.mcap_reader import read_records
 from shared.scenario import DRONE_RADIUS_M, Scenario
 
 GOAL_TOLERANCE_M = 0.2
@@ -67,6 +66,8 @@ def load_mission(path: str | Path, scenario: Scenario,
     start_ns: int | None = None
     land_ns: int | None = None
     reasons: dict[str, list[tuple[int, str]]] = {d: [] for d in scenario.drone_ids}
+    from shared.mcap_reader import read_records  # here: an offline experiment never reads a recording
+
     clocks = SenderClocks()  # judged as the receivers judged them: on the recorder's clock, per sender
     for rec in read_records(path):
         if rec.topic == keys.cmd:
