@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-import multiprocessing
+import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -16,6 +18,7 @@ from swarmpath import offline_pool
 from swarmpath.forest import forest_scenario
 from swarmpath.offline import OfflineBatch
 from swarmpath.offline_pool import MIN_RUNS_PER_WORKER, WorkerFailed, run_runs, worker_count
+from tests.conftest import ROOT
 
 
 def _children(pid: int) -> set[int]:
@@ -42,10 +45,9 @@ def _workers() -> set[int]:
     return forked | served
 
 
-@pytest.mark.parametrize("start", ["fork", "forkserver"])
-def test_runs_split_over_workers_give_the_same_results_to_the_bit_as_one_batch(start: str,
-                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(offline_pool, "_context", lambda: multiprocessing.get_context(start))
+def test_runs_split_over_workers_give_the_same_results_to_the_bit_as_one_batch() -> None:
+    """In this process (Zenoh loaded, threads running): the workers come from the fork server."""
+    assert offline_pool._context().get_start_method() == "forkserver"
     scenarios = [forest_scenario(seed, 6 + seed % 5) for seed in range(9)]  # 9 runs: parts of 5 and 4
     split = run_runs(scenarios, jobs=2)
     together = OfflineBatch(scenarios).run()
@@ -54,6 +56,26 @@ def test_runs_split_over_workers_give_the_same_results_to_the_bit_as_one_batch(s
         assert np.array_equal(a.trajectories.positions, b.trajectories.positions), a.scenario.name
         assert a.summary == b.summary
     assert not _workers()
+
+
+FORKED_CHECK = """
+import json, numpy as np
+from swarmpath import offline_pool
+from swarmpath.forest import forest_scenario
+from swarmpath.offline import OfflineBatch
+scenarios = [forest_scenario(seed, 6 + seed % 5) for seed in range(6)]
+split, together = offline_pool.run_runs(scenarios, jobs=2), OfflineBatch(scenarios).run()
+print(json.dumps({"start": offline_pool._context().get_start_method(),
+                  "same": all(np.array_equal(a.trajectories.positions, b.trajectories.positions)
+                              and a.summary == b.summary for a, b in zip(split, together, strict=True))}))
+"""
+
+
+def test_a_process_without_threads_forks_its_workers_with_the_same_results() -> None:
+    """As ``swarmpath sweep`` runs: a fresh process, no Zenoh, no thread of its own."""
+    out = subprocess.run([sys.executable, "-c", FORKED_CHECK], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == {"start": "fork", "same": True}
 
 
 def test_small_batches_stay_in_this_process_unless_workers_are_asked_for() -> None:
