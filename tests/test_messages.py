@@ -85,8 +85,9 @@ def test_json_schema_lists_every_field_with_its_unit() -> None:
 
 
 def test_an_oversized_payload_is_refused_before_it_is_unpacked() -> None:
-    """Finding 3: a valid Setpoint padded with a 50 MB array was accepted (2 s, 836 MB peak)."""
-    import time
+    """Finding 3: a valid Setpoint padded with a 50 MB array was accepted (2 s, 836 MB peak). Refused before
+    unpacking, decoding allocates almost nothing; the memory peak shows it (a wall-time bound flaked on a busy
+    machine: 43 ms against 10 ms, with a 2.7 kB peak)."""
     import tracemalloc
 
     body = {"v": 1, "stamp_ns": 0, "seq": 0, "position": [0.0, 0.0, 1.0], "velocity": [0.0, 0.0, 0.0], "yaw": 0.0,
@@ -94,13 +95,11 @@ def test_an_oversized_payload_is_refused_before_it_is_unpacked() -> None:
     payload = msgpack.packb(body)
     assert len(payload) > 20_000_000
     tracemalloc.start()
-    started = time.perf_counter()
     with pytest.raises(m.OversizeError, match="more than the 1024"):
         m.decode(m.Setpoint, payload)
-    elapsed = time.perf_counter() - started
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert elapsed < 0.01 and peak < 100_000, (elapsed, peak)
+    assert peak < 100_000, peak  # unpacking the padding would take hundreds of MB
 
 
 def test_unknown_fields_are_rejected() -> None:
