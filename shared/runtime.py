@@ -9,7 +9,9 @@
 4. declares the liveliness token ``{ns}/alive/{service}/{instance}`` *last*: it is the ready signal
    (a node that must wait for something first, the radio bridge for its drones, says so with
    ``defers_ready = True`` and calls :meth:`ServiceContext.declare_ready` itself),
-5. runs the node's loop until SIGINT or SIGTERM, then undeclares, closes and returns 0.
+5. runs the node's loop until SIGINT or SIGTERM, then undeclares, closes and returns 0; if undeclaring,
+   closing and exiting take over ``SHUTDOWN_LIMIT_S``, every thread's stack goes to stderr and the process
+   exits with code 1 (a service that will not stop says where it hangs, and is never left running).
 
 Zenoh callbacks only copy the payload into a :class:`Mailbox` (keep-latest per key, or a
 bounded FIFO); decoding and all work happen on the service's own thread.
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import collections
 import dataclasses
+import faulthandler
 import logging
 import signal
 import sys
@@ -336,6 +339,12 @@ def setup_logging(level: str) -> None:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
 
 
+SHUTDOWN_LIMIT_S = 3.0
+"""Time [s] from the node's loop returning to the process's exit (undeclare, close the session, exit);
+past it the runtime dumps every thread's stack to stderr and exits with code 1. A node's own stopping work
+(the radio bridge landing its drones) is inside its loop, before this starts."""
+
+
 class StopSignal(threading.Event):
     """Set by the first SIGINT or SIGTERM; ``forced`` is set by a second one (stop now, whatever is left)."""
 
@@ -392,6 +401,7 @@ def run_service(name: str, args: argparse.Namespace, make_node: Callable[[Servic
             node.run()
         finally:
             stop.set()
+            faulthandler.dump_traceback_later(SHUTDOWN_LIMIT_S, exit=True)
             ctx.undeclare_all()  # the liveliness token first: it was declared last
             status_thread.join(timeout=0.5)
     ctx.log.info("stopped")

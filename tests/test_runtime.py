@@ -65,3 +65,50 @@ def test_bad_flags_exit_2_with_one_line(gate_path) -> None:
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].endswith("/nonexistent.json5: no such Zenoh config file")
     assert "Traceback" not in result.stderr
+
+
+STALLING_SERVICE = """
+import sys, threading
+from shared.runtime import run_service, service_parser
+
+class HangsOnUndeclare:
+    def undeclare(self):
+        threading.Event().wait()  # a declared entity whose undeclare never returns
+
+class StallingNode:
+    def __init__(self, ctx):
+        self.ctx = ctx
+        ctx.track(HangsOnUndeclare())
+
+    def run(self):
+        self.ctx.stop.wait()
+
+args = service_parser("stalls", scenario_required=False).parse_args(sys.argv[1:])
+sys.exit(run_service("stalls", args, StallingNode))
+"""
+
+
+def test_a_shutdown_that_hangs_names_where_and_is_bounded(router: str) -> None:
+    """A service whose shutdown stalls (here: an undeclare that never returns) is not left running: past
+    SHUTDOWN_LIMIT_S it writes every thread's stack to stderr and exits with code 1."""
+    import subprocess
+
+    from shared.runtime import SHUTDOWN_LIMIT_S
+
+    with open_session(router) as session:
+        live = Liveliness(session)
+        proc = subprocess.Popen([sys.executable, "-c", STALLING_SERVICE, "--connect", router],
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            assert live.wait("swarm/alive/stalls/main"), "the stalling service never became ready"
+            proc.terminate()
+            started = time.monotonic()
+            _, stderr = proc.communicate(timeout=SHUTDOWN_LIMIT_S + 10)
+            elapsed = time.monotonic() - started
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == 1, stderr
+    assert elapsed >= SHUTDOWN_LIMIT_S - 0.1, f"stopped after {elapsed:.2f} s, before the limit: nothing hung?"
+    assert "Timeout (" in stderr and "in undeclare" in stderr, stderr
