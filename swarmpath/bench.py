@@ -1,7 +1,8 @@
 """``swarmpath bench``: the live stack's latency, losses and CPU at 4 to 200 drones, against the bus's floor.
 
 For each swarm size it starts the real services as ``swarmpath run`` does (router, planner, sim radio bridge,
-sim mocap, follower processes, and the dashboard unless ``--no-dashboard``), takes off, starts the leader on
+sim mocap, follower processes, and the dashboard unless ``--no-dashboard``, with one stand-in page on its
+feed: swarmpath/page_client.py), takes off, starts the leader on
 a long straight course past one pole, and for ``--seconds`` of flight reads, once a second, what the radio
 bridge and the followers report of their own inputs (shared/latency.py: stamp to arrival, late, lost) and
 what every process cost (/proc: CPU time and resident memory). The floor is a bare Zenoh ping-pong between
@@ -33,6 +34,8 @@ from shared.clock import wall_ns
 from shared.keys import Keys
 from shared.scenario import Scenario, load_scenario
 from shared.zenoh_config import zenoh_config
+from swarmpath.page_client import PageClient, PageFigures
+from swarmpath.processes import free_port
 
 DEFAULT_SIZES = (4, 16, 50, 200)
 WARM_UP_S = 2.0
@@ -102,6 +105,10 @@ class SizeResult:
     dropped: int = 0
     safety_events: int = 0
     problem: str = ""
+    page_snapshots_per_s: float = 0.0
+    """Snapshots a page (swarmpath/page_client.py) received a second; 0 without the dashboard."""
+    page_pose_age_p99_s: float = 0.0
+    """p99 of every drone's pose age as the page received it [s]."""
 
     @property
     def total_cores(self) -> float:
@@ -147,13 +154,16 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
     scenario: Scenario = load_scenario(path)
     parser = argparse.ArgumentParser()
     add_run_args(parser)
+    port = free_port()
     args = parser.parse_args([str(path), "--log-level", "WARNING", "--json", "--drones-per-follower", str(per_follower),
-                              "--record", str(workdir / f"bench-{drones}-{int(dashboard)}.mcap")])
+                              "--record", str(workdir / f"bench-{drones}-{int(dashboard)}.mcap"),
+                              "--dashboard-port", str(port)])
     mission = Mission(args, scenario)
     if not dashboard:
         mission.without = {"dashboard"}
     result = SizeResult(drones, dashboard)
     keys = mission.keys
+    page: PageClient | None = None
     try:
         connect = mission.start_processes()
         with zenoh.open(zenoh_config(connect=connect, mode="client")) as session:
@@ -169,6 +179,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
             try:
                 mission.wait_ready(watch)
                 mission.ready = True
+                page = PageClient(port) if dashboard else None
                 deadline = time.monotonic() + TAKEOFF_WAIT_S
                 while not all(d in watch.position for d in scenario.drone_ids):  # take off once mocap sees all
                     mission.watch_once(watch)
@@ -187,6 +198,8 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
                     mission.watch_once(watch)
                 pids = {c.name: c.proc.pid for c in mission.procs.children}
                 cpu0, t0 = {n: cpu_seconds(p) for n, p in pids.items()}, time.monotonic()
+                if page is not None:
+                    page.measure()
                 services = sorted({tuple(k.split("/")[-2:]) for k in mission.expected})  # (service, instance)
                 measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard")]
                 next_read = t0 + 1.0
@@ -198,6 +211,9 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
                 elapsed = time.monotonic() - t0
                 result.cpu_cores = {n: (cpu_seconds(p) - cpu0[n]) / elapsed for n, p in pids.items()}
                 result.rss_mb = {n: rss_mb(p) for n, p in pids.items()}
+                if page is not None:
+                    _fold_page(result, page.close(), elapsed)
+                    page = None
                 _fold(result, _statuses(session, keys, measured))
                 result.safety_events = sum(1 for s in watch.status.values()
                                            if s.reason.startswith(m.SAFETY_REASON_PREFIX))
@@ -208,8 +224,18 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
     except Exception as exc:  # a size that fails is reported as such; the next one still runs
         result.problem = str(exc)[:200]
     finally:
+        if page is not None:
+            page.close()
         mission.stop()
     return result
+
+
+def _fold_page(result: SizeResult, figures: PageFigures, elapsed_s: float) -> None:
+    """A page that saw nothing is a failed size: the dashboard is part of what is measured."""
+    if figures.problem or not figures.pose_ages_s:
+        raise RuntimeError(figures.problem or "the page client received no pose")
+    result.page_snapshots_per_s = figures.snapshots / elapsed_s
+    result.page_pose_age_p99_s = float(np.percentile(figures.pose_ages_s, 99))
 
 
 PING = r"""
@@ -228,7 +254,7 @@ def floor(count: int = 2000) -> dict[str, float]:
     """A bare Zenoh round trip between two processes through a router: p50, p99, max of half of it [s]."""
     import queue
 
-    from swarmpath.processes import ProcessGroup, free_port
+    from swarmpath.processes import ProcessGroup
     from swarmpath.router import READY_LINE
 
     procs = ProcessGroup()
@@ -280,8 +306,8 @@ def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
              f" / max {ms(floor_s['max_s'])} ms", "",
              "| drones | dashboard | setpoint at radio p50/p99/max [ms] | pose at radio p50/p99/max [ms] | "
              "pose at followers p99 [ms] | p99 / floor | lost | late | CPU [cores] | by process [cores] | "
-             "memory [MB] | safety events |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "memory [MB] | safety events | page: snapshots/s, pose age p99 [ms] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         if r.problem:
             lines.append(f"| {r.drones} | {'yes' if r.dashboard else 'no'} | failed: {r.problem} |")
@@ -291,12 +317,13 @@ def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
         lost = sum(t.lost for t in r.topics.values()) + r.dropped
         late = sum(t.late for t in r.topics.values())
         ratio = max(sp.p99_s, pose.p99_s) / max(floor_s["p99_s"], 1e-9)
+        page = f"{r.page_snapshots_per_s:.1f}, {ms(r.page_pose_age_p99_s)}" if r.dashboard else "-"
         by = ", ".join(f"{k} {v:.2f}" for k, v in sorted(_group_cpu(r).items(), key=lambda kv: -kv[1]))
         lines.append(f"| {r.drones} | {'yes' if r.dashboard else 'no'} | {ms(sp.p50_s)} / {ms(sp.p99_s)} / "
                      f"{ms(sp.max_s)} | {ms(pose.p50_s)} / {ms(pose.p99_s)} / {ms(pose.max_s)} | "
                      f"{ms(fpose.p99_s) if fpose else '-'} | "
                      f"{ratio:.0f}x | {lost} | {late} | {r.total_cores:.2f} | {by} | {sum(r.rss_mb.values()):.0f} | "
-                     f"{r.safety_events} |")
+                     f"{r.safety_events} | {page} |")
     return "\n".join(lines)
 
 
@@ -338,7 +365,9 @@ def bench(args: argparse.Namespace) -> int:
         print(json.dumps({"floor": floor_s, "results": [
             {"drones": r.drones, "dashboard": r.dashboard, "problem": r.problem, "cpu_cores": r.cpu_cores,
              "total_cores": r.total_cores, "rss_mb": r.rss_mb, "dropped": r.dropped, "safety_events": r.safety_events,
-             "topics": {k: vars(v) for k, v in r.topics.items()}} for r in results]}))
+             "topics": {k: vars(v) for k, v in r.topics.items()},
+             "page_snapshots_per_s": r.page_snapshots_per_s, "page_pose_age_p99_s": r.page_pose_age_p99_s}
+            for r in results]}))
     else:
         print(format_table(results, floor_s))
     return 1 if any(r.problem for r in results) else 0

@@ -17,8 +17,10 @@ def test_the_bench_scenario_spaces_the_ring_and_fits_the_arena() -> None:
         assert sc["arena"]["max"][1] > radius and sc["mocap"]["latency_s"] == 0.0
 
 
-def test_bench_flies_four_drones_and_reports_latency_losses_and_cpu() -> None:
-    out = run_cli("bench", "--drones", "4", "--seconds", "2", "--no-dashboard", "--json", timeout=180)
+def test_bench_flies_four_drones_and_reports_latency_losses_cpu_and_a_page() -> None:
+    """With the dashboard and a stand-in page on its feed (swarmpath/page_client.py): the page is paced as a
+    browser's (at most --update-hz, 10, snapshots a second) and sees every pose young."""
+    out = run_cli("bench", "--drones", "4", "--seconds", "2", "--json", timeout=180)
     assert out.returncode == 0, out.stderr[-2000:]
     report = json.loads(out.stdout)
     assert 0 < report["floor"]["p50_s"] < 0.01 and report["floor"]["samples"] > 1000
@@ -28,7 +30,9 @@ def test_bench_flies_four_drones_and_reports_latency_losses_and_cpu() -> None:
         topic = result["topics"][name]
         assert 0 < topic["p50_s"] <= topic["p99_s"] <= topic["max_s"] < 1.0, (name, topic)
         assert topic["lost"] == 0, (name, topic)
-    assert {"planner", "radio", "mocap", "router"} <= {n.split("/")[0] for n in result["cpu_cores"]}
+    assert {"planner", "radio", "mocap", "router", "dashboard"} <= {n.split("/")[0] for n in result["cpu_cores"]}
+    assert 3.0 < result["page_snapshots_per_s"] <= 10.5, result["page_snapshots_per_s"]
+    assert 0 < result["page_pose_age_p99_s"] < 0.5, result["page_pose_age_p99_s"]
     assert 0 < result["total_cores"] < 2.0 and all(v > 0 for v in result["rss_mb"].values())
 
 

@@ -1,0 +1,96 @@
+"""A stand-in for one browser page on the dashboard, for the live benchmark: it asks for what the page asks
+for, as often (the ``/ws`` snapshot feed, acknowledging each snapshot as the page does once it has drawn it;
+``/api/health`` every 2 s, ``/api/recordings`` every 5 s), and notes how old every drone's pose was when a
+snapshot arrived. It draws nothing: what it measures is the dashboard's cost of serving a page, not a
+browser's (a real page's own rendering is measured by tests/test_dashboard_browser.py)."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import urllib.request
+from dataclasses import dataclass, field
+
+from websockets.exceptions import WebSocketException
+from websockets.sync.client import ClientConnection, connect
+
+HEALTH_PERIOD_S = 2.0
+RECORDINGS_PERIOD_S = 5.0
+CONNECT_TIMEOUT_S = 20.0
+"""How long the client keeps trying to reach a dashboard that is still starting [s]."""
+
+
+@dataclass
+class PageFigures:
+    """What one page saw: snapshots received, and every drone's pose age on arrival [s] (the dashboard's own
+    age of the pose plus the snapshot's age in transit, on one host's clock)."""
+
+    snapshots: int = 0
+    pose_ages_s: list[float] = field(default_factory=list)
+    polls: int = 0
+    problem: str = ""
+
+
+class PageClient:
+    """One page's traffic on ``http://127.0.0.1:PORT``, on a thread of its own until :meth:`close`."""
+
+    def __init__(self, port: int) -> None:
+        self.base = f"127.0.0.1:{port}"
+        self.figures = PageFigures()
+        self._measuring = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="page-client", daemon=True)
+        self._thread.start()
+
+    def measure(self) -> None:
+        """Start keeping figures (the connection and polls run from the start)."""
+        self.figures = PageFigures()
+        self._measuring.set()
+
+    def close(self) -> PageFigures:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        return self.figures
+
+    def _poll(self, path: str) -> None:
+        with urllib.request.urlopen(f"http://{self.base}{path}", timeout=2.0) as response:
+            response.read()
+        if self._measuring.is_set():
+            self.figures.polls += 1
+
+    def _run(self) -> None:
+        deadline = time.monotonic() + CONNECT_TIMEOUT_S
+        while not self._stop.is_set():
+            try:
+                with connect(f"ws://{self.base}/ws", origin=f"http://{self.base}", open_timeout=2.0) as ws:
+                    self._feed(ws)
+                return
+            except (OSError, WebSocketException) as exc:
+                if time.monotonic() > deadline:
+                    self.figures.problem = f"page client: {exc}"
+                    return
+                self._stop.wait(0.2)
+
+    def _feed(self, ws: ClientConnection) -> None:
+        next_health = next_recordings = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                text = ws.recv(timeout=1.0)
+            except TimeoutError:
+                continue
+            arrived_s = time.time()
+            if self._measuring.is_set():
+                snapshot = json.loads(text)
+                transit_s = max(0.0, arrived_s - snapshot["built_s"])
+                self.figures.snapshots += 1
+                self.figures.pose_ages_s.extend(d["pose_age_s"] + transit_s for d in snapshot["drones"].values()
+                                                if "pose_age_s" in d)
+            ws.send("drawn")
+            now = time.monotonic()
+            if now >= next_health:
+                self._poll("/api/health")
+                next_health = now + HEALTH_PERIOD_S
+            if now >= next_recordings:
+                self._poll("/api/recordings")
+                next_recordings = now + RECORDINGS_PERIOD_S
