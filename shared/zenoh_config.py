@@ -5,12 +5,15 @@ Default: client mode, multicast scouting off, connected to a router at tcp/127.0
 where a secured bus checks it (a Zenoh peer would listen on a random port of every interface and link
 to the other peers directly). A ``--zenoh-config FILE.json5`` is loaded first and
 the flags given on the command line override it; its mode and endpoints count unless a flag is given.
+
+Zenoh's own threads: one (``ZENOH_RUNTIME_DEFAULT``) unless ``ZENOH_RUNTIME`` is set, see below.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -24,6 +27,23 @@ DEFAULT_MODE = "client"
 MAX_MESSAGE_BYTES = 2 * 1024 * 1024
 """Zenoh's own limit on a message it will reassemble [bytes] (its default is 1 GiB): above the largest
 valid SwarmPath message (``max(MAX_BYTES)`` in shared/messages.py), far below what would hurt a host."""
+
+
+ZENOH_RUNTIME_ENV = "ZENOH_RUNTIME"
+ZENOH_RUNTIME_DEFAULT = ("(rx: (handover: app), tx: (handover: app), net: (handover: app), acc: (handover: app), "
+                         "app: (worker_threads: 1))")
+"""Zenoh's async work in one thread per process (its default: six threads, two of them receiving). Our
+processes send and receive a few hundred messages a second, and on this kind of machine every thread
+wake-up costs tens of microseconds: with one thread, the 50-drone stack's context switches halve (9,400 ->
+4,700 a second) and the router's CPU drops from 0.08 to 0.04-0.05 core (docs/speed.md). Callbacks only
+copy into a mailbox (shared/runtime.py), so nothing blocks that thread. A ``ZENOH_RUNTIME`` set in the
+environment (Zenoh's own RON syntax) is kept as it is."""
+
+
+def use_default_runtime() -> None:
+    """Set ``ZENOH_RUNTIME`` to :data:`ZENOH_RUNTIME_DEFAULT` unless it is set; call before the first session
+    opens (Zenoh reads it once, when it starts its runtime). Child processes inherit it."""
+    os.environ.setdefault(ZENOH_RUNTIME_ENV, ZENOH_RUNTIME_DEFAULT)
 
 
 class ZenohConfigError(ValueError):
@@ -46,7 +66,9 @@ _ZENOH_DEFAULT_MAX = 1 << 30
 
 def zenoh_config(connect: list[str] | None = None, listen: list[str] | None = None, mode: str | None = None,
                  config_file: str | None = None) -> zenoh.Config:
-    """Build a Zenoh config; a file's settings apply unless a flag overrides them."""
+    """Build a Zenoh config; a file's settings apply unless a flag overrides them (and Zenoh's threads, unless
+    already chosen: :func:`use_default_runtime`)."""
+    use_default_runtime()
     if config_file:
         if not Path(config_file).is_file():
             raise ZenohConfigError(f"{config_file}: no such Zenoh config file")

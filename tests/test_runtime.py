@@ -112,3 +112,44 @@ def test_a_shutdown_that_hangs_names_where_and_is_bounded(router: str) -> None:
     assert proc.returncode == 1, stderr
     assert elapsed >= SHUTDOWN_LIMIT_S - 0.1, f"stopped after {elapsed:.2f} s, before the limit: nothing hung?"
     assert "Timeout (" in stderr and "in undeclare" in stderr, stderr
+
+
+def _zenoh_threads(pid: int) -> set[str]:
+    """Names of ``pid``'s Zenoh runtime threads (``app-0``, ``rx-1``, ...: Zenoh names them after its runtimes)."""
+    from pathlib import Path
+
+    names = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+        except OSError:
+            continue
+        if name.split("-")[0] in ("app", "rx", "tx", "net", "acc"):
+            names.add(name)
+    return names
+
+
+def test_zenoh_works_on_one_thread_unless_the_environment_says_otherwise(router: str, gate_path) -> None:
+    """By default a service's Zenoh runs its async work on one thread (shared/zenoh_config.py
+    ZENOH_RUNTIME_DEFAULT: half the context switches); a ZENOH_RUNTIME of the user's own is kept."""
+    import os
+    import subprocess
+
+    base = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+    with open_session(router) as session:
+        live = Liveliness(session)
+        for instance, extra, expected in (("one", {}, {"app-0"}),  # (and app-N blocking-pool threads)
+                                          ("own", {"ZENOH_RUNTIME": "(rx: (worker_threads: 3))"}, {"rx-0", "rx-2"})):
+            proc = subprocess.Popen([sys.executable, "-m", "services.planner", "--connect", router, "--scenario",
+                                     str(gate_path), "--instance", instance, "--log-level", "WARNING"],
+                                    env={**base, **extra})
+            try:
+                assert live.wait(f"swarm/alive/planner/{instance}"), "the planner never became ready"
+                threads = _zenoh_threads(proc.pid)
+                if instance == "one":
+                    assert expected <= threads and all(t.startswith("app-") for t in threads), threads
+                else:
+                    assert expected <= threads and "tx-0" in threads, threads
+            finally:
+                proc.terminate()
+                assert proc.wait(timeout=10) == 0

@@ -26,6 +26,8 @@ class SimMocap:
         self.period_ns = int(1e9 / self.effects.rate_hz)
         self.next_capture_ns: int | None = None
         self.dropout_left = np.zeros(len(ids), dtype=int)
+        self._ids_array = np.array(self.ids, dtype=object)
+        self._rows_for: tuple[tuple[str, ...], np.ndarray] | None = None
         self.pending: deque[tuple[int, int, list[tuple[str, tuple[float, float, float]]]]] = deque()
         self.dropped = 0
 
@@ -36,21 +38,29 @@ class SimMocap:
             return
         behind = self.next_capture_ns is None or stamp_ns - self.next_capture_ns >= self.period_ns
         self.next_capture_ns = (stamp_ns if behind else self.next_capture_ns) + self.period_ns
-        truth = dict(zip(ids, positions, strict=True))
+        if len(ids) != len(positions):
+            raise ValueError(f"{len(ids)} ids but {len(positions)} positions")
+        rows = self._rows_of(ids)
         e = self.effects
         starts = self.rng.random(len(self.ids)) < e.dropout_prob
         noise = self.rng.normal(0.0, e.noise_m, (len(self.ids), 3)) if e.noise_m > 0 else np.zeros((len(self.ids), 3))
-        self.dropout_left = np.where((self.dropout_left == 0) & starts, e.dropout_burst, self.dropout_left)
-        frame = []
-        for k, drone in enumerate(self.ids):
-            if self.dropout_left[k] > 0:
-                self.dropout_left[k] -= 1
-                self.dropped += 1
-                continue
-            if drone in truth:
-                p = np.asarray(truth[drone]) + noise[k]
-                frame.append((drone, (float(p[0]), float(p[1]), float(p[2]))))
+        left = np.where((self.dropout_left == 0) & starts, e.dropout_burst, self.dropout_left)
+        missing = left > 0
+        self.dropped += int(np.count_nonzero(missing))
+        self.dropout_left = np.where(missing, left - 1, left)
+        shown = ~missing & (rows >= 0)
+        truth = np.array(positions, dtype=float).reshape(-1, 3)
+        seen = (truth[rows[shown]] + noise[shown]).tolist()
+        frame = list(zip(self._ids_array[shown].tolist(), map(tuple, seen), strict=True))
         self.pending.append((stamp_ns + int(e.latency_s * 1e9), stamp_ns, frame))
+
+    def _rows_of(self, ids: tuple[str, ...]) -> np.ndarray:
+        """For each tracked drone, its row in a truth sample listing ``ids`` (-1: not in it); the same ids
+        come with every sample, so this is worked out once."""
+        if self._rows_for is None or self._rows_for[0] != ids:
+            where = {drone: row for row, drone in enumerate(ids)}
+            self._rows_for = (ids, np.array([where.get(drone, -1) for drone in self.ids], dtype=int))
+        return self._rows_for[1]
 
     def due(self, now_ns: int) -> list[tuple[int, list[tuple[str, tuple[float, float, float]]]]]:
         """Frames whose latency has passed by ``now_ns``: (capture stamp [ns], [(id, position [m, world])])."""
