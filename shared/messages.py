@@ -407,8 +407,8 @@ _ROW_SIZES = {"vec3_list": 3, "quat_list": 4}
 def _floats_fine(values: Any, limit: float | None) -> bool:
     """True if every item of ``values`` is a float (not an int, a bool or anything else), finite and within
     ``limit``; a few C-level passes instead of a Python call per number."""
-    if set(map(type, values)) != {float} or not all(map(math.isfinite, values)):
-        return False
+    if set(map(type, values)) != {float} or not math.isfinite(sum(values)):  # a NaN or an infinity makes the
+        return False  # sum one; finite values whose sum overflows go to the item-by-item check, which takes them
     return limit is None or max(map(abs, values)) <= limit
 
 
