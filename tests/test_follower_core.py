@@ -162,3 +162,39 @@ def test_the_last_filter_never_brings_a_drone_closer_than_the_least_separation_t
     path = _straight_through([], 0.06, [(0.0, 0.0)], others=other)
     distance = np.linalg.norm(path[:, 0] - other[0], axis=1)
     assert distance.min() >= FollowerParams().min_separation - 1e-9
+
+
+def test_live_steps_are_rounded_to_10_us_and_their_discretisation_reused(monkeypatch) -> None:
+    """Leader stamps jitter by microseconds; a live step is rounded to STEP_RESOLUTION_NS so the impedance
+    link's matrix exponential is worked out once per distinct step, not once a tick, and the flight is the
+    same to a tenth of a millimetre as with the exact steps (mocap noise is 0.5 mm)."""
+    from services.follower import core, impedance
+    from services.follower.core import STEP_RESOLUTION_NS, rounded_step_s
+
+    assert rounded_step_s(0.01) == 0.01 and rounded_step_s(0.0100042) == 0.01
+    assert rounded_step_s(0.0100051) == 0.01001 and rounded_step_s(3e-6) == 3e-6  # never a zero step
+
+    sc = load_scenario(SCENARIOS / "gate.yaml")
+    rng = np.random.default_rng(1)
+    stamps = np.cumsum(TICK_NS + rng.integers(-300_000, 300_000, 1500))  # +-0.3 ms, to the nanosecond
+
+    def flight() -> np.ndarray:
+        leader, group = ApfLeader(sc), FollowerGroup(sc, list(sc.drone_ids))
+        leader.command("start")
+        out, previous = [], 0
+        for stamp in stamps:
+            tick = leader.step((int(stamp) - previous) / 1e9)
+            previous = int(stamp)
+            out.append(group.update(int(stamp), int(stamp), tick.position, tick.velocity).setpoint)
+        return np.array(out)
+
+    exponentials = []
+    real_expm = impedance.expm
+    monkeypatch.setattr(impedance, "expm", lambda a: exponentials.append(1) or real_expm(a))
+    rounded = flight()
+    distinct = len({round(int(d) / STEP_RESOLUTION_NS) for d in np.diff(stamps)})
+    assert len(exponentials) <= distinct + 1 < len(stamps) / 4, (len(exponentials), distinct)
+
+    monkeypatch.setattr(core, "rounded_step_s", lambda dt: dt)
+    exact = flight()
+    assert np.abs(rounded - exact).max() < 1e-4  # 0.03 mm measured over 15 s: the link pulls it back

@@ -48,7 +48,7 @@ from services.follower.flyable import (
     within_reach,
 )
 from services.follower.impedance import ImpedanceLink
-from shared.freshness import OrderedStream
+from shared.freshness import NS_PER_S, OrderedStream
 from shared.numeric import cap_norm, row_norm
 from shared.obstacles import ObstacleField
 from shared.scenario import DRONE_RADIUS_M, FollowerParams, ImpedanceParams, Scenario
@@ -60,6 +60,19 @@ BRAKE_PASSES = 3
 CLOSING_TOLERANCE_M = 1e-4
 """The last filter's closing test ignores a step closing a pair by less than this [m, per tick]: what three
 braking passes leave over, which would otherwise hold two drones beside a pole waiting for each other."""
+
+STEP_RESOLUTION_NS = 10_000
+"""A live follower's step (the difference of two leader stamps) is rounded to this [ns, 10 us]: the impedance
+link's exact discretisation (a matrix exponential, ~60 us) is then reused across ticks whose stamps jitter
+by microseconds (a few hundred distinct steps a flight instead of one per tick); the rounding, at most 5 us,
+is 0.05% of a 100 Hz tick and moves a flight by under 0.1 mm (0.03 mm over the gate with stamps jittering by
+0.3 ms: tests/test_follower_core.py). Offline steps (whole ticks) are multiples of it and unchanged."""
+
+
+def rounded_step_s(dt: float) -> float:
+    """``dt`` [s] to the nearest ``STEP_RESOLUTION_NS``, or ``dt`` itself if that would be no step at all."""
+    steps = round(dt * NS_PER_S / STEP_RESOLUTION_NS)
+    return steps * STEP_RESOLUTION_NS / NS_PER_S if steps > 0 else dt
 
 
 @dataclass(frozen=True)
@@ -305,6 +318,8 @@ class FollowerGroup:
         dt, self.last_drop = self.stream.accept(stamp_ns, now_ns, skew_ns)
         if self.last_drop is not None:
             return None
+        if dt is not None:
+            dt = rounded_step_s(dt)
         leader_position, leader_velocity = leader_position[None], leader_velocity[None]
         if dt is None:
             out = self.batch.start(leader_position)

@@ -13,6 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
+COEFFICIENT_CACHE_SIZE = 256
+"""Steps [s] whose discretisation a link keeps (a live follower's steps take a few hundred values, rounded to
+``STEP_RESOLUTION_NS`` in services/follower/core.py; an offline run's one)."""
+
 
 def expm(a: np.ndarray) -> np.ndarray:
     """Matrix exponential by scaling and squaring with an 18-term Taylor series."""
@@ -41,22 +45,26 @@ class ImpedanceLink:
                                                    for v in (mass, damping, stiffness))
         if min(self.mass.min(), self.damping.min(), self.stiffness.min()) <= 0:
             raise ValueError("impedance mass, damping and stiffness must all be positive")
-        self._dt = -1.0
-        self._phi = np.zeros((len(self.mass), 2, 2))
-        self._gamma = np.zeros((len(self.mass), 2))
+        self._coefficients_for: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _coefficients(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        if dt != self._dt:
-            for r, (m, d, k) in enumerate(zip(self.mass, self.damping, self.stiffness, strict=True)):
-                aug = np.zeros((3, 3))
-                aug[0, 1] = 1.0
-                aug[1, 0] = -k / m
-                aug[1, 1] = -d / m
-                aug[1, 2] = 1.0 / m
-                e = expm(aug * dt)
-                self._phi[r], self._gamma[r] = e[:2, :2], e[:2, 2]
-            self._dt = dt
-        return self._phi, self._gamma
+        """Phi (R, 2, 2) and Gamma (R, 2) for a step of ``dt`` [s], worked out once per distinct step."""
+        kept = self._coefficients_for.get(dt)
+        if kept is not None:
+            return kept
+        phi, gamma = np.zeros((len(self.mass), 2, 2)), np.zeros((len(self.mass), 2))
+        for r, (m, d, k) in enumerate(zip(self.mass, self.damping, self.stiffness, strict=True)):
+            aug = np.zeros((3, 3))
+            aug[0, 1] = 1.0
+            aug[1, 0] = -k / m
+            aug[1, 1] = -d / m
+            aug[1, 2] = 1.0 / m
+            e = expm(aug * dt)
+            phi[r], gamma[r] = e[:2, :2], e[:2, 2]
+        if len(self._coefficients_for) >= COEFFICIENT_CACHE_SIZE:
+            self._coefficients_for.clear()
+        self._coefficients_for[dt] = (phi, gamma)
+        return phi, gamma
 
     def step(self, x: np.ndarray, v: np.ndarray, force: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """State after ``dt`` [s] under constant ``force`` [N]: offset x [m], rate v [m/s], shape (R, ...)."""
