@@ -28,7 +28,6 @@ class PageFigures:
 
     snapshots: int = 0
     pose_ages_s: list[float] = field(default_factory=list)
-    polls: int = 0
     problem: str = ""
 
 
@@ -44,8 +43,7 @@ class PageClient:
         self._thread.start()
 
     def measure(self) -> None:
-        """Start keeping figures (the connection and polls run from the start)."""
-        self.figures = PageFigures()
+        """Start keeping figures (the connection and polls run from the start; a problem is kept whenever)."""
         self._measuring.set()
 
     def close(self) -> PageFigures:
@@ -56,8 +54,6 @@ class PageClient:
     def _poll(self, path: str) -> None:
         with urllib.request.urlopen(f"http://{self.base}{path}", timeout=2.0) as response:
             response.read()
-        if self._measuring.is_set():
-            self.figures.polls += 1
 
     def _run(self) -> None:
         deadline = time.monotonic() + CONNECT_TIMEOUT_S
