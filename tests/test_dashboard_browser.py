@@ -136,13 +136,16 @@ def test_the_page_survives_hostile_drone_ids(router: str, tmp_path: Path) -> Non
 
 PAGES = 3
 BIG_SWARM = 50
+BROWSER_NICE = 10
+"""The three pages' browser runs at this nice value (it stands in for operators' laptops, not this machine)."""
 API_AGE_P99_LIMIT_S = 0.100
 """Issue 12: with 50 drones and three pages open, pose ages in the API stay under this (p99)."""
-PAGE_AGE_MEDIAN_LIMIT_S = 0.25
+PAGE_AGE_MEDIAN_LIMIT_S = 0.5
 PAGE_AGE_P99_LIMIT_S = 1.0
-"""What the pages show, held here (the issue saw 6 s, growing): medians 17-85 ms and p99 51-338 ms measured;
-docs/speed.md says why not 100 ms p99 on this machine (the three pages' own rendering takes 0.8 of its 2
-cores)."""
+"""What the pages show, held here (the issue saw 6 s, growing): with the browser really at low priority
+(its session's group niced), medians 29-254 ms and p99 111-436 ms measured in 27 runs; docs/speed.md says
+why not 100 ms p99 on this machine (the three pages' own rendering wants 0.8 of its 2 cores and gets what
+the flight stack leaves)."""
 PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')]"
                 ".map(td => td.textContent).filter(t => t.endsWith(' ms')).map(t => parseFloat(t) / 1000)")
 
@@ -152,10 +155,10 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     the pose ages the API gives stay under 100 ms at the 99th percentile, and what the pages show never
     backs up (the issue saw poses 6 s old on one page, and growing: a backlog in ingestion and in the feed).
 
-    The browser runs on one core at low priority (taskset, nice 10): it stands in for operators' laptops, and
-    on this 2-core machine three software-rendered pages (0.8 of a core) otherwise take the CPU the flight
-    stack needs (safety landings followed in some runs). Starved, the pages draw later, never older
-    snapshots."""
+    The browser runs on one core at low priority (taskset, nice 10 for it and its session's autogroup): it
+    stands in for operators' laptops, and on this 2-core machine three software-rendered pages (0.8 of a
+    core) otherwise take the CPU the flight stack needs (safety holds followed in some runs). Starved, the
+    pages draw later, never older snapshots."""
     import subprocess
     import time
 
@@ -169,12 +172,18 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     scenario.write_text(yaml.safe_dump(bench_scenario(BIG_SWARM, 2.0)))
     browser_at_low_priority = tmp_path / "chromium"
     last_cpu = (os.cpu_count() or 1) - 1  # the browser on one core, at low priority: the rest is the stack's
-    browser_at_low_priority.write_text(f'#!/bin/sh\nexec taskset -c {last_cpu} nice -n 10 {CHROMIUM} "$@"\n')
+    # Playwright starts the browser in a session of its own: with the kernel's autogroups (on here) its nice
+    # value would count only inside that session, and the browser's group would get as much CPU as the whole
+    # flight stack's; so the session's own group is niced too
+    browser_at_low_priority.write_text(f'#!/bin/sh\necho {BROWSER_NICE} > /proc/self/autogroup 2>/dev/null\n'
+                                       f'exec taskset -c {last_cpu} nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
     browser_at_low_priority.chmod(0o755)
     port = free_port()
+    run_log = tmp_path / "run.log"
+    run_log_file = run_log.open("w")
     run = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(scenario), "--dashboard-port", str(port),
                             "--record", str(tmp_path / "fifty.mcap"), "--timeout", "90"],
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+                           stdout=run_log_file, stderr=subprocess.STDOUT, cwd=ROOT)
     api_ages: list[float] = []
     page_ages: list[list[float]] = [[] for _ in range(PAGES)]
     try:
@@ -189,7 +198,12 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
                 page.wait_for_selector(f"#drones tbody tr[data-drone='cf{BIG_SWARM}']")
             flown = False
             while run.poll() is None:  # the whole mission: until the drones are down again
-                drones = swarm(port)["drones"].values()
+                try:
+                    drones = swarm(port)["drones"].values()
+                except OSError:  # after the flight: the run stops its dashboard once the drones are down, maybe
+                    if flown:    # before a poll saw them all landed (its exit code below says how it ended)
+                        break
+                    raise
                 up = {d.get("status", {}).get("state") for d in drones} - {"landed", None}
                 flown = flown or bool(up)
                 if flown and not up:
@@ -200,11 +214,13 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
                         ages += page.evaluate(PAGE_AGES_JS)
                 time.sleep(0.1)
             browser.close()
-        assert run.wait(timeout=60) == 0, "the mission did not complete"
+        code = run.wait(timeout=60)
+        assert code == 0, f"the mission did not complete (exit {code}): {run_log.read_text()[-2000:]}"
     finally:
         if run.poll() is None:
             run.terminate()
             run.wait(timeout=30)
+        run_log_file.close()
     assert len(api_ages) > 20 * BIG_SWARM and all(len(ages) > 20 * BIG_SWARM for ages in page_ages)
     api_p99 = float(np.percentile(api_ages, 99))
     page_p50 = [float(np.percentile(ages, 50)) for ages in page_ages]

@@ -18,7 +18,7 @@ WAIT_S = 0.05
 
 
 class FollowerNode:
-    """Every leader tick is processed in order (dt comes from the ticks' stamps)."""
+    """Leader ticks are processed in order (dt comes from the ticks' stamps); behind, only the newest."""
 
     def __init__(self, ctx: ServiceContext, drone_ids: list[str]) -> None:
         assert ctx.scenario is not None
@@ -45,7 +45,8 @@ class FollowerNode:
         self._published_links = np.full(len(drone_ids), -2)
         self._link_turns = Turns(len(drone_ids), LINK_PERIOD_S)  # on the leader ticks' clock
 
-    def _on_leader(self, leader: m.LeaderState, key: str) -> None:
+    def _on_leader(self, leader: m.LeaderState, key: str) -> bool:
+        """One leader tick: the group steps and its setpoints go out; False if the tick was refused."""
         others = np.array([self.other_positions[d] for d in self.others
                            if d in self.other_positions and d in self.other_flying])
         now = wall_ns()
@@ -53,12 +54,13 @@ class FollowerNode:
                                 others.reshape(-1, 3), skew_ns=self.ctx.skew_ns(key, leader.stamp_ns, now))
         if out is None:
             self.ctx.drop_stale("leader tick", key, self.group.last_drop or "")
-            return
+            return False
         stamp = leader.stamp_ns  # a setpoint answers its leader tick: the radio bridge measures tick to setpoint
         self.setpoint_out.publish(m.SetpointBatch, stamp, ids=self.ids,
                                   positions=tuple(map(tuple, out.setpoint.tolist())),
                                   velocities=tuple(map(tuple, out.velocity.tolist())), yaws=self.yaws)
         self._publish_links(stamp, out.link, out.offset)
+        return True
 
     def _publish_links(self, stamp: int, links: np.ndarray, offsets: np.ndarray) -> None:
         """The links of the drones whose link changed, or whose turn it is (``LINK_PERIOD_S``)."""
@@ -108,10 +110,27 @@ class FollowerNode:
             # paced by the leader's ticks: the other drones' poses (thousands a second in a large swarm) are
             # read with each tick, not each woken for; poles and statuses without ticks every WAIT_S
             self.ctx.mailbox.queued_arrived.wait(WAIT_S)
-            latest, queued, arrived, queue_arrived = self.ctx.mailbox.take_timed()
-            self._on_latest(latest, arrived)
-            for (key, payload), arrival in zip(queued, queue_arrived, strict=True):
-                leader = self.ctx.decode(m.LeaderState, payload, key)
-                if leader is not None:
-                    self.ctx.observe("leader", key, leader, arrival)
-                    self._on_leader(leader, key)
+            self.serve_inbox()
+
+    def serve_inbox(self) -> None:
+        """Everything that arrived since the last call: the latest poses and statuses, then the leader ticks."""
+        latest, queued, arrived, queue_arrived = self.ctx.mailbox.take_timed()
+        self._on_latest(latest, arrived)
+        ticks = []
+        for (key, payload), arrival in zip(queued, queue_arrived, strict=True):
+            leader = self.ctx.decode(m.LeaderState, payload, key)
+            if leader is not None:
+                self.ctx.observe("leader", key, leader, arrival)
+                ticks.append((leader, key))
+        self._on_ticks(ticks)
+
+    def _on_ticks(self, ticks: list[tuple[m.LeaderState, str]]) -> None:
+        """Act on the newest tick the group accepts. Several waiting means this process fell behind (starved
+        of CPU, stopped): answering each in turn would keep every setpoint that far behind the leader
+        until the backlog is stale, so the older ones are skipped, one step spanning them (at most
+        ``MAX_STEP_S``), and counted as loop overruns. A newest tick refused (forged, out of order) leaves
+        the one before it to act on."""
+        for index in range(len(ticks) - 1, -1, -1):
+            if self._on_leader(*ticks[index]):
+                self.ctx.counters.loop_overruns += index
+                return

@@ -1,0 +1,71 @@
+"""The follower node over a fake context: a backlog of leader ticks (the process starved of CPU) is answered
+with the newest tick, not tick by tick."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from services.follower.core import FollowerGroup
+from services.follower.node import FollowerNode
+from shared import messages as m
+from shared.scenario import load_scenario
+from tests.conftest import SCENARIOS
+from tests.fake_context import fake_context
+
+MS = 1_000_000
+SETPOINTS = "swarm/follower/main/setpoints"
+LEADER = "swarm/leader/state"
+
+
+def _tick(stamp_ns: int, seq: int, x: float) -> m.LeaderState:
+    return m.LeaderState(stamp_ns=stamp_ns, seq=seq, position=(x, 0.0, 1.0), velocity=(0.4, 0.0, 0.0),
+                         phase="running", progress=0.0)
+
+
+def test_a_backlog_of_leader_ticks_is_answered_once_with_the_newest_and_counted() -> None:
+    """Measured in a starved run: the follower answered each waiting tick in turn, its setpoints stayed 0.5 s
+    behind the leader for 6 s (until ticks went stale) and every drone held position. Behind, it steps once
+    to the newest tick, a step spanning the ones it skipped."""
+    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    ctx, bus = fake_context("follower", scenario)
+    ids = list(scenario.drone_ids)
+    node = FollowerNode(ctx, ids)
+    start = time.time_ns() - 100 * MS
+    ticks = [_tick(start + k * 10 * MS, k, 0.004 * k) for k in range(6)]
+    bus.put(LEADER, m.encode(ticks[0]))
+    node.serve_inbox()
+    for tick in ticks[1:]:  # five ticks waiting at once
+        bus.put(LEADER, m.encode(tick))
+    node.serve_inbox()
+
+    batches = bus.messages(SETPOINTS, m.SetpointBatch)
+    assert [b.stamp_ns for b in batches] == [ticks[0].stamp_ns, ticks[-1].stamp_ns]
+    assert ctx.counters.loop_overruns == 4 and ctx.counters.stale_inputs == 0
+    assert ctx.meter is not None and ctx.meter.figures(time.time_ns())["leader"].lost == 0
+
+    reference = FollowerGroup(scenario, ids)  # the same two ticks, one 50 ms step between them
+    now = time.time_ns()
+    for tick in (ticks[0], ticks[-1]):
+        out = reference.update(tick.stamp_ns, now, np.array(tick.position), np.array(tick.velocity))
+    assert out is not None
+    assert np.allclose(np.array(batches[-1].positions), out.setpoint)
+
+
+def test_a_refused_newest_tick_leaves_the_one_before_it_to_act_on() -> None:
+    """A forged tick (stamped a second ago) arriving last in a backlog is dropped and counted; the newest good
+    tick is still answered."""
+    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    ctx, bus = fake_context("follower", scenario)
+    node = FollowerNode(ctx, list(scenario.drone_ids))
+    start = time.time_ns() - 50 * MS
+    good = [_tick(start + k * 10 * MS, k, 0.004 * k) for k in range(3)]
+    for tick in good:
+        bus.put(LEADER, m.encode(tick))
+    bus.put(LEADER, m.encode(_tick(start - 1_000 * MS, 3, 5.0)))
+    node.serve_inbox()
+
+    batches = bus.messages(SETPOINTS, m.SetpointBatch)
+    assert [b.stamp_ns for b in batches] == [good[-1].stamp_ns]
+    assert ctx.counters.stale_inputs == 1 and ctx.counters.loop_overruns == 2
