@@ -198,3 +198,21 @@ def test_live_steps_are_rounded_to_10_us_and_their_discretisation_reused(monkeyp
     monkeypatch.setattr(core, "rounded_step_s", lambda dt: dt)
     exact = flight()
     assert np.abs(rounded - exact).max() < 1e-4  # 0.03 mm measured over 15 s: the link pulls it back
+
+
+def test_a_ring_whose_slots_run_through_a_pole_gets_past_it() -> None:
+    """The benchmark's rings put one pole on the ring line. Drones packed closer than min_separation round it
+    each waited for the next (both drones of a closing pair stood), for good: bench-50 with a short course
+    and bench-16 never reached the goal offline (a live flight got through on its noise, once with a
+    collision). Now the drone behind waits and the one ahead goes on."""
+    import yaml
+
+    from shared.scenario import scenario_from_text
+    from swarmpath.bench import bench_scenario
+    from swarmpath.offline import OfflineBatch
+
+    for drones, seconds in ((16, 10.0), (50, 2.0)):
+        scenario = scenario_from_text(yaml.safe_dump(bench_scenario(drones, seconds)), f"bench-{drones}")
+        summary = OfflineBatch([scenario], time_limit_s=60.0).run()[0].summary
+        assert summary["reached_goal"] and summary["collisions"] == 0, (drones, summary["collisions"])
+        assert summary["completion_time_s"] < 20.0

@@ -29,7 +29,9 @@ another drone: setpoints never jump, and a quadrotor can follow them.
 **Last filter** (after deflection, spacing and the step cap, live and offline alike): a setpoint never
 enters any pole's keep-out (pole radius + ``DRONE_RADIUS_M``, the contact distance) nor comes closer than
 ``min_separation`` to another drone while approaching it. A step that would slides along the pole it
-meets; if it still would, the drone waits where it is (slows to a stop) rather than pass through.
+meets; if it still would, the drone waits where it is (slows to a stop) rather than pass through. Of two
+drones of the group whose steps together would close their pair, the one behind (along the leader's heading)
+waits and the one ahead goes on, so a queue packed round a pole unwinds from its head.
 """
 
 from __future__ import annotations
@@ -60,6 +62,10 @@ BRAKE_PASSES = 3
 CLOSING_TOLERANCE_M = 1e-4
 """The last filter's closing test ignores a step closing a pair by less than this [m, per tick]: what three
 braking passes leave over, which would otherwise hold two drones beside a pole waiting for each other."""
+
+YIELD_PASSES = 3
+"""Passes of the last filter in which only the drone behind, of a pair closing under ``min_separation``, waits
+(each pass can make another pair close: a drone that stops may be closed on from behind); then both wait."""
 
 STEP_RESOLUTION_NS = 10_000
 """A live follower's step (the difference of two leader stamps) is rounded to this [ns, 10 us]: the impedance
@@ -221,22 +227,49 @@ class FollowerBatch:
             step[r_idx, n_idx] = s
             still, _ = self._inside_poles(here + step)
             step[still & inside] = 0.0  # no safe point this tick: wait
-        for in_group in (True, False):  # a step closing a pair under min_separation waits
-            runs, drones, k = within_reach(around, in_group, row_norm(step), self.min_separation)
-            if len(runs) == 0:
-                continue
-            new = here + step
-            partner_then = here if in_group else around.partners[k]
-            partner_now = new if in_group else partner_then
-            dist_new = row_norm(new[runs, drones][:, None] - partner_now[runs])              # (A, K)
-            dist_old = around.dist[k][runs, drones]
-            closing = (dist_new < self.min_separation[runs]) & (dist_new < dist_old - CLOSING_TOLERANCE_M)
-            if in_group:
-                closing[np.arange(len(runs)), drones] = False
-            waiting = closing.any(axis=1)
-            if waiting.any():
-                step = step.copy()
-                step[runs[waiting], drones[waiting]] = 0.0
+        for passes, in_group in ((YIELD_PASSES, True), (0, False)):  # a step closing a pair under min_separation waits
+            step = self._wait_for_drones(step, around, in_group, passes)
+        return step
+
+    def _closing_pairs(self, step: np.ndarray, around: Neighbours, in_group: bool
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The drones (run and drone indices, (A,)) with a pair that ``step`` closes under ``min_separation``, and
+        which pairs (A, K): partners of the group move by their own steps, drones served elsewhere stay."""
+        runs, drones, k = within_reach(around, in_group, row_norm(step), self.min_separation)
+        if len(runs) == 0:
+            return runs, drones, np.zeros((0, 0), bool)
+        new = self.setpoint + step
+        partner_now = new if in_group else around.partners[k]
+        dist_new = row_norm(new[runs, drones][:, None] - partner_now[runs])                  # (A, K)
+        dist_old = around.dist[k][runs, drones]
+        closing = (dist_new < self.min_separation[runs]) & (dist_new < dist_old - CLOSING_TOLERANCE_M)
+        if in_group:
+            closing[np.arange(len(runs)), drones] = False
+        return runs, drones, closing
+
+    def _wait_for_drones(self, step: np.ndarray, around: Neighbours, in_group: bool, passes: int) -> np.ndarray:
+        """``step`` with the drones whose step closes a pair under ``min_separation`` standing still.
+
+        Within the group, for up to ``passes`` passes, only one drone of a closing pair waits: the one behind
+        (less far along the leader's heading; the lower index if level) unless its partner already stands, and
+        the pairs are checked again. Both waiting would hold a queue of drones packed closer than
+        ``min_separation`` (rounding a pole, say) still for good, each waiting for the next; the one ahead
+        going on undoes the queue from its head. Then every drone of a pair still closing waits."""
+        for yield_pass in range(passes + 1):
+            runs, drones, closing = self._closing_pairs(step, around, in_group)
+            if not closing.any():
+                break
+            if yield_pass < passes:
+                progress = np.einsum("rnk,rk->rn", self.setpoint[..., :2], self.heading)      # (R, N) [m]
+                mine, theirs = progress[runs, drones][:, None], progress[runs]                 # (A, 1), (A, N)
+                index = np.arange(closing.shape[1])
+                behind = (mine < theirs) | ((mine == theirs) & (drones[:, None] > index))
+                partner_stands = ~row_norm(step[runs]).astype(bool)                            # (A, N)
+                waiting = (closing & (behind | partner_stands)).any(axis=1)
+            else:
+                waiting = closing.any(axis=1)
+            step = step.copy()
+            step[runs[waiting], drones[waiting]] = 0.0
         return step
 
     def _flyable_velocity(self, desired: np.ndarray, dt: float, around: Neighbours) -> np.ndarray:
