@@ -8,6 +8,10 @@ import numpy as np
 
 from shared.scenario import Scenario
 
+LEGEND_MAX_DRONES = 10
+"""Drones named one by one in the legend up to this many; a larger swarm gets one entry (53 entries for 50
+drones took the whole figure and squeezed the plot to a stamp)."""
+
 
 def plot_trajectories(path: str | Path, scenario: Scenario, positions: np.ndarray, leader: np.ndarray | None,
                       title: str) -> None:
@@ -25,8 +29,10 @@ def plot_trajectories(path: str | Path, scenario: Scenario, positions: np.ndarra
         ax.add_patch(plt.Circle(o.center, o.r_imp, fill=False, color="tab:green", lw=0.8))
     if leader is not None and len(leader):
         ax.plot(leader[:, 0], leader[:, 1], "k--", lw=1, label="virtual leader")
+    named = len(scenario.drone_ids) <= LEGEND_MAX_DRONES
     for i, drone in enumerate(scenario.drone_ids):
-        ax.plot(positions[i, :, 0], positions[i, :, 1], lw=1.4, label=drone)
+        label = drone if named else (f"drones ({len(scenario.drone_ids)})" if i == 0 else None)
+        ax.plot(positions[i, :, 0], positions[i, :, 1], lw=1.4 if named else 0.8, label=label)
     starts, goals = scenario.start_slots(), scenario.goal_slots()
     ax.plot(starts[:, 0], starts[:, 1], "o", color="tab:gray", ms=5)
     ax.plot(goals[:, 0], goals[:, 1], "x", color="tab:red", ms=6)
