@@ -425,8 +425,17 @@ def run(args: argparse.Namespace) -> int:
         print(format_summary(summary))
     if failure is not None:
         return failure.code
-    if mission.lost or any(summary["safety_events"].values()):
-        lost = f"; lost mid-flight: {', '.join(mission.lost)}" if mission.lost else ""
-        print(f"swarmpath run: degraded mission: safety rules acted{lost}", file=sys.stderr)
-        return EXIT_DEGRADED
-    return EXIT_OK if summary["reached_goal"] and summary["collisions"] == 0 else EXIT_MISSION_FAILED
+    code, why = mission_outcome(summary, mission.lost)
+    if why:
+        print(f"swarmpath run: {why}", file=sys.stderr)
+    return code
+
+
+def mission_outcome(summary: dict, lost: list[str]) -> tuple[int, str]:
+    """The exit code of a mission flown to its end, and the line saying why it is not ``EXIT_OK`` (else "")."""
+    if lost or any(summary["safety_events"].values()):
+        lost_text = f"; lost mid-flight: {', '.join(lost)}" if lost else ""
+        return EXIT_DEGRADED, f"degraded mission: safety rules acted{lost_text}"
+    why = [*([] if summary["reached_goal"] else ["the goal was not reached"]),
+           *([f"{summary['collisions']} collision(s)"] if summary["collisions"] else [])]
+    return (EXIT_MISSION_FAILED, f"mission failed: {', '.join(why)}") if why else (EXIT_OK, "")

@@ -205,3 +205,19 @@ def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_f
     assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded))
     worst = max(max(abs(a - b) for a, b in zip(recorded[k], fresh[k], strict=True)) for k in common)
     assert worst < 1e-9, f"replayed setpoints differ from the recorded ones by up to {worst} m"
+
+
+def test_a_mission_that_ends_badly_says_why_in_one_line() -> None:
+    """A run that reached the goal late with two collisions exited 1 saying nothing on stderr (the summary went
+    to stdout, which a script may not show): the outcome now names what failed."""
+    from swarmpath.run import EXIT_DEGRADED, EXIT_MISSION_FAILED, EXIT_OK, mission_outcome
+
+    clean = {"reached_goal": True, "collisions": 0, "safety_events": {"cf1": [], "cf2": []}}
+    assert mission_outcome(clean, []) == (EXIT_OK, "")
+    assert mission_outcome({**clean, "collisions": 2}, []) == (EXIT_MISSION_FAILED, "mission failed: 2 collision(s)")
+    code, why = mission_outcome({**clean, "reached_goal": False, "collisions": 1}, [])
+    assert code == EXIT_MISSION_FAILED and why == "mission failed: the goal was not reached, 1 collision(s)"
+    held = {**clean, "safety_events": {"cf1": [{"time_s": 3.0, "reason": "safety: no setpoint"}], "cf2": []}}
+    assert mission_outcome(held, [])[0] == EXIT_DEGRADED
+    lost = mission_outcome(clean, ["follower/a"])
+    assert lost == (EXIT_DEGRADED, "degraded mission: safety rules acted; lost mid-flight: follower/a")
