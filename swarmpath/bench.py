@@ -250,6 +250,23 @@ with zenoh.open(zenoh_config(connect=[{endpoint!r}], mode="client")) as s:
 """
 
 
+PYTHON_LOOP_ITERATIONS = 10_000_000
+
+
+def python_loop_s(repeats: int = 3) -> float:
+    """This machine's speed now, as our services see it: the best of ``repeats`` timings of a pure-Python loop of
+    ``PYTHON_LOOP_ITERATIONS`` additions [s]. A shared machine's speed moves from hour to hour by more than
+    some budgets' margins: tables are compared with this beside them (the CPU figures scale with it)."""
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        total = 0
+        for i in range(PYTHON_LOOP_ITERATIONS):
+            total += i
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
 def floor(count: int = 2000) -> dict[str, float]:
     """A bare Zenoh round trip between two processes through a router: p50, p99, max of half of it [s]."""
     import queue
@@ -302,8 +319,10 @@ def _group_cpu(result: SizeResult) -> dict[str, float]:
 
 def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
     ms = lambda s: f"{s * 1000:.1f}"  # noqa: E731
+    speed = (f"; this machine now: a {PYTHON_LOOP_ITERATIONS:,}-addition Python loop in "
+             f"{floor_s['python_loop_s']:.2f} s" if "python_loop_s" in floor_s else "")
     lines = [f"floor (bare Zenoh, one way through a router): p50 {ms(floor_s['p50_s'])} / p99 {ms(floor_s['p99_s'])}"
-             f" / max {ms(floor_s['max_s'])} ms", "",
+             f" / max {ms(floor_s['max_s'])} ms{speed}", "",
              "| drones | dashboard | setpoint at radio p50/p99/max [ms] | pose at radio p50/p99/max [ms] | "
              "pose at followers p99 [ms] | p99 / floor | lost | late | CPU [cores] | by process [cores] | "
              "memory [MB] | safety events | page: snapshots/s, pose age p99 [ms] |",
@@ -352,7 +371,7 @@ def bench(args: argparse.Namespace) -> int:
         return 2
     import logging
     logging.basicConfig(level=logging.WARNING)
-    floor_s = floor()
+    floor_s = {**floor(), "python_loop_s": python_loop_s()}
     variants = (False, True) if args.both else (not args.no_dashboard,)
     results = []
     with tempfile.TemporaryDirectory(prefix="swarmpath-bench-") as tmp:

@@ -24,6 +24,7 @@ def test_bench_flies_four_drones_and_reports_latency_losses_cpu_and_a_page() -> 
     assert out.returncode == 0, out.stderr[-2000:]
     report = json.loads(out.stdout)
     assert 0 < report["floor"]["p50_s"] < 0.01 and report["floor"]["samples"] > 1000
+    assert 0.05 < report["floor"]["python_loop_s"] < 10.0  # the machine's speed, printed beside the figures
     (result,) = report["results"]
     assert result["problem"] == "" and result["safety_events"] == 0
     for name in ("radio:setpoint", "radio:pose", "follower:leader", "follower:pose"):
