@@ -251,7 +251,7 @@ class FollowerBatch:
         """``step`` with the drones whose step closes a pair under ``min_separation`` standing still.
 
         Within the group, for up to ``passes`` passes, only one drone of a closing pair waits: the one behind
-        (less far along the leader's heading; the lower index if level) unless its partner already stands, and
+        (less far along the leader's heading; the higher index if level) unless its partner already stands, and
         the pairs are checked again. Both waiting would hold a queue of drones packed closer than
         ``min_separation`` (rounding a pole, say) still for good, each waiting for the next; the one ahead
         going on undoes the queue from its head. Then every drone of a pair still closing waits."""

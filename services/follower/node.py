@@ -7,7 +7,7 @@ import numpy as np
 from services.follower.core import FollowerGroup
 from shared import messages as m
 from shared.clock import wall_ns
-from shared.freshness import FreshnessRule, PoleReports
+from shared.freshness import NS_PER_S, FreshnessRule, PoleReports
 from shared.runtime import ServiceContext
 from shared.turns import Turns
 
@@ -15,6 +15,9 @@ LINK_PERIOD_S = 1.0
 """A drone's link goes out when it changes (leader or which pole), else at least this often [s] (its offset);
 the drones' turns are spread over the period."""
 WAIT_S = 0.05
+CATCH_UP_AFTER_S = 0.1
+"""Waiting leader ticks spanning more than this [s] mean the follower fell behind: it answers the newest only.
+Within it (a tick or two of scheduling jitter) every tick is answered in turn, deterministically."""
 
 
 class FollowerNode:
@@ -125,11 +128,17 @@ class FollowerNode:
         self._on_ticks(ticks)
 
     def _on_ticks(self, ticks: list[tuple[m.LeaderState, str]]) -> None:
-        """Act on the newest tick the group accepts. Several waiting means this process fell behind (starved
-        of CPU, stopped): answering each in turn would keep every setpoint that far behind the leader
-        until the backlog is stale, so the older ones are skipped, one step spanning them (at most
-        ``MAX_STEP_S``), and counted as loop overruns. A newest tick refused (forged, out of order) leaves
-        the one before it to act on."""
+        """Answer each tick in turn (a replay then recomputes a recording's setpoints exactly), unless the
+        waiting ticks span more than ``CATCH_UP_AFTER_S``: this process fell behind (starved of CPU, stopped),
+        and answering each in turn would keep every setpoint that far behind the leader until the backlog is
+        stale. Then only the newest tick the group accepts is answered, one step spanning the skipped ones (at
+        most ``MAX_STEP_S``), and they count as loop overruns; a newest tick refused (forged, out of order)
+        leaves the one before it to act on."""
+        stamps = [leader.stamp_ns for leader, _ in ticks]
+        if len(ticks) < 2 or max(stamps) - min(stamps) <= CATCH_UP_AFTER_S * NS_PER_S:
+            for tick in ticks:
+                self._on_leader(*tick)
+            return
         for index in range(len(ticks) - 1, -1, -1):
             if self._on_leader(*ticks[index]):
                 self.ctx.counters.loop_overruns += index
