@@ -18,6 +18,8 @@ from tests.conftest import ROOT, SCENARIOS
 from tests.zenoh_helpers import Liveliness, open_session, wait_until
 
 CHROMIUM = Path("/usr/bin/chromium")
+UPDATE_FIGURES = "SWARMPATH_UPDATE_FIGURES"
+"""Set to 1 to have the page's test write docs/dashboard.png (the README's picture)."""
 TOKEN = "browser-test-token"
 pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="no /usr/bin/chromium (make test installs it as root)")
 
@@ -77,7 +79,12 @@ def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path)
             assert rows.count() == 4 and page.locator("#drones tbody tr.ok").count() == 4
             page.wait_for_function("[...document.querySelectorAll('#drones tbody tr td:nth-child(6)')]"
                                    ".every(td => / Hz$/.test(td.textContent))")  # the mocap bridge's body rates
-            page.screenshot(path=str(ROOT / "docs" / "dashboard.png"))
+            # the README's picture is rewritten only when asked (SWARMPATH_UPDATE_FIGURES=1): a test run
+            # leaves the work tree as it found it
+            asked = os.environ.get(UPDATE_FIGURES) == "1"
+            picture = ROOT / "docs" / "dashboard.png" if asked else tmp_path / "page.png"
+            page.screenshot(path=str(picture))
+            assert picture.stat().st_size > 10_000  # a drawn page, not an empty one
 
             page.click("button[data-cmd=land]")
             assert wait_until(lambda: states(port) == {"landed"}, 20)
