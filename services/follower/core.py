@@ -255,12 +255,14 @@ class FollowerBatch:
         the pairs are checked again. Both waiting would hold a queue of drones packed closer than
         ``min_separation`` (rounding a pole, say) still for good, each waiting for the next; the one ahead
         going on undoes the queue from its head. Then every drone of a pair still closing waits."""
+        progress: np.ndarray | None = None  # (R, N) [m] along the heading: worked out once, if a pair closes
         for yield_pass in range(passes + 1):
             runs, drones, closing = self._closing_pairs(step, around, in_group)
             if not closing.any():
                 break
             if yield_pass < passes:
-                progress = np.einsum("rnk,rk->rn", self.setpoint[..., :2], self.heading)      # (R, N) [m]
+                if progress is None:
+                    progress = np.einsum("rnk,rk->rn", self.setpoint[..., :2], self.heading)
                 mine, theirs = progress[runs, drones][:, None], progress[runs]                 # (A, 1), (A, N)
                 index = np.arange(closing.shape[1])
                 behind = (mine < theirs) | ((mine == theirs) & (drones[:, None] > index))
