@@ -98,3 +98,49 @@ def test_goal_scaled_repulsion_holds_a_point_off_a_pole_where_the_papers_law_doe
             b.step(0.01)
         stop[law] = float(np.linalg.norm(b.position[0]))
     assert stop["paper"] < 0.2 and stop["goal_scaled"] > 0.5
+
+
+def _distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Each point's distance [m] to the nearest point of ``path`` (both (K, 3))."""
+    return np.linalg.norm(points[:, None, :2] - path[None, :, :2], axis=2).min(axis=1)
+
+
+def test_a_path_preview_reuses_what_is_still_ahead_and_stays_the_fields_path() -> None:
+    """Once a second along whole flights the planner's preview is the part of the last plan still ahead
+    (planning costs ~a hundred probe steps): the same route as a fresh plan, to within the reuse tolerance,
+    ending on the goal, with few fresh plans."""
+    from services.planner.core import PATH_REUSE_TOLERANCE_M
+
+    for name in ("gate", "cluttered"):
+        sc = load_scenario(SCENARIOS / f"{name}.yaml")
+        leader, fresh = ApfLeader(sc), ApfLeader(sc)
+        leader.command("start")
+        tick, previews = leader.step(0.0), 0
+        for step in range(6000):
+            if step % 100 == 0:
+                shown = leader.preview()
+                fresh.batch.position[:] = leader.batch.position
+                planned = fresh.batch.preview(0, 0.05, 400)
+                np.testing.assert_allclose(shown[0], leader.batch.positions3()[0])
+                np.testing.assert_allclose(shown[-1, :2], sc.goal, atol=1e-6)
+                assert _distance_to_path(shown, planned).max() <= 2 * PATH_REUSE_TOLERANCE_M, (name, step)
+                previews += 1
+            tick = leader.step(0.01)
+            if tick.phase == "reached":
+                break
+        assert tick.phase == "reached", name
+        assert previews >= 10 and leader.plans <= previews // 2, (name, leader.plans, previews)
+
+
+def test_a_leader_off_its_previewed_path_or_a_moved_pole_gets_a_fresh_plan() -> None:
+    sc = load_scenario(SCENARIOS / "gate.yaml")
+    leader = ApfLeader(sc)
+    leader.preview()
+    leader.preview()
+    assert leader.plans == 1  # nothing changed: reused
+    leader.batch.position[0] += [0.0, 0.5]  # half a metre off the path (as after an escape round a pole)
+    shown = leader.preview()
+    assert leader.plans == 2 and _distance_to_path(shown[:1], shown[1:]).max() < 0.06  # planned from here
+    assert leader.move_obstacle("gate_left", (sc.obstacles[0].center[0], sc.obstacles[0].center[1] + 0.2))
+    leader.preview()
+    assert leader.plans == 3

@@ -44,6 +44,9 @@ IDLE, RUNNING, PAUSED, REACHED = range(4)
 STALL_WINDOW_S = 1.0
 STALL_PROGRESS = 0.25
 ESCAPE_S = 3.0
+PATH_REUSE_TOLERANCE_M = 0.1
+"""The leader's path preview is reused (the part still ahead) while the leader is within this of it and no
+pole has moved by more than this since it was planned; otherwise it is planned afresh."""
 
 
 @dataclass(frozen=True)
@@ -243,6 +246,17 @@ def scenario_guide(scenario: Scenario) -> Guide:
                  scenario.formation.radius, bounds)
 
 
+@dataclass
+class _PlannedPath:
+    """A preview as planned: its points (K, 3) [m, world], the poles' centres then (M, 2) [m], what it was
+    asked for, and the index of the point the leader was last nearest."""
+
+    points: np.ndarray
+    centers: np.ndarray
+    request: tuple[float, int]
+    passed: int = 0
+
+
 class ApfLeader:
     """One virtual leader for one scenario (what the planner node runs)."""
 
@@ -251,6 +265,9 @@ class ApfLeader:
         self.batch = ApfBatch(np.array([scenario.start]), np.array([scenario.goal]),
                               ObstacleField.from_runs([scenario.obstacles]), [scenario.planner],
                               np.array([scenario.altitude]), escape, [scenario_guide(scenario)])
+        self._planned: _PlannedPath | None = None
+        self.plans = 0
+        """How many previews were planned afresh (the others reused the part still ahead)."""
 
     @property
     def phase(self) -> str:
@@ -273,5 +290,22 @@ class ApfLeader:
         return LeaderTick(positions[0], velocities[0], self.phase, float(self.batch.progress()[0]))
 
     def preview(self, step_m: float = 0.05, max_points: int = 400) -> np.ndarray:
-        """The path the field would take from the current position, (K, 3) [m, world]."""
-        return self.batch.preview(0, step_m, max_points)
+        """The path the field would take from the current position, (K, 3) [m, world]: the current position,
+        then the part still ahead of the last planned path while the leader keeps to it (within
+        ``PATH_REUSE_TOLERANCE_M``, no pole moved more than that, enough of it left); else planned afresh
+        (a plan steps a probe leader some hundred times: a fifth of the planner's CPU when made every second)."""
+        kept = self._planned
+        if kept is not None and kept.request == (step_m, max_points):
+            moved = row_norm(self.batch.field.centers[0] - kept.centers)
+            if not moved.size or moved.max() <= PATH_REUSE_TOLERANCE_M:
+                ahead = row_norm(kept.points[kept.passed:, :2] - self.position)
+                nearest = kept.passed + int(ahead.argmin())
+                left = len(kept.points) - nearest - 1
+                truncated = len(kept.points) >= max_points
+                if ahead.min() <= PATH_REUSE_TOLERANCE_M and (not truncated or left >= max_points // 2):
+                    kept.passed = nearest
+                    return np.vstack([self.batch.positions3()[0], kept.points[nearest + 1:]])
+        points = self.batch.preview(0, step_m, max_points)
+        self._planned = _PlannedPath(points, self.batch.field.centers[0].copy(), (step_m, max_points))
+        self.plans += 1
+        return points
