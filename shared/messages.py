@@ -4,6 +4,9 @@ Each type is a frozen dataclass whose fields carry their kind, unit, frame and b
 in ``dataclasses.field`` metadata. From that one definition come:
 
 * ``encode(msg)``: a msgpack map ``{"v": SCHEMA_VERSION, "stamp_ns": ..., "seq": ..., <fields>}``;
+  the swarm-wide messages' per-drone rows (frames, setpoint batches, simulator truth) go as one block of
+  little-endian float64 each (``*_rows`` kinds: msgpack ``bin``, row-major), and are NumPy arrays in Python
+  (read-only, float64, one row per drone);
 * ``decode(cls, payload)``: validation of untrusted bytes (wrong types, missing fields,
   NaN/inf, absurd magnitudes, non-msgpack) raising :class:`DecodeError`, never anything else;
 * ``json_schema(cls)``: the JSON schema the recorder stores in MCAP for that type.
@@ -23,8 +26,12 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, TypeVar
 
 import msgpack
+import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""Version 2 carries the swarm-wide messages' rows as float64 blocks (version 1: nested lists; still read,
+so recordings made before stay readable)."""
+READABLE_VERSIONS = (1, 2)
 
 MAX_STRING = 256
 MAX_LIST = 10_000
@@ -96,16 +103,51 @@ class Pose(Message):
     TYPE: ClassVar[str] = "Pose"
 
 
-@dataclass(frozen=True, slots=True)
-class MocapFrame(Message):
+ROW_WIDTHS = {"vec3_rows": 3, "quat_rows": 4, "float_rows": 1}
+"""Field kinds carried as a float64 block, and how many numbers make one drone's row."""
+_ROW_DTYPE = np.dtype("<f8")
+
+
+def _as_rows(value: Any, width: int) -> np.ndarray:
+    """``value`` (an array or a sequence of rows) as a read-only float64 array, (N, width) or (N,) if 1."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable \
+            and value.ndim == (1 if width == 1 else 2):
+        return value  # decoded, or already a message's
+    rows = np.array(value, dtype=np.float64)  # a copy: the message owns its rows
+    rows = rows.reshape(-1) if width == 1 else rows.reshape(-1, width)
+    rows.flags.writeable = False
+    return rows
+
+
+class _RowsMessage:
+    """For messages with ``*_rows`` fields: rows become read-only arrays, and equality compares them."""
+
+    __slots__ = ()
+
+    def __post_init__(self) -> None:
+        for name, width in _row_fields(type(self)):
+            object.__setattr__(self, name, _as_rows(getattr(self, name), width))
+
+    def __eq__(self, other: object) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        rows = dict(_row_fields(type(self)))
+        return all(np.array_equal(getattr(self, n), getattr(other, n)) if n in rows
+                   else getattr(self, n) == getattr(other, n) for n in _field_order(type(self)))
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MocapFrame(_RowsMessage, Message):
     """One motion-capture frame: every drone seen in it, at one capture time (the stamp). A drone not seen
     is not listed. Every service reads poses from frames (one message per frame, not one per drone); the
     mocap bridge also publishes them per drone as ``Pose`` only when asked (``--per-drone-poses``)."""
 
     ids: tuple[str, ...] = _spec("str_list", "drone ids, same order as positions and orientations")
-    positions: tuple[Vec3, ...] = _spec("vec3_list", "drone positions [m, world]", POSITION_LIMIT_M)
-    orientations: tuple[Quat, ...] = _spec("quat_list", "attitude quaternions (x, y, z, w) [world from body]",
-                                           1.0 + 1e-6)
+    positions: np.ndarray = _spec("vec3_rows", "drone positions (N, 3) [m, world]", POSITION_LIMIT_M)
+    orientations: np.ndarray = _spec("quat_rows", "attitude quaternions (x, y, z, w) (N, 4) [world from body]",
+                                     1.0 + 1e-6)
 
     TYPE: ClassVar[str] = "MocapFrame"
     MAX_BYTES: ClassVar[int] = MAX_LIST * 192
@@ -118,8 +160,8 @@ class MocapFrame(Message):
 
     def poses(self) -> list[tuple[str, Pose]]:
         """Each drone's ``Pose`` (with this frame's stamp and seq)."""
-        return [(d, Pose(stamp_ns=self.stamp_ns, seq=self.seq, position=p, orientation=q))
-                for d, p, q in zip(self.ids, self.positions, self.orientations, strict=True)]
+        return [(d, Pose(stamp_ns=self.stamp_ns, seq=self.seq, position=tuple(p), orientation=tuple(q)))
+                for d, p, q in zip(self.ids, self.positions.tolist(), self.orientations.tolist(), strict=True)]
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,16 +175,16 @@ class Setpoint(Message):
     TYPE: ClassVar[str] = "Setpoint"
 
 
-@dataclass(frozen=True, slots=True)
-class SetpointBatch(Message):
+@dataclass(frozen=True, slots=True, eq=False)
+class SetpointBatch(_RowsMessage, Message):
     """What a follower process asks each of its drones to be at now: one message per leader tick for the
     drones it serves, on ``{ns}/follower/{instance}/setpoints`` (the radio bridge also takes a single
     ``Setpoint`` per drone, from tools and tests)."""
 
     ids: tuple[str, ...] = _spec("str_list", "drone ids, same order as the other lists")
-    positions: tuple[Vec3, ...] = _spec("vec3_list", "desired positions [m, world]", POSITION_LIMIT_M)
-    velocities: tuple[Vec3, ...] = _spec("vec3_list", "desired velocities [m/s, world]", VELOCITY_LIMIT_MPS)
-    yaws: tuple[float, ...] = _spec("float_list", "desired yaws [rad, world, about z]", 4 * math.pi)
+    positions: np.ndarray = _spec("vec3_rows", "desired positions (N, 3) [m, world]", POSITION_LIMIT_M)
+    velocities: np.ndarray = _spec("vec3_rows", "desired velocities (N, 3) [m/s, world]", VELOCITY_LIMIT_MPS)
+    yaws: np.ndarray = _spec("float_rows", "desired yaws (N,) [rad, world, about z]", 4 * math.pi)
 
     TYPE: ClassVar[str] = "SetpointBatch"
     MAX_BYTES: ClassVar[int] = MAX_LIST * 192
@@ -155,8 +197,9 @@ class SetpointBatch(Message):
 
     def setpoints(self) -> list[tuple[str, Setpoint]]:
         """Each drone's ``Setpoint`` (with this batch's stamp and seq)."""
-        return [(d, Setpoint(stamp_ns=self.stamp_ns, seq=self.seq, position=p, velocity=v, yaw=y))
-                for d, p, v, y in zip(self.ids, self.positions, self.velocities, self.yaws, strict=True)]
+        return [(d, Setpoint(stamp_ns=self.stamp_ns, seq=self.seq, position=tuple(p), velocity=tuple(v), yaw=y))
+                for d, p, v, y in zip(self.ids, self.positions.tolist(), self.velocities.tolist(),
+                                      self.yaws.tolist(), strict=True)]
 
 
 DRONE_STATES = ("landed", "taking_off", "flying", "landing", "emergency")
@@ -215,13 +258,13 @@ class Command(Message):
     MAX_BYTES: ClassVar[int] = 64 * 1024
 
 
-@dataclass(frozen=True, slots=True)
-class SimTruth(Message):
+@dataclass(frozen=True, slots=True, eq=False)
+class SimTruth(_RowsMessage, Message):
     """Ground truth of every simulated drone, one message per simulator step."""
 
     ids: tuple[str, ...] = _spec("str_list", "drone ids, same order as positions and velocities")
-    positions: tuple[Vec3, ...] = _spec("vec3_list", "true positions [m, world]", POSITION_LIMIT_M)
-    velocities: tuple[Vec3, ...] = _spec("vec3_list", "true velocities [m/s, world]", VELOCITY_LIMIT_MPS)
+    positions: np.ndarray = _spec("vec3_rows", "true positions (N, 3) [m, world]", POSITION_LIMIT_M)
+    velocities: np.ndarray = _spec("vec3_rows", "true velocities (N, 3) [m/s, world]", VELOCITY_LIMIT_MPS)
 
     TYPE: ClassVar[str] = "SimTruth"
     MAX_BYTES: ClassVar[int] = MAX_LIST * 128
@@ -313,6 +356,13 @@ def _field_names(cls: type[Message]) -> frozenset[str]:
     return frozenset(_field_order(cls))
 
 
+@functools.cache
+def _row_fields(cls: type) -> tuple[tuple[str, int], ...]:
+    """``cls``'s fields carried as float64 blocks, with their row widths."""
+    return tuple((f.name, ROW_WIDTHS[f.metadata["kind"]]) for f in dataclasses.fields(cls)
+                 if f.metadata["kind"] in ROW_WIDTHS)
+
+
 def to_dict(msg: Message) -> dict[str, Any]:
     """Field name -> value (lists stay tuples): what ``dataclasses.asdict`` gives for these flat messages,
     without its deep copy (a tenth of the cost)."""
@@ -320,8 +370,11 @@ def to_dict(msg: Message) -> dict[str, Any]:
 
 
 def encode(msg: Message) -> bytes:
-    """Serialise ``msg`` to its msgpack wire form."""
-    return msgpack.packb({"v": SCHEMA_VERSION, **to_dict(msg)}, use_bin_type=True)
+    """Serialise ``msg`` to its msgpack wire form (rows as float64 blocks)."""
+    body = {"v": SCHEMA_VERSION, **to_dict(msg)}
+    for name, _ in _row_fields(type(msg)):
+        body[name] = body[name].astype(_ROW_DTYPE, copy=False).tobytes()
+    return msgpack.packb(body, use_bin_type=True)
 
 
 class OversizeError(DecodeError):
@@ -342,15 +395,15 @@ def decode(cls: type[M], payload: bytes) -> M:
     check_size(cls, len(payload))
     try:
         body = msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=False,
-                               max_str_len=MAX_STRING * 4, max_bin_len=0, max_ext_len=0,
-                               max_array_len=MAX_LIST, max_map_len=MAX_MAP_KEYS)
+                               max_str_len=MAX_STRING * 4, max_bin_len=len(payload) if _row_fields(cls) else 0,
+                               max_ext_len=0, max_array_len=MAX_LIST, max_map_len=MAX_MAP_KEYS)
     except Exception as exc:  # msgpack raises several unrelated types on garbage
         raise DecodeError(f"not msgpack ({type(exc).__name__})") from None
     if not isinstance(body, dict):
         raise DecodeError(f"expected a map, got {type(body).__name__}")
     version = body.get("v")
-    if version != SCHEMA_VERSION or isinstance(version, bool):
-        raise DecodeError(f"schema version {version!r}, expected {SCHEMA_VERSION}")
+    if version not in READABLE_VERSIONS or isinstance(version, bool):
+        raise DecodeError(f"schema version {version!r}, expected {SCHEMA_VERSION} (or 1)")
     names = _field_names(cls)
     unknown = [k for k in body if k != "v" and k not in names]
     if unknown:
@@ -359,7 +412,7 @@ def decode(cls: type[M], payload: bytes) -> M:
     for f in dataclasses.fields(cls):
         if f.name not in body:
             raise DecodeError(f"missing field {f.name!r}")
-        values[f.name] = _validate(f.name, body[f.name], f.metadata)
+        values[f.name] = _validate(f.name, body[f.name], f.metadata, version)
     msg = cls(**values)
     check = getattr(msg, "_check", None)
     if check is not None:
@@ -428,8 +481,35 @@ def _list_fast(kind: str, value: Any, limit: float | None) -> bool:
     return _floats_fine(tuple(itertools.chain.from_iterable(value)), limit)
 
 
-def _validate(name: str, value: Any, meta: Any) -> Any:
+_V1_ROW_KINDS = {"vec3_rows": "vec3_list", "quat_rows": "quat_list", "float_rows": "float_list"}
+"""How version 1 carried each row kind."""
+
+
+def _rows(name: str, value: Any, width: int, limit: float | None) -> np.ndarray:
+    """A float64 block: whole rows, every number finite and within ``limit``; a read-only array."""
+    if type(value) is not bytes:
+        raise DecodeError(f"{name}: expected a block of float64 (msgpack bin), got {type(value).__name__}")
+    if len(value) % (8 * width):
+        raise DecodeError(f"{name}: {len(value)} bytes are not whole rows of {width} float64")
+    rows = np.frombuffer(value, dtype=_ROW_DTYPE)
+    if len(rows) > MAX_LIST * width:
+        raise DecodeError(f"{name}: more than {MAX_LIST} rows")
+    if not np.isfinite(rows).all():
+        raise DecodeError(f"{name}: not finite")
+    if limit is not None and rows.size and float(np.abs(rows).max()) > limit:
+        raise DecodeError(f"{name}: magnitude {float(np.abs(rows).max()):g} exceeds {limit:g}")
+    rows = rows.astype(np.float64, copy=False)  # native byte order (the same array on a little-endian host)
+    rows.flags.writeable = False
+    return rows if width == 1 else rows.reshape(-1, width)
+
+
+def _validate(name: str, value: Any, meta: Any, version: int = SCHEMA_VERSION) -> Any:
     kind, limit = meta["kind"], meta["limit"]
+    if kind in ROW_WIDTHS:
+        if version == 1:  # a recording made before rows were blocks: checked as the lists they were
+            listed = _validate(name, value, {**meta, "kind": _V1_ROW_KINDS[kind]}, version)
+            return _as_rows(listed if listed else np.empty((0, ROW_WIDTHS[kind])), ROW_WIDTHS[kind])
+        return _rows(name, value, ROW_WIDTHS[kind], limit)
     if kind in _FAST_LIST_KINDS and _list_fast(kind, value, limit):
         return value
     if kind == "uint":
@@ -481,6 +561,12 @@ _JSON_KINDS: dict[str, dict[str, Any]] = {
     "float_list": {"type": "array", "items": {"type": "number"}},
     "quat_list": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
     "uint_list": {"type": "array", "items": {"type": "integer", "minimum": 0}},
+    "vec3_rows": {"type": "string", "contentEncoding": "binary",
+                  "contentMediaType": "application/x-float64-le; rows of 3, row-major"},
+    "quat_rows": {"type": "string", "contentEncoding": "binary",
+                  "contentMediaType": "application/x-float64-le; rows of 4, row-major"},
+    "float_rows": {"type": "string", "contentEncoding": "binary",
+                   "contentMediaType": "application/x-float64-le"},
     "enum_list": {"type": "array", "items": {"type": "string"}},
 }
 

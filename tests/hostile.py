@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from collections.abc import Callable
 from typing import Any
 
@@ -44,7 +45,8 @@ def template(cls: type[m.Message], now_ns: int) -> dict[str, Any]:
     """A valid wire map of ``cls`` stamped ``now_ns``."""
     example = {"uint": 0, "float": 0.5, "vec3": (0.0, 0.0, 1.0), "quat": (0.0, 0.0, 0.0, 1.0), "str": "x",
                "str_list": ("cf1",), "vec3_list": ((0.0, 0.0, 1.0),), "float_list": (100.0,), "uint_list": (1,),
-               "quat_list": ((0.0, 0.0, 0.0, 1.0),)}
+               "quat_list": ((0.0, 0.0, 0.0, 1.0),), "vec3_rows": struct.pack("<3d", 0.0, 0.0, 1.0),
+               "quat_rows": struct.pack("<4d", 0.0, 0.0, 0.0, 1.0), "float_rows": struct.pack("<d", 0.0)}
     body: dict[str, Any] = {"v": m.SCHEMA_VERSION}
     for f in dataclasses.fields(cls):
         kind = f.metadata["kind"]
@@ -77,7 +79,7 @@ def hostile_payload(draw: st.DrawFn, cls: type[m.Message] | None) -> tuple[str, 
         field, value = draw(st.sampled_from(names)), draw(st.sampled_from(INVALID_VALUES))
         return kind, lambda now: _pack({**template(cls, now), field: value})
     if kind == "version":
-        version = draw(st.sampled_from([0, 2, 255, "1", None, 1.5]))
+        version = draw(st.sampled_from([0, m.SCHEMA_VERSION + 1, 255, "1", None, 1.5, True]))
         return kind, lambda now: _pack({**template(cls, now), "v": version})
     if kind == "missing":
         field = draw(st.sampled_from(names))

@@ -6,6 +6,7 @@ import math
 from unittest import mock
 
 import msgpack
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -147,6 +148,9 @@ def test_every_type_s_largest_valid_message_fits_its_byte_limit(cls: type[m.Mess
             big[f.name] = ((-1.0,) * 4,) * count
         elif f.metadata["kind"] == "uint_list":
             big[f.name] = (m.MAX_INT,) * count
+        elif f.metadata["kind"] in m.ROW_WIDTHS:
+            width = m.ROW_WIDTHS[f.metadata["kind"]]
+            big[f.name] = np.full((count, width) if width > 1 else count, -f.metadata["limit"] * 0.999)
     if cls is m.Command:
         big["command"] = "takeoff"
     msg = cls(**big)
@@ -162,9 +166,10 @@ _ITEMS = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.
 @given(rows=st.lists(st.lists(_ITEMS, min_size=2, max_size=5), max_size=6),
        ids=st.lists(st.one_of(st.text(max_size=300), st.integers(-5, 5)), max_size=6))
 def test_the_fast_list_check_agrees_with_the_item_by_item_one(rows: list, ids: list) -> None:
-    """A list field (a frame's ids and positions) is accepted by the C-speed check only when the item-by-item
-    check would accept it too, and decodes to the same message; anything else gets the same error."""
-    body = {"v": m.SCHEMA_VERSION, "stamp_ns": 1, "seq": 2, "ids": ids, "positions": rows,
+    """A list field (a frame's ids, and its positions as version 1 recordings carry them) is accepted by the
+    C-speed check only when the item-by-item check would accept it too, and decodes to the same message;
+    anything else gets the same error."""
+    body = {"v": 1, "stamp_ns": 1, "seq": 2, "ids": ids, "positions": rows,
             "orientations": [[0.0, 0.0, 0.0, 1.0]] * len(rows)}
     payload = msgpack.packb(body)
 
@@ -178,3 +183,75 @@ def test_the_fast_list_check_agrees_with_the_item_by_item_one(rows: list, ids: l
     with mock.patch.object(m, "_FAST_LIST_KINDS", frozenset()):
         slow = outcome()
     assert fast == slow
+
+
+def _frame_v1(ids: list[str], positions: list[list[float]], orientations: list[list[float]]) -> bytes:
+    """A frame as schema version 1 wrote it (rows as nested lists): what recordings made before hold."""
+    return msgpack.packb({"v": 1, "stamp_ns": 5, "seq": 6, "ids": ids, "positions": positions,
+                          "orientations": orientations})
+
+
+def test_version_1_rows_as_lists_read_as_the_same_message_as_version_2_blocks() -> None:
+    ids, positions, orientations = ["cf1", "cf2"], [[1.0, -2.0, 0.5], [3.25, 0.0, 1.0]], [[0.0, 0.0, 0.0, 1.0]] * 2
+    old = m.decode(m.MocapFrame, _frame_v1(ids, positions, orientations))
+    new = m.MocapFrame(stamp_ns=5, seq=6, ids=tuple(ids), positions=positions, orientations=orientations)
+    assert old == new and m.decode(m.MocapFrame, m.encode(new)) == new
+    assert msgpack.unpackb(m.encode(new))["v"] == m.SCHEMA_VERSION == 2
+    assert type(msgpack.unpackb(m.encode(new))["positions"]) is bytes
+    assert old.positions.shape == (2, 3) and old.orientations.shape == (2, 4)
+    assert m.decode(m.MocapFrame, _frame_v1([], [], [])).positions.shape == (0, 3)
+
+
+def test_a_message_owns_read_only_rows() -> None:
+    source = np.array([[1.0, 2.0, 3.0]])
+    batch = m.SetpointBatch(stamp_ns=1, seq=0, ids=("cf1",), positions=source, velocities=[(0.0, 0.0, 0.0)],
+                            yaws=[0.0])
+    source[0, 0] = 99.0  # the sender's array moves on; the message does not
+    assert batch.positions[0, 0] == 1.0
+    with pytest.raises(ValueError):
+        batch.positions[0, 0] = 5.0
+    decoded = m.decode(m.SetpointBatch, m.encode(batch))
+    with pytest.raises(ValueError):
+        decoded.velocities[0, 1] = 1.0
+    assert decoded.setpoints() == [("cf1", m.Setpoint(stamp_ns=1, seq=0, position=(1.0, 2.0, 3.0),
+                                                      velocity=(0.0, 0.0, 0.0), yaw=0.0))]
+
+
+def _frame_v2(**fields: object) -> bytes:
+    body = {"v": 2, "stamp_ns": 5, "seq": 6, "ids": ["cf1"], "positions": np.array([1.0, 2.0, 3.0]).tobytes(),
+            "orientations": np.array([0.0, 0.0, 0.0, 1.0]).tobytes(), **fields}
+    return msgpack.packb(body, use_bin_type=True)
+
+
+@pytest.mark.parametrize(("fields", "says"), [
+    ({"positions": np.array([1.0, 2.0]).tobytes()}, "not whole rows"),
+    ({"positions": np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).tobytes()}, "differ in length"),
+    ({"positions": np.array([1.0, np.nan, 3.0]).tobytes()}, "not finite"),
+    ({"positions": np.array([1.0, np.inf, 3.0]).tobytes()}, "not finite"),
+    ({"positions": np.array([1.0, 2e3, 3.0]).tobytes()}, "exceeds"),
+    ({"orientations": np.array([0.0, 0.0, 0.0, 1.5]).tobytes()}, "exceeds"),
+    ({"positions": [[1.0, 2.0, 3.0]]}, "expected a block of float64"),
+    ({"positions": b""}, "differ in length"),
+    ({"v": 1}, "expected a list"),  # version 1 never carried blocks
+])
+def test_a_bad_row_block_is_refused_and_named(fields: dict, says: str) -> None:
+    with pytest.raises(m.DecodeError, match=says):
+        m.decode(m.MocapFrame, _frame_v2(**fields))
+
+
+def test_binary_is_refused_outside_the_row_blocks() -> None:
+    body = msgpack.packb({"v": 2, "stamp_ns": 1, "seq": 0, "position": b"\0" * 24, "orientation": [0, 0, 0, 1]},
+                         use_bin_type=True)
+    with pytest.raises(m.DecodeError, match="not msgpack"):
+        m.decode(m.Pose, body)
+
+
+@settings(max_examples=200, deadline=None)
+@given(rows=st.lists(st.tuples(*[st.floats(-1e3, 1e3, allow_subnormal=True)] * 3), max_size=60))
+def test_row_blocks_carry_every_float_to_the_bit(rows: list[tuple[float, float, float]]) -> None:
+    ids = tuple(f"cf{i}" for i in range(len(rows)))
+    truth = m.SimTruth(stamp_ns=1, seq=0, ids=ids, positions=rows or np.empty((0, 3)),
+                       velocities=np.zeros((len(rows), 3)))
+    back = m.decode(m.SimTruth, m.encode(truth))
+    assert back == truth
+    assert np.array_equal(back.positions.view(np.int64), np.array(rows or np.empty((0, 3))).view(np.int64))

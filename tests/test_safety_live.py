@@ -40,7 +40,7 @@ def test_a_50_m_per_s_feed_forward_does_not_fly_a_live_drone_out_of_the_arena(ro
             session.put("swarm/cmd", m.encode(m.Command(stamp_ns=time.time_ns(), seq=0, command="takeoff",
                                                          drones=("cf1",))))
             assert wait_until(lambda: status.get("cf1") is not None and status["cf1"].state == "flying", 15, changed)
-            hover = truth[-1].positions[0]
+            hover = tuple(truth[-1].positions[0].tolist())
             pub = session.declare_publisher("swarm/drone/cf1/setpoint")
             deadline = time.monotonic() + 4.0
             seq = 0

@@ -39,11 +39,13 @@ class FollowerNode:
         ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
         ctx.measure("leader", *(("pose",) if self.others else ()))
         self.other_set = frozenset(self.others)
-        self.other_positions: dict[str, tuple[float, float, float]] = {}
+        self.other_positions: dict[str, np.ndarray] = {}
+        """Per drone another process serves, its last position (3,) [m, world]."""
         self.other_flying: set[str] = set()
         self.setpoint_out = ctx.outlet(ctx.keys.setpoint_batch(ctx.instance))
         self.ids = tuple(drone_ids)
-        self.yaws = (0.0,) * len(drone_ids)
+        self.yaws = np.zeros(len(drone_ids))
+        self.yaws.flags.writeable = False  # shared by every batch (a message's rows are read-only)
         self.link_out = {d: ctx.outlet(ctx.keys.link(d)) for d in drone_ids}
         self._published_links = np.full(len(drone_ids), -2)
         self._link_turns = Turns(len(drone_ids), LINK_PERIOD_S)  # on the leader ticks' clock
@@ -59,9 +61,8 @@ class FollowerNode:
             self.ctx.drop_stale("leader tick", key, self.group.last_drop or "")
             return False
         stamp = leader.stamp_ns  # a setpoint answers its leader tick: the radio bridge measures tick to setpoint
-        self.setpoint_out.publish(m.SetpointBatch, stamp, ids=self.ids,
-                                  positions=tuple(map(tuple, out.setpoint.tolist())),
-                                  velocities=tuple(map(tuple, out.velocity.tolist())), yaws=self.yaws)
+        self.setpoint_out.publish(m.SetpointBatch, stamp, ids=self.ids, positions=out.setpoint,
+                                  velocities=out.velocity, yaws=self.yaws)
         self._publish_links(stamp, out.link, out.offset)
         return True
 

@@ -33,24 +33,30 @@ NOT_READY_LOG_PERIOD_S = 5.0
 
 
 class _Rows:
-    """Per-drone rows gathered from this tick's messages: drone index and two 3- or 4-vectors each."""
+    """Per-drone rows gathered from this tick's messages: drone index and two rows (N, 3) or (N, 4) each."""
 
     def __init__(self) -> None:
-        self.idx: list[int] = []
-        self.first: list[tuple[float, ...]] = []
-        self.second: list[tuple[float, ...]] = []
+        self.idx: list[np.ndarray] = []
+        self.first: list[np.ndarray] = []
+        self.second: list[np.ndarray] = []
 
-    def add(self, index: dict[str, int], ids: tuple[str, ...], first: tuple, second: tuple) -> None:
+    def add(self, index: dict[str, int], ids: tuple[str, ...], first: np.ndarray, second: np.ndarray) -> None:
         """The rows of the drones in ``ids`` this bridge flies (``index``: id -> drone index); others ignored."""
-        for drone_id, a, b in zip(ids, first, second, strict=True):
-            i = index.get(drone_id)
-            if i is not None:
-                self.idx.append(i)
-                self.first.append(a)
-                self.second.append(b)
+        where = np.fromiter((index.get(drone_id, -1) for drone_id in ids), dtype=int, count=len(ids))
+        ours = where >= 0
+        if ours.all():
+            self.idx.append(where)
+            self.first.append(first)
+            self.second.append(second)
+        elif ours.any():
+            self.idx.append(where[ours])
+            self.first.append(first[ours])
+            self.second.append(second[ours])
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return np.array(self.idx), np.array(self.first, dtype=float), np.array(self.second, dtype=float)
+        if len(self.idx) == 1:
+            return self.idx[0], self.first[0], self.second[0]
+        return np.concatenate(self.idx), np.concatenate(self.first), np.concatenate(self.second)
 
 
 class RadioNode:
@@ -116,7 +122,7 @@ class RadioNode:
                 sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
                 if sp is not None:
                     self.ctx.observe("setpoint", key, sp, arrived[key])
-                    setpoints.add(self.drones.index, (drone_id,), (sp.position,), (sp.velocity,))
+                    setpoints.add(self.drones.index, (drone_id,), np.array([sp.position]), np.array([sp.velocity]))
         if poses.idx:
             self.core.poses(*poses.arrays(), now_s)
         if setpoints.idx:
@@ -164,9 +170,8 @@ class RadioNode:
             self._declare_ready_when_backend_is(now_s)
         truth = self.drones.truth()
         if truth is not None and self.truth_out is not None:
-            self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids,
-                                   positions=tuple(map(tuple, truth.positions.tolist())),
-                                   velocities=tuple(map(tuple, truth.velocities.tolist())))
+            self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids, positions=truth.positions,
+                                   velocities=truth.velocities)
         self._publish_status(now_s, now_ns, self._snapshots())
 
     def run(self) -> None:
