@@ -21,6 +21,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -267,6 +268,25 @@ def python_loop_s(repeats: int = 3) -> float:
     return best
 
 
+WAKE_PERIOD_S = 0.005
+WAKES = 100
+
+
+def wake_cost_us(repeats: int = 3) -> float:
+    """What one timed wait and wake-up costs this process now [us of CPU]: the best of ``repeats`` runs of
+    ``WAKES`` waits of ``WAKE_PERIOD_S`` on an event nobody sets (as a service's loop sleeps to its next
+    tick). Every service wakes hundreds of times a second, and on this VM a wake-up's price moves from hour to
+    hour far more than a pure-Python loop's: most of the stack's CPU figures move with this one."""
+    idle = threading.Event()
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.process_time()
+        for _ in range(WAKES):
+            idle.wait(WAKE_PERIOD_S)
+        best = min(best, (time.process_time() - start) / WAKES * 1e6)
+    return best
+
+
 def floor(count: int = 2000) -> dict[str, float]:
     """A bare Zenoh round trip between two processes through a router: p50, p99, max of half of it [s]."""
     import queue
@@ -321,6 +341,8 @@ def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
     ms = lambda s: f"{s * 1000:.1f}"  # noqa: E731
     speed = (f"; this machine now: a {PYTHON_LOOP_ITERATIONS:,}-addition Python loop in "
              f"{floor_s['python_loop_s']:.2f} s" if "python_loop_s" in floor_s else "")
+    if "wake_cost_us" in floor_s:
+        speed += f", a timed wait's wake-up {floor_s['wake_cost_us']:.0f} us of CPU"
     lines = [f"floor (bare Zenoh, one way through a router): p50 {ms(floor_s['p50_s'])} / p99 {ms(floor_s['p99_s'])}"
              f" / max {ms(floor_s['max_s'])} ms{speed}", "",
              "| drones | dashboard | setpoint at radio p50/p99/max [ms] | pose at radio p50/p99/max [ms] | "
@@ -371,7 +393,7 @@ def bench(args: argparse.Namespace) -> int:
         return 2
     import logging
     logging.basicConfig(level=logging.WARNING)
-    floor_s = {**floor(), "python_loop_s": python_loop_s()}
+    floor_s = {**floor(), "python_loop_s": python_loop_s(), "wake_cost_us": wake_cost_us()}
     variants = (False, True) if args.both else (not args.no_dashboard,)
     results = []
     with tempfile.TemporaryDirectory(prefix="swarmpath-bench-") as tmp:

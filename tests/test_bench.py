@@ -25,6 +25,7 @@ def test_bench_flies_four_drones_and_reports_latency_losses_cpu_and_a_page() -> 
     report = json.loads(out.stdout)
     assert 0 < report["floor"]["p50_s"] < 0.01 and report["floor"]["samples"] > 1000
     assert 0.05 < report["floor"]["python_loop_s"] < 10.0  # the machine's speed, printed beside the figures
+    assert 0.1 < report["floor"]["wake_cost_us"] < 5000.0  # and a wake-up's price, which moves the CPU figures
     (result,) = report["results"]
     assert result["problem"] == "" and result["safety_events"] == 0
     for name in ("radio:setpoint", "radio:pose", "follower:leader", "follower:pose"):
