@@ -150,9 +150,13 @@ API_AGE_P99_LIMIT_S = 0.100
 PAGE_AGE_MEDIAN_LIMIT_S = 0.5
 PAGE_AGE_P99_LIMIT_S = 1.0
 """What the pages show, held here (the issue saw 6 s, growing): with the browser really at low priority
-(its session's group niced), medians 29-254 ms and p99 111-436 ms measured in 27 runs; docs/speed.md says
-why not 100 ms p99 on this machine (the three pages' own rendering wants 0.8 of its 2 cores and gets what
-the flight stack leaves)."""
+(its session's group niced), medians 29-254 ms and p99 111-436 ms measured in 27 runs (ninth session);
+since each canvas is drawn at its displayed size (tenth), p99 49-280 ms in a quiet hour, 101-329 in a slow
+one; docs/speed.md says why not 100 ms p99 on this machine (the three pages' own rendering wants 0.6 of its
+2 cores and gets what the flight stack leaves)."""
+API_POLL_PERIOD_S = 0.1
+"""The API's pose ages are sampled this often through the flight, on a thread of their own (a percentile over
+time, not over the few polls the pages' slower loop made, where one stall of the machine was over 1 %)."""
 PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')]"
                 ".map(td => td.textContent).filter(t => t.endsWith(' ms')).map(t => parseFloat(t) / 1000)")
 
@@ -167,6 +171,7 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     core) otherwise take the CPU the flight stack needs (safety holds followed in some runs). Starved, the
     pages draw later, never older snapshots."""
     import subprocess
+    import threading
     import time
 
     import numpy as np
@@ -193,6 +198,23 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
                            stdout=run_log_file, stderr=subprocess.STDOUT, cwd=ROOT)
     api_ages: list[float] = []
     page_ages: list[list[float]] = [[] for _ in range(PAGES)]
+    polling, flown, landed = threading.Event(), threading.Event(), threading.Event()
+
+    def poll_api() -> None:  # every drone's pose age while any is up, at a steady rate; and when they land
+        while not polling.wait(API_POLL_PERIOD_S):
+            try:
+                drones = swarm(port)["drones"].values()
+            except OSError:  # the run stops its dashboard once the drones are down, maybe before a poll saw
+                landed.set()  # them all landed (its exit code below says how the mission ended)
+                return
+            if {d.get("status", {}).get("state") for d in drones} - {"landed", None}:
+                flown.set()
+                api_ages.extend(d["pose_age_s"] for d in drones if "pose_age_s" in d)
+            elif flown.is_set():
+                landed.set()
+                return
+
+    poller = threading.Thread(target=poll_api, daemon=True)
     try:
         assert wait_until(lambda: _answers(port), 60), "the dashboard never answered"
         with sync_playwright() as p:
@@ -203,36 +225,29 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
             for page in pages:
                 page.goto(f"http://127.0.0.1:{port}/")
                 page.wait_for_selector(f"#drones tbody tr[data-drone='cf{BIG_SWARM}']")
-            flown = False
-            while run.poll() is None:  # the whole mission: until the drones are down again
-                try:
-                    drones = swarm(port)["drones"].values()
-                except OSError:  # after the flight: the run stops its dashboard once the drones are down, maybe
-                    if flown:    # before a poll saw them all landed (its exit code below says how it ended)
-                        break
-                    raise
-                up = {d.get("status", {}).get("state") for d in drones} - {"landed", None}
-                flown = flown or bool(up)
-                if flown and not up:
-                    break
-                if flown:
-                    api_ages += [d["pose_age_s"] for d in drones if "pose_age_s" in d]
+            poller.start()
+            while run.poll() is None and not landed.is_set():  # the whole mission: until the drones are down
+                if flown.is_set():
                     for ages, page in zip(page_ages, pages, strict=True):
                         ages += page.evaluate(PAGE_AGES_JS)
                 time.sleep(0.1)
+            polling.set()
+            poller.join(timeout=10)
             browser.close()
         code = run.wait(timeout=60)
         assert code == 0, f"the mission did not complete (exit {code}): {run_log.read_text()[-2000:]}"
     finally:
+        polling.set()
         if run.poll() is None:
             run.terminate()
             run.wait(timeout=30)
         run_log_file.close()
-    assert len(api_ages) > 20 * BIG_SWARM and all(len(ages) > 20 * BIG_SWARM for ages in page_ages)
+    assert len(api_ages) > 100 * BIG_SWARM and all(len(ages) > 20 * BIG_SWARM for ages in page_ages)
     api_p99 = float(np.percentile(api_ages, 99))
     page_p50 = [float(np.percentile(ages, 50)) for ages in page_ages]
     page_p99 = [float(np.percentile(ages, 99)) for ages in page_ages]
-    print(f"pose age: API p99 {api_p99 * 1e3:.0f} ms; pages p50 {', '.join(f'{a * 1e3:.0f}' for a in page_p50)} ms, "
+    print(f"pose age: API p99 {api_p99 * 1e3:.0f} ms ({len(api_ages)} samples); "
+          f"pages p50 {', '.join(f'{a * 1e3:.0f}' for a in page_p50)} ms, "
           f"p99 {', '.join(f'{a * 1e3:.0f}' for a in page_p99)} ms")
     assert api_p99 < API_AGE_P99_LIMIT_S, f"API pose age p99 {api_p99 * 1e3:.0f} ms"
     assert max(page_p50) < PAGE_AGE_MEDIAN_LIMIT_S, f"page pose age median {max(page_p50) * 1e3:.0f} ms"
