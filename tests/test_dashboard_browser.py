@@ -33,6 +33,18 @@ def states(port: int) -> set[str]:
     return {d.get("status", {}).get("state") for d in swarm(port)["drones"].values()}
 
 
+BUTTONS_CLIPPED_JS = """[...document.querySelectorAll('#drones tbody button')].filter(b => {
+  const r = b.getBoundingClientRect(), cell = b.parentElement.getBoundingClientRect();
+  const section = document.getElementById('drones').parentElement.getBoundingClientRect();
+  return r.width < 20 || r.right > Math.min(cell.right, section.right) + 0.5 || r.left < cell.left - 0.5
+    || b.parentElement.scrollWidth > b.parentElement.clientWidth;  // overflowing: drawn as an ellipsis
+}).map(b => b.closest('tr').dataset.drone + ' ' + b.textContent)"""
+"""Each drone's row buttons that are cut off by their cell or stick out of the table's section (none: [])."""
+CELLS_CUT_JS = """[...document.querySelectorAll('#drones tbody td:not(:nth-child(8)):not(:last-child)')]
+  .filter(td => td.scrollWidth > td.clientWidth + 1).map(td => td.closest('tr').dataset.drone + ' ' + td.textContent)"""
+"""Each drone's cells whose text does not fit (the safety reason, free text, may be shortened)."""
+
+
 def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path) -> None:
     from playwright.sync_api import sync_playwright
 
@@ -86,10 +98,15 @@ def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path)
             page.screenshot(path=str(picture))
             assert picture.stat().st_size > 10_000  # a drawn page, not an empty one
 
+            # each drone's own land and stop buttons are whole on the page (the stop was once clipped to a dot)
+            assert page.evaluate(BUTTONS_CLIPPED_JS) == [], page.evaluate(BUTTONS_CLIPPED_JS)
+            assert page.evaluate(CELLS_CUT_JS) == [], page.evaluate(CELLS_CUT_JS)
             page.click("button[data-cmd=land]")
             assert wait_until(lambda: states(port) == {"landed"}, 20)
             page.wait_for_function("[...document.querySelectorAll('#drones tbody tr td:nth-child(2)')]"
                                    ".every(td => td.textContent === 'landed')")
+            page.click("#drones tbody tr[data-drone='cf2'] button.danger")  # that drone's own emergency stop
+            assert wait_until(lambda: swarm(port)["drones"]["cf2"]["status"]["state"] == "emergency", 10)
             browser.close()
     finally:
         procs.stop()
