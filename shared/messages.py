@@ -507,8 +507,7 @@ def _validate(name: str, value: Any, meta: Any, version: int = SCHEMA_VERSION) -
     kind, limit = meta["kind"], meta["limit"]
     if kind in ROW_WIDTHS:
         if version == 1:  # a recording made before rows were blocks: checked as the lists they were
-            listed = _validate(name, value, {**meta, "kind": _V1_ROW_KINDS[kind]}, version)
-            return _as_rows(listed if listed else np.empty((0, ROW_WIDTHS[kind])), ROW_WIDTHS[kind])
+            return _as_rows(_validate(name, value, {**meta, "kind": _V1_ROW_KINDS[kind]}, version), ROW_WIDTHS[kind])
         return _rows(name, value, ROW_WIDTHS[kind], limit)
     if kind in _FAST_LIST_KINDS and _list_fast(kind, value, limit):
         return value

@@ -121,8 +121,8 @@ class MissionWatch:
         self.clocks = SenderClocks()
         self.leader: m.LeaderState | None = None
         self.status: dict[str, m.DroneStatus] = {}
-        self.position: dict[str, np.ndarray] = {}  # per drone, its last position (3,) [m, world]
-        """Each drone's latest position [m, world] in a mocap frame."""
+        self.position: dict[str, np.ndarray] = {}
+        """Each drone's latest position (3,) [m, world] in a mocap frame."""
         self._next_look_s = 0.0
 
     def refresh(self, period_s: float) -> None:
