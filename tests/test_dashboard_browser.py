@@ -172,8 +172,11 @@ since each canvas is drawn at its displayed size (tenth), p99 49-280 ms in a qui
 one; docs/speed.md says why not 100 ms p99 on this machine (the three pages' own rendering wants 0.6 of its
 2 cores and gets what the flight stack leaves)."""
 API_POLL_PERIOD_S = 0.1
-"""The API's pose ages are sampled this often through the flight, on a thread of their own (a percentile over
-time, not over the few polls the pages' slower loop made, where one stall of the machine was over 1 %)."""
+"""The API's pose ages are sampled this often through the flight, on a thread of their own: a percentile over
+time (90-110 polls of a ~10 s flight here), not over the ~50 polls the pages' slower loop made, where one
+stall of the machine was 2 % of them."""
+API_MIN_POLLS = 50
+"""Fewer polls of every drone than this and the percentile would say little (CI's machine made 95)."""
 PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')]"
                 ".map(td => td.textContent).filter(t => t.endsWith(' ms')).map(t => parseFloat(t) / 1000)")
 
@@ -259,7 +262,8 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
             run.terminate()
             run.wait(timeout=30)
         run_log_file.close()
-    assert len(api_ages) > 100 * BIG_SWARM and all(len(ages) > 20 * BIG_SWARM for ages in page_ages)
+    # enough to speak of: a flight of ~10 s gives ~90 polls of every drone (a poll waits 0.1 s after the last)
+    assert len(api_ages) > API_MIN_POLLS * BIG_SWARM and all(len(ages) > 20 * BIG_SWARM for ages in page_ages)
     api_p99 = float(np.percentile(api_ages, 99))
     page_p50 = [float(np.percentile(ages, 50)) for ages in page_ages]
     page_p99 = [float(np.percentile(ages, 99)) for ages in page_ages]
