@@ -287,6 +287,12 @@ class ServiceContext:
         """What to add to a stamp on ``key`` to put it on this clock (:class:`~shared.freshness.SenderClocks`)."""
         return self.clocks.skew_ns(key, stamp_ns, now_ns)
 
+    def drop_bad(self, what: str, where: str, reason: str, count: int = 1) -> None:
+        """Count ``count`` bad inputs that did not come as a message (a motion-capture system's bodies, say) and
+        log them (rate-limited)."""
+        self.counters.bad_inputs += count
+        self._bad_log.warning(f"dropped {what} from {where[:120]}", reason)
+
     def drop_stale(self, what: str, key: str, reason: str) -> None:
         """Count and log (rate-limited) a valid message not acted on for its stamp or its claim."""
         self.counters.stale_inputs += 1

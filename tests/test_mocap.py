@@ -19,13 +19,14 @@ MS = 1_000_000
 
 
 def frames(mocap: SimMocap, seconds: float, truth_hz: float = 500.0) -> list[tuple[int, int, list]]:
-    """Feed truth at ``truth_hz`` for ``seconds``; (release time, stamp, frame) of every frame."""
+    """Feed truth at ``truth_hz`` for ``seconds``; (release time, stamp, [(id, position)]) of every frame."""
     out = []
     step = int(1e9 / truth_hz)
+    truth = np.array([(1.0, 2.0, 1.0), (0.0, 0.0, 1.0)])
     for k in range(int(seconds * truth_hz)):
         now = k * step
-        mocap.capture(now, ("cf1", "cf2"), ((1.0, 2.0, 1.0), (0.0, 0.0, 1.0)))
-        out += [(now, stamp, frame) for stamp, frame in mocap.due(now)]
+        mocap.capture(now, ("cf1", "cf2"), truth)
+        out += [(now, frame.stamp_ns, [(b.name, b.position) for b in frame.bodies]) for frame in mocap.due(now)]
     return out
 
 

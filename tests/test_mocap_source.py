@@ -75,7 +75,7 @@ class ScriptedSource:
         pass
 
     def frames(self, now_ns: int) -> list[Frame]:
-        due = [Frame(t, tuple(b)) for t, b in self.script if t <= now_ns]
+        due = [Frame.of_bodies(t, b) for t, b in self.script if t <= now_ns]
         self.script = [(t, b) for t, b in self.script if t > now_ns]
         return due
 
@@ -138,3 +138,46 @@ def test_the_bridge_streams_the_mock_system_onto_the_bus(router: str) -> None:
     assert codes["mocap"] == 0
     assert got["pose"][-1].position == pytest.approx((-3.6, 1.5, 0.0))
     assert abs(got["pose"][-1].stamp_ns - time.time_ns()) < 2e9
+
+
+def test_a_body_no_message_may_carry_is_dropped_and_counted_and_the_rest_of_its_frame_goes_out(caplog) -> None:
+    """A system's glitch (a NaN, a position 5 km off, a quaternion component above 1) must not make every
+    reader refuse the whole frame: that body is left out (a bad input), the others are published."""
+    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    ctx, bus = fake_context("mocap", scenario)
+    t0 = time.time_ns()
+    nan = float("nan")
+    glitches = [[Body("cf2", (nan, 2.1, 0.0))], [Body("cf2", (5000.0, 2.1, 0.0))],
+                [Body("cf2", (-3.0, 2.1, 0.0), (0.0, 0.0, 1.5, 0.5))],
+                [Body("cf2", (-3.0, 2.1, 0.0)), Body("gate_left", (float("inf"), 0.65, 0.0))]]
+    script = [(k * 0.01, [Body("cf1", (-3.6, 1.5, 0.0)), *glitch, Body("stray", (nan, nan, nan))])
+              for k, glitch in enumerate(glitches)]
+    node = MocapNode(ctx, ["cf1", "cf2"], ScriptedSource(script, t0))
+    with caplog.at_level(logging.WARNING):
+        for k in range(len(glitches)):
+            node.step(t0 + int(k * 0.01e9))
+    frames = bus.messages("swarm/mocap/main/frame", m.MocapFrame)  # each decodes: a reader accepts them
+    assert [f.ids for f in frames] == [("cf1",), ("cf1",), ("cf1",), ("cf1", "cf2")]
+    assert frames[3].positions.tolist() == [[-3.6, 1.5, 0.0], [-3.0, 2.1, 0.0]]
+    assert "swarm/obstacle/gate_left/pose" not in bus.published
+    assert ctx.counters.bad_inputs == 4, "the stray body is not ours to count"
+    assert any("dropped bodies" in r.message and "cf2" in r.message for r in caplog.records)
+    states, _, _ = node.body_states(t0 + int(0.04e9))
+    assert dict(zip(node.expected, states, strict=True))["cf2"] == "tracked"  # seen whole in the last frame
+
+
+def test_a_name_twice_in_a_frame_goes_out_once() -> None:
+    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    ctx, bus = fake_context("mocap", scenario)
+    t0 = time.time_ns()
+    script = [(0.0, [Body("cf1", (-3.6, 1.5, 0.0)), Body("cf1", (9.0, 9.0, 0.0)), Body("cf2", (-3.0, 2.1, 0.0))])]
+    MocapNode(ctx, ["cf1", "cf2"], ScriptedSource(script, t0)).step(t0)
+    (frame,) = bus.messages("swarm/mocap/main/frame", m.MocapFrame)
+    assert frame.ids == ("cf1", "cf2") and frame.positions[0].tolist() == [-3.6, 1.5, 0.0]
+
+
+def test_a_frame_from_rows_of_different_lengths_is_refused() -> None:
+    with pytest.raises(ValueError, match="2 names, 1 positions"):
+        Frame.of(0, ["cf1", "cf2"], [(0.0, 0.0, 0.0)])
+    frame = Frame.of(0, ["cf1"], [(1.0, 2.0, 3.0)])
+    assert frame.bodies == (Body("cf1", (1.0, 2.0, 3.0)),) and not frame.positions.flags.writeable

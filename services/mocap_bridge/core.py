@@ -13,6 +13,7 @@ from collections import deque
 
 import numpy as np
 
+from services.mocap_bridge.source import Frame
 from shared.scenario import MocapParams
 
 
@@ -21,6 +22,7 @@ class SimMocap:
 
     def __init__(self, ids: list[str], effects: MocapParams | None = None) -> None:
         self.ids = list(ids)
+        self._tracked = tuple(ids)
         self.effects = effects or MocapParams()
         self.rng = np.random.default_rng(self.effects.seed)
         self.period_ns = int(1e9 / self.effects.rate_hz)
@@ -28,10 +30,11 @@ class SimMocap:
         self.dropout_left = np.zeros(len(ids), dtype=int)
         self._ids_array = np.array(self.ids, dtype=object)
         self._rows_for: tuple[tuple[str, ...], np.ndarray] | None = None
-        self.pending: deque[tuple[int, int, list[tuple[str, tuple[float, float, float]]]]] = deque()
+        self.pending: deque[tuple[int, Frame]] = deque()
+        """Frames captured, not yet released: (release time [ns], frame)."""
         self.dropped = 0
 
-    def capture(self, stamp_ns: int, ids: tuple[str, ...], positions: tuple[tuple[float, ...], ...]) -> None:
+    def capture(self, stamp_ns: int, ids: tuple[str, ...], positions: np.ndarray) -> None:
         """Take a frame of a truth sample stamped ``stamp_ns`` if a frame is due (frames keep to the
         ``rate_hz`` grid on average; the truth must come at least that fast)."""
         if self.next_capture_ns is not None and stamp_ns < self.next_capture_ns:
@@ -49,10 +52,10 @@ class SimMocap:
         self.dropped += int(np.count_nonzero(missing))
         self.dropout_left = np.where(missing, left - 1, left)
         shown = ~missing & (rows >= 0)
-        truth = np.array(positions, dtype=float).reshape(-1, 3)
-        seen = (truth[rows[shown]] + noise[shown]).tolist()
-        frame = list(zip(self._ids_array[shown].tolist(), map(tuple, seen), strict=True))
-        self.pending.append((stamp_ns + int(e.latency_s * 1e9), stamp_ns, frame))
+        truth = np.asarray(positions, dtype=float).reshape(-1, 3)
+        names = self._tracked if shown.all() else tuple(self._ids_array[shown].tolist())
+        frame = Frame.of(stamp_ns, names, truth[rows[shown]] + noise[shown])
+        self.pending.append((stamp_ns + int(e.latency_s * 1e9), frame))
 
     def _rows_of(self, ids: tuple[str, ...]) -> np.ndarray:
         """For each tracked drone, its row in a truth sample listing ``ids`` (-1: not in it); the same ids
@@ -62,12 +65,11 @@ class SimMocap:
             self._rows_for = (ids, np.array([where.get(drone, -1) for drone in self.ids], dtype=int))
         return self._rows_for[1]
 
-    def due(self, now_ns: int) -> list[tuple[int, list[tuple[str, tuple[float, float, float]]]]]:
-        """Frames whose latency has passed by ``now_ns``: (capture stamp [ns], [(id, position [m, world])])."""
+    def due(self, now_ns: int) -> list[Frame]:
+        """Frames whose latency has passed by ``now_ns``, stamped with their capture time."""
         out = []
         while self.pending and self.pending[0][0] <= now_ns:
-            _, stamp, frame = self.pending.popleft()
-            out.append((stamp, frame))
+            out.append(self.pending.popleft()[1])
         return out
 
     def next_release_ns(self) -> int | None:

@@ -18,7 +18,9 @@ import threading
 from multiprocessing.connection import Connection
 from typing import Any
 
-from services.mocap_bridge.source import Body, Frame, SourceError, Vec3
+import numpy as np
+
+from services.mocap_bridge.source import Frame, SourceError
 from shared.clock import wall_ns
 from shared.scenario import MocapParams, Scenario
 
@@ -31,7 +33,7 @@ POLL_S = 0.01
 
 
 def _stream(kind: str, options: dict[str, str], conn: Connection) -> None:
-    """Child process: connect, report, then send ``[(name, (x, y, z), (qx, qy, qz, qw)), ...]`` per frame."""
+    """Child process: connect, report, then send ``(names, [x, y, z, ...], [qx, qy, qz, qw, ...])`` per frame."""
     try:
         import motioncapture
 
@@ -43,12 +45,13 @@ def _stream(kind: str, options: dict[str, str], conn: Connection) -> None:
     try:
         while True:
             mc.waitForNextFrame()
-            bodies = []
+            names, positions, orientations = [], [], []
             for name, body in mc.rigidBodies.items():
                 p, q = body.position, body.rotation
-                bodies.append((str(name), (float(p[0]), float(p[1]), float(p[2])),
-                               (float(q.x), float(q.y), float(q.z), float(q.w))))
-            conn.send(("frame", bodies))
+                names.append(str(name))
+                positions += (float(p[0]), float(p[1]), float(p[2]))
+                orientations += (float(q.x), float(q.y), float(q.z), float(q.w))
+            conn.send(("frame", (names, positions, orientations)))
     except (BrokenPipeError, EOFError, KeyboardInterrupt):
         return
     except Exception as exc:
@@ -105,12 +108,12 @@ class MotionCaptureSource:
             if what == "error":
                 self.error = f"{self.kind} at {self.hostname!r}: {payload}"
                 return
-            frame = Frame(wall_ns(), tuple(Body(n, p, q) for n, p, q in payload))
+            frame = Frame.of(wall_ns(), *payload)
             with self._lock:
                 self._frames.append(frame)
                 self.received += 1
 
-    def capture(self, stamp_ns: int, ids: tuple[str, ...], positions: tuple[Vec3, ...]) -> None:
+    def capture(self, stamp_ns: int, ids: tuple[str, ...], positions: np.ndarray) -> None:
         """Not a simulator: ground truth is not used."""
 
     def frames(self, now_ns: int) -> list[Frame]:

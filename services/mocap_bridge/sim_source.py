@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from services.mocap_bridge.core import SimMocap
-from services.mocap_bridge.source import Body, Frame, Vec3
+from services.mocap_bridge.source import Frame
 from shared.scenario import MocapParams, Scenario
 
 IDLE_WAIT_S = 0.05
@@ -20,11 +22,11 @@ class SimSource:
     def __init__(self, drone_ids: list[str], effects: MocapParams) -> None:
         self.core = SimMocap(drone_ids, effects)
 
-    def capture(self, stamp_ns: int, ids: tuple[str, ...], positions: tuple[Vec3, ...]) -> None:
+    def capture(self, stamp_ns: int, ids: tuple[str, ...], positions: np.ndarray) -> None:
         self.core.capture(stamp_ns, ids, positions)
 
     def frames(self, now_ns: int) -> list[Frame]:
-        return [Frame(stamp, tuple(Body(d, p) for d, p in bodies)) for stamp, bodies in self.core.due(now_ns)]
+        return self.core.due(now_ns)
 
     def wait_s(self, now_ns: int) -> float:
         release = self.core.next_release_ns()

@@ -71,6 +71,10 @@ class DroneBackend(Protocol):
 
     def snapshot(self, i: int) -> DroneSnapshot: ...
 
+    def states(self) -> list[tuple[str, str]]:
+        """Every drone's (state, reason) as in its snapshot, in order: what the bridge watches each tick for a
+        change (a whole snapshot per drone per tick is more than it needs)."""
+
     def not_ready(self) -> list[str]:
         """What still keeps the drones from flying (a drone whose mocap is not live yet, ...); empty once
         the backend is ready (the bridge declares itself ready only then)."""

@@ -316,6 +316,9 @@ class CflibBackend:
         return DroneSnapshot(link.state, min(max(battery, 0.0), 20.0), 0.0 if link.lost else link.quality, link.reason,
                              link.latency_s)
 
+    def states(self) -> list[tuple[str, str]]:
+        return [(link.state, link.reason) for link in self.links]
+
     def truth(self) -> Truth | None:
         return None
 

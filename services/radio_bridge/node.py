@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from services.radio_bridge.backend import DroneBackend, DroneSnapshot
+from services.radio_bridge.backend import DroneBackend
 from services.radio_bridge.core import RadioCore
 from services.radio_bridge.safety import SafetyLimits
 from shared import messages as m
@@ -40,9 +40,8 @@ class _Rows:
         self.first: list[np.ndarray] = []
         self.second: list[np.ndarray] = []
 
-    def add(self, index: dict[str, int], ids: tuple[str, ...], first: np.ndarray, second: np.ndarray) -> None:
-        """The rows of the drones in ``ids`` this bridge flies (``index``: id -> drone index); others ignored."""
-        where = np.fromiter((index.get(drone_id, -1) for drone_id in ids), dtype=int, count=len(ids))
+    def add(self, where: np.ndarray, first: np.ndarray, second: np.ndarray) -> None:
+        """Rows whose drone index ``where`` gives (-1: a drone this bridge does not fly, ignored)."""
         ours = where >= 0
         if ours.all():
             self.idx.append(where)
@@ -57,6 +56,10 @@ class _Rows:
         if len(self.idx) == 1:
             return self.idx[0], self.first[0], self.second[0]
         return np.concatenate(self.idx), np.concatenate(self.first), np.concatenate(self.second)
+
+
+ROWS_CACHE_KEYS = 64
+"""Keys whose last list of drone ids the bridge keeps mapped to drone indices (more are forged: it starts over)."""
 
 
 class RadioNode:
@@ -87,6 +90,19 @@ class RadioNode:
         self._not_ready_logged_s = -1e9
         self._status_turns = Turns(len(backend.ids), STATUS_PERIOD_S)
         self._previous: list[tuple[str, str] | None] = [None] * len(backend.ids)  # the first tick tells all
+        self._rows_for: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}
+
+    def _drone_rows(self, key: str, ids: tuple[str, ...]) -> np.ndarray:
+        """Each of ``ids``' drone index (-1: not flown here), worked out once per key while its ids stay the same
+        (a follower process or a mocap system sends the same list tick after tick)."""
+        kept = self._rows_for.get(key)
+        if kept is not None and kept[0] == ids:
+            return kept[1]
+        if len(self._rows_for) >= ROWS_CACHE_KEYS:
+            self._rows_for.clear()
+        where = np.fromiter((self.drones.index.get(drone_id, -1) for drone_id in ids), dtype=int, count=len(ids))
+        self._rows_for[key] = (ids, where)
+        return where
 
     def _log_event(self, drone_id: str, reason: str, _now_s: float) -> None:
         self.ctx.log.warning("%s: %s", drone_id, reason)
@@ -109,38 +125,38 @@ class RadioNode:
                 frame = self.ctx.decode_fresh(m.MocapFrame, payload, key, self.pose_rule, now_ns)
                 if frame is not None:
                     self.ctx.observe("pose", key, frame, arrived[key])
-                    poses.add(self.drones.index, frame.ids, frame.positions, frame.orientations)
+                    poses.add(self._drone_rows(key, frame.ids), frame.positions, frame.orientations)
                 continue
             # a stale setpoint is no setpoint: the hold and land watchdogs keep counting
             if cls is m.SetpointBatch:  # a follower process's drones
                 batch = self.ctx.decode_fresh(m.SetpointBatch, payload, key, self.setpoint_rule, now_ns)
                 if batch is not None:
                     self.ctx.observe("setpoint", key, batch, arrived[key])
-                    setpoints.add(self.drones.index, batch.ids, batch.positions, batch.velocities)
+                    setpoints.add(self._drone_rows(key, batch.ids), batch.positions, batch.velocities)
             elif cls is m.Setpoint:  # one drone (tools, tests)
                 drone_id = key.split("/")[-2]
                 sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
                 if sp is not None:
                     self.ctx.observe("setpoint", key, sp, arrived[key])
-                    setpoints.add(self.drones.index, (drone_id,), np.array([sp.position]), np.array([sp.velocity]))
+                    setpoints.add(np.array([self.drones.index.get(drone_id, -1)]), np.array([sp.position]),
+                                  np.array([sp.velocity]))
         if poses.idx:
             self.core.poses(*poses.arrays(), now_s)
         if setpoints.idx:
             self.core.setpoints(*setpoints.arrays(), now_s)
 
-    def _snapshots(self) -> list[DroneSnapshot]:
-        return [self.drones.snapshot(i) for i in range(len(self.drones.ids))]
-
-    def _publish_status(self, now_s: float, stamp: int, snapshots: list[DroneSnapshot]) -> None:
+    def _publish_status(self, now_s: float, stamp: int) -> None:
         """Each drone whose state or reason changed, or whose turn it is (``STATUS_PERIOD_S``)."""
         due = self._status_turns.due(now_s)  # a change does not move a drone's turn: the turns stay spread
-        for i, (drone_id, snap) in enumerate(zip(self.drones.ids, snapshots, strict=True)):
-            if (snap.state, snap.reason) == self._previous[i] and not due[i]:
-                continue
-            self.status_out[drone_id].publish(m.DroneStatus, stamp, state=snap.state, battery_v=snap.battery_v,
-                                              link_quality=snap.link_quality,
-                                              link_latency_s=snap.link_latency_s, reason=snap.reason)
-            self._previous[i] = (snap.state, snap.reason)
+        states = self.drones.states()
+        changed = [] if states == self._previous else \
+            [i for i, (now, before) in enumerate(zip(states, self._previous, strict=True)) if now != before]
+        for i in sorted({*changed, *np.flatnonzero(due).tolist()}):
+            snap = self.drones.snapshot(i)
+            self.status_out[self.drones.ids[i]].publish(m.DroneStatus, stamp, state=snap.state,
+                                                        battery_v=snap.battery_v, link_quality=snap.link_quality,
+                                                        link_latency_s=snap.link_latency_s, reason=snap.reason)
+        self._previous = states
 
     def _declare_ready_when_backend_is(self, now_s: float) -> None:
         waiting = self.drones.not_ready()
@@ -172,7 +188,7 @@ class RadioNode:
         if truth is not None and self.truth_out is not None:
             self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids, positions=truth.positions,
                                    velocities=truth.velocities)
-        self._publish_status(now_s, now_ns, self._snapshots())
+        self._publish_status(now_s, now_ns)
 
     def run(self) -> None:
         loop = RateLoop(self.rate_hz, self.ctx)

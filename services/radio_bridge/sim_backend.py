@@ -278,6 +278,9 @@ class SimBackend:
         return DroneSnapshot(self.sim.state(i), FULL_BATTERY_V - BATTERY_DRAIN_V_PER_S * self.elapsed_s, 1.0,
                              self.sim.reason[i])
 
+    def states(self) -> list[tuple[str, str]]:
+        return list(zip(map(DRONE_STATES.__getitem__, self.sim.mode.tolist()), self.sim.reason, strict=True))
+
     def truth(self) -> Truth:
         return Truth(tuple(self.ids), self.sim.position, self.sim.velocity)
 
