@@ -247,3 +247,21 @@ def test_take_off_is_refused_for_a_drone_whose_mocap_pose_is_not_on_a_z_up_floor
     assert states == {"cf1": "landed", "cf2": "landed", "cf3": "flying", "cf4": "flying"}
     assert any("mocap says z = 1.50 m before take-off: is the system Z-up?" in r for r in flight.reasons("cf1"))
     assert any("tilted 90 deg" in r for r in flight.reasons("cf2"))
+
+
+def test_a_frame_s_rows_reach_their_drones_when_its_list_of_ids_changes() -> None:
+    """The bridge maps a key's ids to drones once while they stay the same: a frame listing other drones, or
+    the same in another order, or a drone it does not fly, on that key must still land each row on its drone."""
+    flight = Flight(HardwareLike)
+    where = {"cf1": (1.0, 0.0, 0.0), "cf2": (2.0, 0.0, 0.0), "cf3": (3.0, 0.0, 0.0), "cf4": (4.0, 0.0, 0.0)}
+    q = m.IDENTITY_QUATERNION
+    for ids in (("cf1", "cf2", "cf3", "cf4"), ("cf4", "cf3", "cf2", "cf1"), ("cf2", "stray"), ("cf2", "stray"),
+                ("cf3",)):
+        flight.t_ns += int(DT * 1e9)
+        flight.t_s += DT
+        flight.frame({d: (where.get(d, (9.0, 9.0, 0.0)), q) for d in ids})
+        flight.node.tick(flight.t_s, flight.t_ns, DT)
+    got = flight.backend.forwarded
+    assert len(got) == 4 + 4 + 1 + 1 + 1
+    assert all(position == where[drone] for drone, position in got)
+    assert [d for d, _ in got[4:8]] == ["cf4", "cf3", "cf2", "cf1"]
