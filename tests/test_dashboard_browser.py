@@ -169,8 +169,10 @@ PAGE_AGE_P99_LIMIT_S = 1.0
 """What the pages show, held here (the issue saw 6 s, growing): with the browser really at low priority
 (its session's group niced), medians 29-254 ms and p99 111-436 ms measured in 27 runs (ninth session);
 since each canvas is drawn at its displayed size (tenth), p99 49-280 ms in a quiet hour, 101-329 in a slow
-one; docs/speed.md says why not 100 ms p99 on this machine (the three pages' own rendering wants 0.6 of its
-2 cores and gets what the flight stack leaves)."""
+one; with the browser on either core and each page given the first snapshot built after it asked
+(eleventh), the worst page's p99 60-139 ms, all three under 100 ms in about half the runs. docs/speed.md
+says why not 100 ms p99 reliably on this machine (three pages' own rendering wants 0.6 of its 2 cores and
+gets what the flight stack leaves)."""
 API_POLL_PERIOD_S = 0.1
 """The API's pose ages are sampled this often through the flight, on a thread of their own: a percentile over
 time (90-110 polls of a ~10 s flight here), not over the ~50 polls the pages' slower loop made, where one
@@ -186,10 +188,12 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     the pose ages the API gives stay under 100 ms at the 99th percentile, and what the pages show never
     backs up (the issue saw poses 6 s old on one page, and growing: a backlog in ingestion and in the feed).
 
-    The browser runs on one core at low priority (taskset, nice 10 for it and its session's autogroup): it
-    stands in for operators' laptops, and on this 2-core machine three software-rendered pages (0.8 of a
-    core) otherwise take the CPU the flight stack needs (safety holds followed in some runs). Starved, the
-    pages draw later, never older snapshots."""
+    The browser runs at low priority (nice 10 for it and its session's autogroup): it stands in for
+    operators' laptops, so it gets the CPU the flight stack leaves, on either core; at normal priority three
+    software-rendered pages (0.6-0.8 of a core on this 2-core machine) take the CPU the stack needs (safety
+    holds followed in some runs), and the mission must complete with no safety event. Starved, the pages draw
+    later, never older snapshots. (Until the eleventh session the browser was also held to one core, which
+    left three pages about 0.7 of a core and made their p99 mostly the wait for it.)"""
     import subprocess
     import threading
     import time
@@ -203,12 +207,11 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     scenario = tmp_path / "fifty.yaml"
     scenario.write_text(yaml.safe_dump(bench_scenario(BIG_SWARM, 2.0)))
     browser_at_low_priority = tmp_path / "chromium"
-    last_cpu = (os.cpu_count() or 1) - 1  # the browser on one core, at low priority: the rest is the stack's
     # Playwright starts the browser in a session of its own: with the kernel's autogroups (on here) its nice
     # value would count only inside that session, and the browser's group would get as much CPU as the whole
     # flight stack's; so the session's own group is niced too
     browser_at_low_priority.write_text(f'#!/bin/sh\necho {BROWSER_NICE} > /proc/self/autogroup 2>/dev/null\n'
-                                       f'exec taskset -c {last_cpu} nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
+                                       f'exec nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
     browser_at_low_priority.chmod(0o755)
     port = free_port()
     run_log = tmp_path / "run.log"

@@ -301,3 +301,20 @@ def test_a_token_given_is_never_logged_a_generated_one_is_printed(router: str) -
             procs.stop()
     assert secret not in logs["given"] and "control token as given" in logs["given"]
     assert "control token " in logs["generated"] and "as given" not in logs["generated"]
+
+
+def test_a_client_never_gets_a_snapshot_built_before_it_asked_and_one_build_serves_every_client() -> None:
+    """Three pages asking at different moments of a period all wait for the next build, and get the same one:
+    a page used to be handed the shared snapshot up to a period old (most of the pose age it showed)."""
+    state = SwarmState(KEYS, ["cf1"], snapshot_period_s=0.1)
+    state.ingest("swarm/drone/cf1/pose", pose(0, 1.0), time.time_ns())
+    first = state.snapshot_since(-float("inf"), now_s=100.0)
+    assert isinstance(first, str)
+    assert state.snapshot_since(99.99, now_s=100.0) is first  # asked before it was built: it is new enough
+    state.ingest("swarm/drone/cf1/pose", pose(1, 2.0), time.time_ns())
+    waits = [state.snapshot_since(asked, now_s=asked) for asked in (100.02, 100.05, 100.09)]
+    assert waits == pytest.approx([0.08, 0.05, 0.01])  # each is told to wait for the next build, none is sent
+    second = state.snapshot_since(100.02, now_s=100.1001)
+    assert isinstance(second, str) and '"seq": 1' in second
+    assert all(state.snapshot_since(asked, now_s=100.102) is second for asked in (100.05, 100.09))  # the same text
+    assert state.snapshot_since(100.5, now_s=100.5) != second  # a client asking long after gets one at once

@@ -23,7 +23,6 @@ def create_app(state: SwarmState, settings: DashboardSettings | None = None, rec
     app.state.swarm = state
     app.state.recordings = recordings_
     app.state.token = settings.token
-    app.state.update_hz = settings.update_hz
     app.state.scenario = scenario
     app.state.send_command = send_command
     for module in (health, swarm, cmd, recordings, live, page):

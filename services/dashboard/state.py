@@ -176,3 +176,18 @@ class SwarmState:
                 self._snapshot = (now_s, json.dumps(self.swarm()))
             return self._snapshot[1]
 
+    def snapshot_since(self, asked_s: float, now_s: float | None = None) -> str | float:
+        """The JSON snapshot for a client that asked at ``asked_s`` [s, monotonic]: the shared one if it was built
+        since, a new one if the last is a period old; else how long to wait for the next build [s]. Snapshots
+        are still built at most once per ``snapshot_period_s`` however many clients ask, but a client never
+        gets one built before it asked: clients asking within a period all get the next build, fresh, instead
+        of one up to a period old (which was most of the age a page showed)."""
+        now_s = time.monotonic() if now_s is None else now_s
+        with self._snapshot_lock:
+            if self._snapshot is not None and self._snapshot[0] >= asked_s:
+                return self._snapshot[1]
+            if self._snapshot is None or now_s - self._snapshot[0] >= self.snapshot_period_s:
+                self._snapshot = (now_s, json.dumps(self.swarm()))
+                return self._snapshot[1]
+            return self._snapshot[0] + self.snapshot_period_s - now_s
+

@@ -1,11 +1,14 @@
 """``/ws``: the swarm snapshot, paced by the client: one on connecting, then one each time the client says
-it has drawn the last (any short text message), at most ``update_hz``. A page that draws slowly, or sits in
-a background tab, gets fewer snapshots, never a backlog of old ones. Every client gets the same JSON text,
-built once per period however many are connected."""
+it has drawn the last (any short text message): the first snapshot built after it said so, at most
+``update_hz``. A page that draws slowly, or sits in a background tab, gets fewer snapshots, never a backlog of
+old ones, and never one older than it asked for. Every client waiting gets the same JSON text, built once
+per period however many are connected."""
 
 from __future__ import annotations
 
 import asyncio
+import math
+import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
@@ -15,14 +18,17 @@ router = APIRouter()
 @router.websocket("/ws")
 async def live(websocket: WebSocket) -> None:
     await websocket.accept()
-    period = 1.0 / websocket.app.state.update_hz
-    clock = asyncio.get_running_loop().time
+    swarm = websocket.app.state.swarm
+    asked = -math.inf  # the first at once: whatever snapshot there is
     try:
         while True:
-            sent = clock()
-            await websocket.send_text(websocket.app.state.swarm.snapshot_json())
+            snapshot = swarm.snapshot_since(asked)
+            while not isinstance(snapshot, str):  # the last was built before we asked: wait for the next
+                await asyncio.sleep(snapshot)
+                snapshot = swarm.snapshot_since(asked)
+            await websocket.send_text(snapshot)
             if (await websocket.receive())["type"] == "websocket.disconnect":  # else: drawn, send the next
                 return
-            await asyncio.sleep(max(0.0, period - (clock() - sent)))
+            asked = time.monotonic()
     except (WebSocketDisconnect, RuntimeError):
         return
