@@ -170,7 +170,7 @@ PAGE_AGE_P99_LIMIT_S = 1.0
 (its session's group niced), medians 29-254 ms and p99 111-436 ms measured in 27 runs (ninth session);
 since each canvas is drawn at its displayed size (tenth), p99 49-280 ms in a quiet hour, 101-329 in a slow
 one; with the browser on either core and each page given the first snapshot built after it asked
-(eleventh), the worst page's p99 60-139 ms, all three under 100 ms in about half the runs. docs/speed.md
+(eleventh), the worst page's p99 60-139 ms, all three under 100 ms in 6 runs of 14. docs/speed.md
 says why not 100 ms p99 reliably on this machine (three pages' own rendering wants 0.6 of its 2 cores and
 gets what the flight stack leaves)."""
 API_POLL_PERIOD_S = 0.1
