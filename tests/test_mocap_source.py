@@ -3,8 +3,10 @@ vanishing bodies, and an unreachable VICON that must end in one line within 10 s
 
 from __future__ import annotations
 
+import collections
 import itertools
 import logging
+import multiprocessing
 import subprocess
 import sys
 import threading
@@ -181,3 +183,19 @@ def test_a_frame_from_rows_of_different_lengths_is_refused() -> None:
         Frame.of(0, ["cf1", "cf2"], [(0.0, 0.0, 0.0)])
     frame = Frame.of(0, ["cf1"], [(1.0, 2.0, 3.0)])
     assert frame.bodies == (Body("cf1", (1.0, 2.0, 3.0)),) and not frame.positions.flags.writeable
+
+
+def test_a_frame_the_bridge_cannot_read_ends_the_source_with_one_line() -> None:
+    """The driver's child process sends names and rows; rows that do not match their names (a broken driver)
+    stop the source with an error the node reports, not a reader thread dying in silence."""
+    source = MotionCaptureSource.__new__(MotionCaptureSource)  # the reader alone, without a driver process
+    source.kind, source.hostname, source.error, source.received = "mock", "", None, 0
+    source._frames, source._lock = collections.deque(), threading.Lock()
+    source._conn, child = multiprocessing.Pipe(duplex=False)
+    child.send(("frame", (["cf1"], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])))
+    child.send(("frame", (["cf1", "cf2"], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])))
+    source._read()  # returns at the bad frame
+    assert source.received == 1 and "cannot read" in (source.error or "")
+    assert len(source.frames(time.time_ns())) == 1  # the good frame still comes out ...
+    with pytest.raises(SourceError, match="cannot read"):
+        source.frames(time.time_ns())  # ... then the error

@@ -108,7 +108,11 @@ class MotionCaptureSource:
             if what == "error":
                 self.error = f"{self.kind} at {self.hostname!r}: {payload}"
                 return
-            frame = Frame.of(wall_ns(), *payload)
+            try:
+                frame = Frame.of(wall_ns(), *payload)
+            except (TypeError, ValueError) as exc:  # rows that do not match its names: the driver is broken
+                self.error = f"{self.kind} at {self.hostname!r}: a frame the bridge cannot read ({exc})"
+                return
             with self._lock:
                 self._frames.append(frame)
                 self.received += 1

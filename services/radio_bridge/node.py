@@ -101,6 +101,7 @@ class RadioNode:
         if len(self._rows_for) >= ROWS_CACHE_KEYS:
             self._rows_for.clear()
         where = np.fromiter((self.drones.index.get(drone_id, -1) for drone_id in ids), dtype=int, count=len(ids))
+        where.flags.writeable = False  # handed on tick after tick: nothing downstream may change it
         self._rows_for[key] = (ids, where)
         return where
 
