@@ -108,7 +108,7 @@ ROW_WIDTHS = {"vec3_rows": 3, "quat_rows": 4, "float_rows": 1}
 _ROW_DTYPE = np.dtype("<f8")
 
 
-def _as_rows(value: Any, width: int) -> np.ndarray:
+def as_rows(value: Any, width: int) -> np.ndarray:
     """``value`` (an array or a sequence of rows) as a read-only float64 array, (N, width) or (N,) if 1."""
     if isinstance(value, np.ndarray) and value.dtype == np.float64 and not value.flags.writeable \
             and value.ndim == (1 if width == 1 else 2):
@@ -126,7 +126,7 @@ class _RowsMessage:
 
     def __post_init__(self) -> None:
         for name, width in _row_fields(type(self)):
-            object.__setattr__(self, name, _as_rows(getattr(self, name), width))
+            object.__setattr__(self, name, as_rows(getattr(self, name), width))
 
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
@@ -507,7 +507,7 @@ def _validate(name: str, value: Any, meta: Any, version: int = SCHEMA_VERSION) -
     kind, limit = meta["kind"], meta["limit"]
     if kind in ROW_WIDTHS:
         if version == 1:  # a recording made before rows were blocks: checked as the lists they were
-            return _as_rows(_validate(name, value, {**meta, "kind": _V1_ROW_KINDS[kind]}, version), ROW_WIDTHS[kind])
+            return as_rows(_validate(name, value, {**meta, "kind": _V1_ROW_KINDS[kind]}, version), ROW_WIDTHS[kind])
         return _rows(name, value, ROW_WIDTHS[kind], limit)
     if kind in _FAST_LIST_KINDS and _list_fast(kind, value, limit):
         return value

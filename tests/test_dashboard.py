@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
 import time
@@ -121,7 +122,7 @@ def test_a_mocap_frame_and_a_setpoint_batch_show_per_drone() -> None:
                             yaws=(0.0,))
     assert state.ingest("swarm/mocap/main/frame", m.encode(frame), time.time_ns())
     assert state.ingest("swarm/follower/cf2/setpoints", m.encode(batch), time.time_ns())
-    drones = json.loads(state.snapshot_json())["drones"]
+    drones = json.loads(state.snapshot_since(-math.inf))["drones"]
     assert set(drones) == {"cf1", "cf2"}   # a drone outside the scenario is not shown
     assert drones["cf1"]["pose"]["position"] == [1.0, 2.0, 1.0] and drones["cf2"]["pose"]["seq"] == 3
     assert drones["cf2"]["setpoint"]["position"] == [0.1, 0.5, 1.0] and "setpoint" not in drones["cf1"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -51,7 +52,7 @@ def test_only_the_scenario_s_drones_are_kept() -> None:
     assert not state.ingest("swarm/drone/__proto__/pose", pose(), time.time_ns())
     assert state.ingest("swarm/drone/cf1/pose", pose(), time.time_ns())
     assert set(state.swarm()["drones"]) == {"cf1"} and state.ignored == 3001
-    assert len(state.snapshot_json()) < 2_000
+    assert len(state.snapshot_since(-math.inf)) < 2_000
 
 
 def test_without_a_scenario_the_number_of_drones_is_capped() -> None:
@@ -64,10 +65,11 @@ def test_without_a_scenario_the_number_of_drones_is_capped() -> None:
 def test_one_snapshot_per_period_is_shared_by_every_client() -> None:
     state = SwarmState(KEYS, ["cf1"], snapshot_period_s=0.04)
     state.ingest("swarm/drone/cf1/pose", pose(0, 1.0), time.time_ns())
-    first = state.snapshot_json(now_s=100.0)
+    first = state.snapshot_since(-math.inf, now_s=100.0)
     state.ingest("swarm/drone/cf1/pose", pose(1, 2.0), time.time_ns())
-    assert all(state.snapshot_json(now_s=100.0 + k * 0.001) is first for k in range(39))  # the same object
-    assert '"seq": 1' in state.snapshot_json(now_s=100.05)
+    # every client that asked before it was built gets the same object
+    assert all(state.snapshot_since(99.99 + k * 0.001, now_s=100.0 + k * 0.001) is first for k in range(10))
+    assert '"seq": 1' in state.snapshot_since(100.05, now_s=100.05)
 
 
 @pytest.mark.parametrize("host", ["evil.example", "evil.example:8080", "127.0.0.1.evil.example", ""])

@@ -168,14 +168,6 @@ class SwarmState:
         return {"drones": drones, "leader": leader, "path": path, "mission": mission, "mocap": bodies,
                 "services": self.services(), "built_s": now / 1e9}
 
-    def snapshot_json(self, now_s: float | None = None) -> str:
-        """:meth:`swarm` as JSON, built at most once per ``snapshot_period_s`` and shared by every client."""
-        now_s = time.monotonic() if now_s is None else now_s
-        with self._snapshot_lock:
-            if self._snapshot is None or now_s - self._snapshot[0] >= self.snapshot_period_s:
-                self._snapshot = (now_s, json.dumps(self.swarm()))
-            return self._snapshot[1]
-
     def snapshot_since(self, asked_s: float, now_s: float | None = None) -> str | float:
         """The JSON snapshot for a client that asked at ``asked_s`` [s, monotonic]: the shared one if it was built
         since, a new one if the last is a period old; else how long to wait for the next build [s]. Snapshots

@@ -21,8 +21,7 @@ class SimMocap:
     """Frames of the drones ``ids`` (those this bridge tracks) from ground-truth samples."""
 
     def __init__(self, ids: list[str], effects: MocapParams | None = None) -> None:
-        self.ids = list(ids)
-        self._tracked = tuple(ids)
+        self.ids = tuple(ids)
         self.effects = effects or MocapParams()
         self.rng = np.random.default_rng(self.effects.seed)
         self.period_ns = int(1e9 / self.effects.rate_hz)
@@ -53,7 +52,7 @@ class SimMocap:
         self.dropout_left = np.where(missing, left - 1, left)
         shown = ~missing & (rows >= 0)
         truth = np.asarray(positions, dtype=float).reshape(-1, 3)
-        names = self._tracked if shown.all() else tuple(self._ids_array[shown].tolist())
+        names = self.ids if shown.all() else tuple(self._ids_array[shown].tolist())
         frame = Frame.of(stamp_ns, names, truth[rows[shown]] + noise[shown])
         self.pending.append((stamp_ns + int(e.latency_s * 1e9), frame))
 

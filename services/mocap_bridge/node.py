@@ -25,7 +25,7 @@ import numpy as np
 from services.mocap_bridge.source import Frame, PoseSource, SourceError
 from shared import messages as m
 from shared.clock import wall_ns
-from shared.freshness import FreshnessRule
+from shared.freshness import NS_PER_S, FreshnessRule
 from shared.runtime import ServiceContext
 
 TRUTH_RULE = FreshnessRule(max_age_s=0.1, max_future_s=0.02)
@@ -35,7 +35,6 @@ VANISHED_AFTER_S = 0.1
 STATUS_PERIOD_S = 0.5
 RATE_WINDOW_S = 1.0
 """A body's rate is the number of frames it was in over this window, divided by it [s]."""
-NS_PER_S = 1_000_000_000
 _LIMITS = {f.name: f.metadata["limit"] for f in dataclasses.fields(m.MocapFrame) if f.name in ("positions",
                                                                                                "orientations")}
 POSITION_LIMIT_M, ORIENTATION_LIMIT = _LIMITS["positions"], _LIMITS["orientations"]

@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from shared.messages import IDENTITY_QUATERNION, Quat, Vec3
+from shared.messages import IDENTITY_QUATERNION, Quat, Vec3, as_rows
 from shared.scenario import MocapParams, Scenario
 
 
@@ -25,12 +25,6 @@ class Body:
     name: str
     position: Vec3
     orientation: Quat = IDENTITY_QUATERNION
-
-
-def _read_only(rows: object, width: int) -> np.ndarray:
-    array = np.array(rows, dtype=np.float64).reshape(-1, width)
-    array.flags.writeable = False
-    return array
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,7 +43,7 @@ class Frame:
         names = tuple(names)
         if orientations is None:
             orientations = np.tile(IDENTITY_QUATERNION, (len(names), 1))
-        frame = cls(stamp_ns, names, _read_only(positions, 3), _read_only(orientations, 4))
+        frame = cls(stamp_ns, names, as_rows(positions, 3), as_rows(orientations, 4))
         if not len(frame.names) == len(frame.positions) == len(frame.orientations):
             raise ValueError(f"{len(names)} names, {len(frame.positions)} positions, "
                              f"{len(frame.orientations)} orientations")
