@@ -69,6 +69,8 @@ def check(args: argparse.Namespace) -> int:
     except FleetError as exc:
         print(f"swarmpath check: {exc}", file=sys.stderr)
         return 2
+    if fleet.unused:
+        print(f"swarmpath check: {args.crazyflies}: {fleet.unused_line()}", file=sys.stderr)
     try:
         backend = CflibBackend(fleet, scenario.altitude, require_all=False)
     except ValueError as exc:  # no Crazyradio at all

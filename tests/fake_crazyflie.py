@@ -44,7 +44,8 @@ LOG_TOC = [(0x07, "pm", "vbat"), (0x01, "pm", "state"), (0x02, "supervisor", "in
            (0x07, "stateEstimate", "x"), (0x07, "stateEstimate", "y"), (0x07, "stateEstimate", "z")]
 PARAM_TOC = [(0x08, "stabilizer", "estimator"), (0x08, "commander", "enHighLevel"),
              (0x06, "locSrv", "extPosStdDev"), (0x06, "locSrv", "extQuatStdDev"),
-             (0x08, "kalman", "resetEstimation"), (0x08, "supervisor", "infdmp")]
+             (0x08, "kalman", "resetEstimation"), (0x08, "supervisor", "infdmp"),
+             (0x08, "stabilizer", "controller"), (0x06, "kalman", "pNAcc_xy"), (0x08, "ring", "effect")]
 PARAM_FORMATS = {0x08: "<B", 0x06: "<f"}
 LOG_FORMATS = {0x01: "<B", 0x02: "<H", 0x07: "<f"}
 
@@ -246,6 +247,7 @@ class FakeFleet:
     def report(self) -> dict:
         return {d.drone_id: {**d.received, "hl_while_streaming": d.hl_while_streaming, "crashed": d.crashed,
                              "armed": d.armed,
+                             "params": {f"{group}.{name}": d.params[i] for i, (_, group, name) in enumerate(PARAM_TOC)},
                              "final_z": float(self.sim.position[self.sim.index[d.drone_id], 2]),
                              "final_state": self.sim.state(self.sim.index[d.drone_id])} for d in self.drones}
 

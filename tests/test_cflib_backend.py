@@ -28,11 +28,12 @@ class FakeFleet:
     """The fake Crazyflies of the gate scenario on free UDP ports, and a fleet file pointing at them."""
 
     def __init__(self, tmp: Path, router: str, battery: str = "", crash: str | None = None,
-                 extra: tuple[str, ...] = ()) -> None:
+                 extra: tuple[str, ...] = (), fleet_file: Path = SCENARIOS / "crazyflies.yaml",
+                 top_level: dict | None = None) -> None:
         self.ports = [free_port() for _ in range(4)]
-        fleet = yaml.safe_load((SCENARIOS / "crazyflies.yaml").read_text())
-        for robot, port in zip(fleet["robots"].values(), self.ports, strict=True):
-            robot["uri"] = f"udp://127.0.0.1:{port}"
+        fleet = {**yaml.safe_load(fleet_file.read_text()), **(top_level or {})}
+        for drone, port in zip(("cf1", "cf2", "cf3", "cf4"), self.ports, strict=True):
+            fleet["robots"][drone]["uri"] = f"udp://127.0.0.1:{port}"
         self.file = tmp / "crazyflies.yaml"
         self.file.write_text(yaml.safe_dump(fleet))
         self.report_path = tmp / "fake.json"
@@ -146,6 +147,42 @@ def test_no_crazyradio_is_one_line_and_a_non_zero_exit(router: str) -> None:
     assert "no Crazyradio found" in result.stderr and "Traceback" not in result.stderr, result.stderr[-2000:]
     missing = run_cli("run", str(GATE), "--backend", "cflib")
     assert missing.returncode == 2 and "needs --crazyflies" in missing.stderr
+
+
+AT_START_SLOTS = ";".join(f"{d}({x},{y},0,1,0,0,0)" for d, (x, y) in
+                          (("cf1", (-3.6, 1.5)), ("cf2", (-3.0, 2.1)), ("cf3", (-2.4, 1.5)), ("cf4", (-3.0, 0.9))))
+"""libmotioncapture's mock system with each drone's body on its start slot."""
+
+
+@pytest.mark.parametrize("top_level", [{}, {"fileversion": 3}], ids=["no fileversion", "fileversion 3"])
+def test_a_crazyswarm2_fleet_file_with_every_key_passes_check_and_each_drone_gets_its_merged_params(
+        tmp_path: Path, router: str, top_level: dict) -> None:
+    fake = FakeFleet(tmp_path, router, fleet_file=ROOT / "tests" / "fleets" / "crazyswarm2_every_key.yaml",
+                     top_level=top_level)
+    try:
+        result = run_cli("check", str(GATE), "--crazyflies", str(fake.file), "--mocap", "mock", "--mocap-option",
+                         f"rigid_bodies={AT_START_SLOTS}", "--mocap-option", "frequency=100", "--json", timeout=90)
+    finally:
+        report = fake.report()
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert json.loads(result.stdout)["ready"] is True
+    unused = [line for line in result.stderr.splitlines() if "not used by SwarmPath" in line]
+    assert len(unused) == 1 and unused[0].endswith(
+        "not used by SwarmPath: role, firmware_logging, reference_frame, motion_capture, big_quad, broadcasts, "
+        "relative"), result.stderr
+    params = {drone: seen["params"] for drone, seen in report.items()}
+    # all, then the robot's type, then the robot: parameter by parameter (values as the firmware holds them)
+    for drone in ("cf1", "cf3"):
+        assert params[drone]["stabilizer.controller"] == 2 and params[drone]["ring.effect"] == 16
+        assert params[drone]["kalman.pNAcc_xy"] == pytest.approx(1.0)
+    assert params["cf2"]["stabilizer.controller"] == 3 and params["cf2"]["ring.effect"] == 16
+    assert params["cf2"]["kalman.pNAcc_xy"] == pytest.approx(0.8)
+    assert params["cf4"]["stabilizer.controller"] == 1 and params["cf4"]["ring.effect"] == 7
+    assert params["cf4"]["kalman.pNAcc_xy"] == 0.0  # set nowhere for its type: left as the firmware had it
+    for seen in params.values():
+        assert seen["stabilizer.estimator"] == 2 and seen["commander.enHighLevel"] == 1
+        assert seen["locSrv.extPosStdDev"] == pytest.approx(1e-3)
+        assert seen["locSrv.extQuatStdDev"] == pytest.approx(0.05)
 
 
 def test_check_reports_every_drone_and_a_low_battery(tmp_path: Path, router: str) -> None:

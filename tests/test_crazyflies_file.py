@@ -9,7 +9,7 @@ import yaml
 
 from services.radio_bridge.crazyflies import FleetError, format_budget, load_fleet, radio_budget
 from shared.scenario import load_scenario
-from tests.conftest import SCENARIOS
+from tests.conftest import SCENARIOS, run_cli
 
 GATE = load_scenario(SCENARIOS / "gate.yaml")
 SHIPPED = yaml.safe_load((SCENARIOS / "crazyflies.yaml").read_text())
@@ -35,7 +35,8 @@ def test_the_shipped_fleet_file_flies_the_gate() -> None:
     fleet = load_fleet(SCENARIOS / "crazyflies.yaml", GATE)
     assert [d.id for d in fleet.drones] == ["cf1", "cf2", "cf3", "cf4"]
     assert {d.dongle for d in fleet.drones} == {"radio://0"}
-    assert fleet.drones[0].voltage_critical == 3.7 and fleet.firmware_params["stabilizer"]["estimator"] == 2
+    assert fleet.drones[0].voltage_critical == 3.7 and fleet.drones[0].firmware_params["stabilizer"]["estimator"] == 2
+    assert fleet.unused == ("motion_capture",)
 
 
 @pytest.mark.parametrize(("data", "problem"), [
@@ -48,7 +49,7 @@ def test_the_shipped_fleet_file_flies_the_gate() -> None:
     (robots(cf1={"uri": "bluetooth://cf1"}), "robots.cf1.uri"),
     (robots(cf1={"speed": 3}), "robots.cf1.speed"),
     (robots(cf1={"type": "cf99"}), "no robot type 'cf99'"),
-    ({**SHIPPED, "fileversion": 2}, "fileversion: expected 3"),
+    ({**SHIPPED, "fileversion": 2}, "fileversion: expected 3 (or none), got 2"),
     ({**SHIPPED, "robot_types": {"cf21": {"battery": {"voltage_warning": 3.6, "voltage_critical": 3.7}}}},
      "voltage_critical must be below"),
 ])
@@ -75,3 +76,64 @@ def test_the_budget_flags_a_radio_carrying_too_much() -> None:
     assert loads[0].packets_per_s == 800 and not loads[0].over
     loads = radio_budget(fleet, setpoint_hz=200, pose_hz=100)
     assert loads[0].over and "1200 of 1000 packets/s OVER BUDGET" in format_budget(loads)
+
+
+EVERY_KEY = Path(__file__).parent / "fleets" / "crazyswarm2_every_key.yaml"
+
+
+@pytest.mark.parametrize("top_level", [{}, {"fileversion": 3}], ids=["no fileversion", "fileversion 3"])
+def test_crazyswarm2s_file_with_every_key_loads_and_names_what_swarmpath_does_not_use(
+        tmp_path: Path, top_level: dict) -> None:
+    fleet = load_fleet(write(tmp_path, {**yaml.safe_load(EVERY_KEY.read_text()), **top_level}), GATE)
+    assert [d.id for d in fleet.drones] == ["cf1", "cf2", "cf3", "cf4"]
+    assert fleet.unused_line() == ("not used by SwarmPath: role, firmware_logging, reference_frame, motion_capture, "
+                                   "big_quad, broadcasts, relative")
+    by_id = {d.id: d for d in fleet.drones}
+    assert by_id["cf4"].voltage_warning == 3.6 and by_id["cf1"].voltage_critical == 3.7  # each its type's
+    assert by_id["cf2"].firmware_params["stabilizer"] == {"estimator": 2, "controller": 3}
+    assert by_id["cf1"].firmware_params["stabilizer"] == {"estimator": 2, "controller": 2}
+    assert by_id["cf4"].firmware_params["stabilizer"] == {"estimator": 2, "controller": 1}
+    assert by_id["cf1"].firmware_params["locSrv"]["extPosStdDev"] == 1e-3  # YAML's string "1e-3", a number
+
+
+def test_the_readme_shape_with_crazyswarm2s_extra_keys_loads(tmp_path: Path) -> None:
+    data = robots()
+    data["robot_types"]["cf21"]["big_quad"] = False
+    data["all"]["firmware_logging"] = {"enabled": True, "default_topics": {"pose": {"frequency": 10}}}
+    fleet = load_fleet(write(tmp_path, data), GATE)
+    assert fleet.unused == ("motion_capture", "big_quad", "firmware_logging")
+
+
+@pytest.mark.parametrize(("change", "problem"), [
+    (lambda d: d["robot_types"]["C10X"]["battery"].update(voltage_critcal=3.2),
+     "robot_types.C10X.battery.voltage_critcal: unknown key (did you mean voltage_critical?)"),
+    (lambda d: d["robots"]["cf2"].update(firmware_param={}),
+     "robots.cf2.firmware_param: unknown key (did you mean firmware_params?)"),
+    (lambda d: d["all"]["firmware_logging"]["default_topics"].update(poze={"frequency": 1}),
+     "all.firmware_logging.default_topics.poze: unknown key (did you mean pose?)"),
+    (lambda d: d.update(relativ=True), "relativ: unknown key (did you mean relative?)"),
+    (lambda d: d["all"].update(zzz=1), "all.zzz: unknown key (known here: firmware_params, firmware_logging, "
+                                       "broadcasts, reference_frame)"),
+    (lambda d: d["all"]["firmware_params"]["locSrv"].update(extPosStdDev="tiny"), "'tiny' is not a number"),
+    (lambda d: d["robot_types"]["C10X"].update(connection="none"),
+     "robot_types.C10X.connection: 'none' is not a Crazyflie"),
+])
+def test_a_key_neither_defines_is_refused_by_name_with_the_nearest_known_one(
+        tmp_path: Path, change, problem: str) -> None:
+    data = yaml.safe_load(EVERY_KEY.read_text())
+    change(data)
+    path = write(tmp_path, data)
+    with pytest.raises(FleetError) as err:
+        load_fleet(path, GATE)
+    assert problem in str(err.value) and "\n" not in str(err.value), str(err.value)
+
+
+def test_swarmpath_check_refuses_a_misspelt_threshold_in_one_line(tmp_path: Path) -> None:
+    data = yaml.safe_load(EVERY_KEY.read_text())
+    data["robot_types"]["C10X"]["battery"]["voltage_critcal"] = data["robot_types"]["C10X"]["battery"].pop(
+        "voltage_critical")
+    result = run_cli("check", str(SCENARIOS / "gate.yaml"), "--crazyflies", str(write(tmp_path, data)))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.strip().splitlines() == [
+        f"swarmpath check: {tmp_path / 'crazyflies.yaml'}: robot_types.C10X.battery.voltage_critcal: unknown key "
+        "(did you mean voltage_critical?)"]

@@ -1,15 +1,16 @@
 """``--backend cflib --crazyflies FILE``: real Crazyflies through Bitcraze's ``cflib``.
 
 Per drone, in parallel: connect, set the firmware parameters (Kalman estimator, high-level commander on,
-external-pose standard deviations, then the fleet file's own) and start a log block (battery, supervisor
-state). The estimator is reset once mocap is live for the drone (its first forwarded pose); the bridge is
-ready only once every drone is connected, configured and has live mocap. Take-off and landing use the
-high-level commander; in between the follower's setpoints stream as full-state setpoints (rates in rad/s),
-and a held drone keeps receiving its hold point so the firmware's streaming watchdog never trips. Before
-any high-level command after streaming, a notify-stop (without it the supervisor locks: crazyflie-firmware
-#1297). An emergency stop goes through the supervisor, repeated. Each fresh mocap pose is forwarded as the
-drone's external pose. Take-off is refused below the fleet file's warning voltage; a drone below its
-critical voltage for 2 s lands. A lost link is that drone's ``safety: link lost``; the others fly on.
+external-pose standard deviations, then the drone's own from the fleet file, merged over its ``all``, type
+and robot levels) and start a log block (battery, supervisor state). The estimator is reset once mocap is
+live for the drone (its first forwarded pose); the bridge is ready only once every drone is connected,
+configured and has live mocap. Take-off and landing use the high-level commander; in between the follower's
+setpoints stream as full-state setpoints (rates in rad/s), and a held drone keeps receiving its hold point
+so the firmware's streaming watchdog never trips. Before any high-level command after streaming, a notify-
+stop (without it the supervisor locks: crazyflie-firmware #1297). An emergency stop goes through the
+supervisor, repeated. Each fresh mocap pose is forwarded as the drone's external pose. Take-off is refused
+below the fleet file's warning voltage; a drone below its critical voltage for 2 s lands. A lost link is
+that drone's ``safety: link lost``; the others fly on.
 
 Arming: a drone whose supervisor does not say it is armed (a Brushless Crazyflie; a Crazyflie 2.1 arms
 itself) gets cflib's arming request at its take-off command, and takes off once its supervisor reports
@@ -31,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from services.radio_bridge.backend import DroneSnapshot, Truth
-from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, radio_budget
+from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, merge_params, radio_budget
 from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX
 from shared.scenario import Scenario
 
@@ -161,10 +162,7 @@ class CflibBackend:
         from cflib.crazyflie.log import LogConfig
 
         cf = link.cf
-        params = {g: dict(v) for g, v in BASE_PARAMS.items()}
-        for group, values in self.fleet.firmware_params.items():
-            params.setdefault(group, {}).update(values)
-        for group, values in params.items():
+        for group, values in merge_params(BASE_PARAMS, link.drone.firmware_params).items():
             for name, value in values.items():
                 cf.param.set_value(f"{group}.{name}", value)
         conf = LogConfig(name="status", period_in_ms=100)
@@ -339,6 +337,8 @@ def make_cflib_backend(scenario: Scenario, args: argparse.Namespace) -> CflibBac
     if not getattr(args, "crazyflies", None):
         raise ValueError("--backend cflib needs --crazyflies FILE (Crazyswarm2's crazyflies.yaml shape)")
     fleet = load_fleet(args.crazyflies, scenario)
+    if fleet.unused:
+        log.warning("%s: %s", args.crazyflies, fleet.unused_line())
     loads = radio_budget(fleet, SETPOINT_HZ, POSE_HZ)
     log.info("radio budget:\n%s", format_budget(loads))
     over = [r.dongle for r in loads if r.over]

@@ -1,6 +1,6 @@
-"""The fleet file of a real flight: Crazyswarm2's ``crazyflies.yaml`` shape, checked against a scenario.
+"""The fleet file of a real flight: Crazyswarm2's ``crazyflies.yaml`` as labs have it, checked against a scenario.
 
-    fileversion: 3
+    fileversion: 3            # optional (older Crazyswarm2 files have none)
     robots:
       cf1: {enabled: true, uri: radio://0/80/2M/E7E7E7E701, initial_position: [-3.6, 1.5, 0.0], type: cf21}
     robot_types:
@@ -8,110 +8,76 @@
     all:
       firmware_params: {stabilizer: {estimator: 2}, commander: {enHighLevel: 1}}
 
-Validated with pydantic (unknown keys are errors), then against the scenario: every scenario drone present
-and enabled; on each Crazyradio one channel and data rate (a dongle listens on one at a time); no address
-twice; each drone's initial position within ``MAX_START_OFFSET_M`` of its start slot. Every problem is one
-line naming the file and the field. :func:`radio_budget` says how many packets per second each dongle
-must carry at the planned rates.
+Every key Crazyswarm2 defines is read (:mod:`~services.radio_bridge.fleet_schema`); the ones SwarmPath does not
+act on are named in :attr:`Fleet.unused`, a key neither defines is an error naming the nearest known one.
+Then against the scenario: every scenario drone present, enabled and a Crazyflie; on each Crazyradio one
+channel and data rate (a dongle listens on one at a time); no address twice; each drone's initial position
+within ``MAX_START_OFFSET_M`` of its start slot. Firmware parameters merge as Crazyswarm2 merges them: ``all``,
+then the robot's type, then the robot, one parameter at a time. Every problem is one line naming the file
+and the field. :func:`radio_budget` says how many packets per second each dongle must carry.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import ValidationError
 
+from services.radio_bridge.fleet_schema import (
+    CRAZYFLIE_CONNECTION,
+    FILE_VERSION,
+    RADIO_URI,
+    FirmwareParams,
+    FleetFile,
+    unknown_key_message,
+    unused_keys_set,
+)
 from shared.files import read_limited
 from shared.scenario import Scenario
 
-FILE_VERSION = 3
 MAX_START_OFFSET_M = 0.3
 """How far a drone's ``initial_position`` may be from its scenario start slot (x, y) [m]."""
 PACKETS_PER_S_PER_RADIO = 1000.0
 """What one Crazyradio carries, roughly (Bitcraze: at least 500 each way; labs report about 1000)."""
 MAX_FILE_BYTES = 1024 * 1024
-_RADIO_URI = re.compile(r"radio://(\d+)/(\d+)/(250K|1M|2M)/([0-9A-Fa-f]{10})")
-_UDP_URI = re.compile(r"udp://[A-Za-z0-9.\-]+:\d{1,5}")
 
 
 class FleetError(ValueError):
     """A fleet file that cannot be flown; one line naming the file and the field."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Battery(_Strict):
-    voltage_warning: float = Field(3.8, gt=2.5, lt=5.0, description="no take-off below this [V]")
-    voltage_critical: float = Field(3.7, gt=2.5, lt=5.0, description="land after 2 s below this [V]")
-
-
-class RobotType(_Strict):
-    battery: Battery = Battery()
-    motion_capture: dict[str, Any] = Field(default_factory=dict)
-
-
-class Robot(_Strict):
-    enabled: bool = True
-    uri: str
-    initial_position: tuple[float, float, float]
-    type: str = "cf21"
-
-    @field_validator("uri")
-    @classmethod
-    def _known_link(cls, uri: str) -> str:
-        if not (_RADIO_URI.fullmatch(uri) or _UDP_URI.fullmatch(uri)):
-            raise ValueError("expected radio://DONGLE/CHANNEL/250K|1M|2M/ADDRESS (10 hex digits) or udp://HOST:PORT")
-        return uri
-
-    @field_validator("initial_position")
-    @classmethod
-    def _finite(cls, p: tuple[float, float, float]) -> tuple[float, float, float]:
-        if not all(math.isfinite(v) and abs(v) <= 1000.0 for v in p):
-            raise ValueError("coordinates must be finite and within 1 km")
-        return p
-
-
-class AllRobots(_Strict):
-    firmware_params: dict[str, dict[str, float | int]] = Field(default_factory=dict)
-    broadcasts: dict[str, Any] = Field(default_factory=dict)
-
-
-class FleetFile(_Strict):
-    fileversion: int
-    robots: dict[str, Robot]
-    robot_types: dict[str, RobotType] = Field(default_factory=lambda: {"cf21": RobotType()})
-    all: AllRobots = AllRobots()
-
-
 @dataclass(frozen=True)
 class Drone:
-    """One drone to fly: id, link URI, where it stands [m, world], its battery thresholds [V]."""
+    """One drone to fly: id, link URI, where it stands [m, world], its battery thresholds [V], and its firmware
+    parameters merged from ``all``, its type and itself."""
 
     id: str
     uri: str
     initial_position: tuple[float, float, float]
     voltage_warning: float
     voltage_critical: float
+    firmware_params: FirmwareParams
 
     @property
     def dongle(self) -> str:
         """Which radio carries it: ``radio://0`` for Crazyradio 0, the URI itself for UDP."""
-        match = _RADIO_URI.fullmatch(self.uri)
+        match = RADIO_URI.fullmatch(self.uri)
         return f"radio://{match.group(1)}" if match else self.uri
 
 
 @dataclass(frozen=True)
 class Fleet:
     drones: tuple[Drone, ...]
-    firmware_params: dict[str, dict[str, float | int]]
+    unused: tuple[str, ...] = ()
+    """Keys the file sets that Crazyswarm2 defines and SwarmPath does not act on."""
+
+    def unused_line(self) -> str:
+        """``not used by SwarmPath: role, big_quad, ...`` (empty when every key set is used)."""
+        return f"not used by SwarmPath: {', '.join(self.unused)}" if self.unused else ""
 
 
 def load_fleet(path: str | Path, scenario: Scenario) -> Fleet:
@@ -127,10 +93,20 @@ def load_fleet(path: str | Path, scenario: Scenario) -> Fleet:
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "(top level)"
-        raise FleetError(f"{source}: {where}: {first['msg']}") from None
-    if parsed.fileversion != FILE_VERSION:
-        raise FleetError(f"{source}: fileversion: expected {FILE_VERSION}, got {parsed.fileversion}")
+        why = unknown_key_message(first["loc"]) if first["type"] == "extra_forbidden" else first["msg"]
+        raise FleetError(f"{source}: {where}: {why}") from None
+    if parsed.fileversion not in (None, FILE_VERSION):
+        raise FleetError(f"{source}: fileversion: expected {FILE_VERSION} (or none), got {parsed.fileversion}")
     return _check(parsed, scenario, source)
+
+
+def merge_params(*levels: FirmwareParams) -> FirmwareParams:
+    """Firmware parameters of several levels, later ones winning parameter by parameter."""
+    merged: dict[str, dict[str, int | float]] = {}
+    for level in levels:
+        for group, values in level.items():
+            merged.setdefault(group, {}).update(values)
+    return merged
 
 
 def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
@@ -145,6 +121,9 @@ def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
         kind = parsed.robot_types.get(robot.type)
         if kind is None:
             raise FleetError(f"{source}: robots.{drone_id}.type: no robot type {robot.type!r} in robot_types")
+        if kind.connection != CRAZYFLIE_CONNECTION:
+            raise FleetError(f"{source}: robot_types.{robot.type}.connection: {kind.connection!r} is not a "
+                             f"Crazyflie, but scenario {scenario.name!r} flies {drone_id} as one")
         if kind.battery.voltage_critical >= kind.battery.voltage_warning:
             raise FleetError(f"{source}: robot_types.{robot.type}.battery: voltage_critical must be below "
                              "voltage_warning")
@@ -152,17 +131,18 @@ def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
         if offset > MAX_START_OFFSET_M:
             raise FleetError(f"{source}: robots.{drone_id}.initial_position: {offset:.2f} m from its start slot "
                              f"({slots[drone_id][0]:.2f}, {slots[drone_id][1]:.2f}); at most {MAX_START_OFFSET_M} m")
+        params = merge_params(parsed.all.firmware_params, kind.firmware_params, robot.firmware_params)
         drones.append(Drone(drone_id, robot.uri, robot.initial_position, kind.battery.voltage_warning,
-                            kind.battery.voltage_critical))
+                            kind.battery.voltage_critical, params))
     _check_links(drones, source)
-    return Fleet(tuple(drones), parsed.all.firmware_params)
+    return Fleet(tuple(drones), unused_keys_set(parsed))
 
 
 def _check_links(drones: list[Drone], source: str) -> None:
     seen: dict[str, str] = {}
     band: dict[str, tuple[str, str, str]] = {}
     for d in drones:
-        match = _RADIO_URI.fullmatch(d.uri)
+        match = RADIO_URI.fullmatch(d.uri)
         key = f"{match.group(1)}/{match.group(4).upper()}" if match else d.uri
         if key in seen:
             raise FleetError(f"{source}: robots.{d.id}.uri: same link as {seen[key]} ({d.uri})")
