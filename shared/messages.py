@@ -314,6 +314,7 @@ class ServiceStatus(Message):
     dropped_inputs: int = _spec("uint", "messages dropped unread because an inbox was full (count or bytes)")
     loop_overruns: int = _spec("uint", "control loop iterations that missed their deadline")
     uptime_s: float = _spec("float", "time since the service started [s]", 1e9)
+    waiting_for: str = _spec("str", "what keeps the service from being ready, in its own words (empty once ready)")
     clock_skew_s: float = _spec("float", "largest sender clock offset this service corrects for (smallest delay "
                                          "of a key, shared/freshness.py) [s]", 1e9)
     input_topics: tuple[str, ...] = _spec("str_list", "inputs whose timeliness is measured (shared/latency.py), "

@@ -65,8 +65,8 @@ class Counters:
             stamp_ns=wall_ns(), seq=seq, service=service, instance=instance, msgs_in=self.msgs_in,
             msgs_out=self.msgs_out, bad_inputs=self.bad_inputs, stale_inputs=self.stale_inputs,
             dropped_inputs=self.dropped_inputs, loop_overruns=self.loop_overruns,
-            uptime_s=time.monotonic() - self.started, clock_skew_s=0.0, input_topics=(), latency_p50_s=(),
-            latency_p99_s=(), latency_max_s=(), late_inputs=(), lost_inputs=(),
+            uptime_s=time.monotonic() - self.started, waiting_for="", clock_skew_s=0.0, input_topics=(),
+            latency_p50_s=(), latency_max_s=(), latency_p99_s=(), late_inputs=(), lost_inputs=(),
         )
 
 
@@ -217,6 +217,8 @@ class ServiceContext:
         """How far each key's sender clock is from ours: stamps are judged after that correction."""
         self.meter: InputMeter | None = None
         """Latency, late and lost of the inputs this service measures (:meth:`measure`), in its status."""
+        self.waiting_for = ""
+        """Why a service that defers its readiness is not ready yet (its node says), in its status."""
 
     def declare_ready(self) -> None:
         """Declare this service's liveliness token (once): from now on it counts as ready."""
@@ -302,7 +304,8 @@ class ServiceContext:
         """The counters as a ``ServiceStatus``, with what the mailbox refused or dropped."""
         status = self.counters.status(self.name, self.instance, seq)
         skews = list(self.clocks.offsets_s().values())
-        status = dataclasses.replace(status, bad_inputs=status.bad_inputs + self.mailbox.oversize,
+        status = dataclasses.replace(status, waiting_for="" if self.ready else self.waiting_for[:m.MAX_STRING],
+                                     bad_inputs=status.bad_inputs + self.mailbox.oversize,
                                      dropped_inputs=status.dropped_inputs + self.mailbox.overflow,
                                      clock_skew_s=max(skews, key=abs, default=0.0))
         if self.meter is None:

@@ -41,7 +41,8 @@ def add_cmd_args(parser: argparse.ArgumentParser) -> None:
 def add_status_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument("--require", action="append", default=[], metavar="SERVICE[/INSTANCE]",
-                        help="exit 1 unless this service answered (repeatable; a container's healthcheck)")
+                        help="exit 1 unless this service answered and is ready (repeatable; a container's "
+                             "healthcheck)")
     add_zenoh_args(parser)
 
 
@@ -86,6 +87,31 @@ def _timeliness(status: m.ServiceStatus) -> str:
     return "  " + "; ".join(parts) if parts else ""
 
 
+def query_status(session: zenoh.Session, keys: Keys, service: str, instance: str,
+                 timeout_s: float = STATUS_TIMEOUT_S) -> m.ServiceStatus | None:
+    """Ask one service for its status (ready or not: a service answers from its start); None if it does not."""
+    for reply in session.get(keys.svc_status(service, instance), timeout=timeout_s,
+                             consolidation=zenoh.ConsolidationMode.NONE):
+        if reply.ok is None:
+            continue
+        try:
+            return m.decode(m.ServiceStatus, reply.ok.payload.to_bytes())
+        except m.DecodeError:
+            continue
+    return None
+
+
+def _answering(session: zenoh.Session, keys: Keys) -> set[tuple[str, str]]:
+    """Every service answering on the status key, live or still getting ready."""
+    found = set()
+    for reply in session.get(f"{keys.ns}/svc/*/*/status", timeout=STATUS_TIMEOUT_S,
+                             consolidation=zenoh.ConsolidationMode.NONE):
+        if reply.ok is not None:
+            parts = str(reply.ok.key_expr).split("/")
+            found.add((parts[-3], parts[-2]))
+    return found
+
+
 def show_status(args: argparse.Namespace) -> int:
     session = _open(args)
     if session is None:
@@ -97,28 +123,23 @@ def show_status(args: argparse.Namespace) -> int:
         querier = session.declare_querier(f"{keys.ns}/svc/**")
         wait_matching(querier)
         querier.undeclare()
-        alive = [keys.alive_parts(str(r.ok.key_expr)) for r in session.liveliness().get(keys.alive_all)
-                 if r.ok is not None]
-        for service, instance in filter(None, alive):  # ask each live service by its own key
+        alive = {keys.alive_parts(str(r.ok.key_expr)) for r in session.liveliness().get(keys.alive_all)
+                 if r.ok is not None} - {None}
+        for service, instance in sorted(alive | _answering(session, keys)):  # each by its own key
             asked_ns = wall_ns()
-            for reply in session.get(keys.svc_status(service, instance), timeout=STATUS_TIMEOUT_S,
-                                     consolidation=zenoh.ConsolidationMode.NONE):
-                if reply.ok is None:
-                    continue
-                try:
-                    status = m.decode(m.ServiceStatus, reply.ok.payload.to_bytes())
-                except m.DecodeError:
-                    continue
-                # its clock against ours: the reply was stamped about halfway through the round trip
-                offsets[(status.service, status.instance)] = (status.stamp_ns - (asked_ns + wall_ns()) / 2) / 1e9
-                statuses.append(status)
-                break  # one answer per service is all there is
+            status = query_status(session, keys, service, instance)
+            if status is None:
+                continue
+            # its clock against ours: the reply was stamped about halfway through the round trip
+            offsets[(status.service, status.instance)] = (status.stamp_ns - (asked_ns + wall_ns()) / 2) / 1e9
+            statuses.append(status)
     statuses.sort(key=lambda s: (s.service, s.instance))
-    answered = {s.service for s in statuses} | {f"{s.service}/{s.instance}" for s in statuses}
+    ready = [s for s in statuses if (s.service, s.instance) in alive]
+    answered = {s.service for s in ready} | {f"{s.service}/{s.instance}" for s in ready}
     absent = [r for r in args.require if r not in answered]
     if args.json:
-        print(json.dumps([{**dataclasses.asdict(s), "clock_offset_s": round(offsets[(s.service, s.instance)], 4)}
-                          for s in statuses]))
+        print(json.dumps([{**dataclasses.asdict(s), "ready": (s.service, s.instance) in alive,
+                           "clock_offset_s": round(offsets[(s.service, s.instance)], 4)} for s in statuses]))
     elif not statuses:
         print("no service answered")
     else:
@@ -128,13 +149,14 @@ def show_status(args: argparse.Namespace) -> int:
             offset_ms = offsets[(s.service, s.instance)] * 1000
             print(f"{s.service:<12}{s.instance:<16}{s.msgs_in:>9}{s.msgs_out:>9}{s.bad_inputs:>6}{s.stale_inputs:>7}"
                   f"{s.dropped_inputs:>9}{s.loop_overruns:>10}{s.uptime_s:>8.0f}s{offset_ms:>+8.0f}ms"
-                  f"{_timeliness(s)}")
+                  f"{_timeliness(s)}" + ("" if (s.service, s.instance) in alive else
+                                         f"  not ready: {s.waiting_for or 'starting'}"))
     for (service, instance), offset in sorted(offsets.items()):
         if abs(offset) > CLOCK_WARN_S:
             print(f"swarmpath status: warning: {service}/{instance}'s clock is {abs(offset):.2f} s "
                   f"{'ahead of' if offset > 0 else 'behind'} this one (the safety rules correct up to "
                   f"{MAX_SKEW_S:g} s; set the hosts' time with chrony or PTP)", file=sys.stderr)
     if absent:
-        print(f"swarmpath status: no answer from {', '.join(absent)}", file=sys.stderr)
+        print(f"swarmpath status: no answer (or not ready) from {', '.join(absent)}", file=sys.stderr)
         return 1
     return 0

@@ -30,6 +30,7 @@ from shared.runtime import Mailbox, setup_logging
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
 from swarmpath.acl import SERVICE_ROLES
+from swarmpath.commands import query_status
 from swarmpath.mission import UNKNOWN, MissionSequence, MissionTimes, MissionView
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.router import READY_LINE
@@ -41,6 +42,8 @@ log = logging.getLogger("swarmpath.run")
 EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED, EXIT_DEGRADED = 0, 1, 2, 3, 4
 SURVIVABLE = ("follower", "mocap")  # once airborne, the radio bridge's safety rules cover these
 READY_TIMEOUT_S = 30.0
+REASON_QUERY_TIMEOUT_S = 2.0
+"""How long the run asks a service that is not ready why [s]."""
 TAKEOFF_TIMEOUT_S = 30.0
 LAND_TIMEOUT_S = 30.0
 AUTO_GROUPING_ABOVE = 8
@@ -78,8 +81,9 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=("sim", "cflib"), default="sim",
                         help="drones: simulated, or real Crazyflies through cflib (default %(default)s)")
     parser.add_argument("--crazyflies", metavar="FILE.yaml", help="the fleet file, with --backend cflib")
-    parser.add_argument("--mocap", choices=("sim", "vicon", "optitrack", "qualisys", "vrpn", "mock"), default="sim",
-                        help="pose source: the simulator's truth, or a motion-capture system (default sim)")
+    parser.add_argument("--mocap", choices=("sim", "vicon", "optitrack", "qualisys", "vrpn", "mock"),
+                        help="pose source: the simulator's truth, or a motion-capture system (default: sim with "
+                             "--backend sim; real drones need a system named)")
     parser.add_argument("--mocap-host", metavar="HOST", help="the motion-capture server, with --mocap TYPE")
     parser.add_argument("--external", metavar="SERVICE[,SERVICE]",
                         help=f"services running on other machines ({', '.join(EXTERNAL_SERVICES)}): not started, "
@@ -225,14 +229,22 @@ class Mission:
         self._check_processes()
         self._check_presence(watch)
 
-    def wait_ready(self, watch: MissionWatch) -> None:
+    def wait_ready(self, watch: MissionWatch, session: zenoh.Session) -> None:
         deadline = time.monotonic() + READY_TIMEOUT_S
         while watch.missing_tokens(set(self.expected)):
             self.watch_once(watch)
             if time.monotonic() > deadline:
                 missing = sorted(self.expected[k] for k in watch.missing_tokens(set(self.expected)))
-                raise RunError(f"timed out after {READY_TIMEOUT_S:.0f} s waiting for services to become ready: "
-                               f"not ready: {', '.join(missing)}", EXIT_PROCESS_FAILED)
+                raise RunError(f"not ready after {READY_TIMEOUT_S:.0f} s: "
+                               + ", ".join(self._why_not_ready(session, name) for name in missing), EXIT_PROCESS_FAILED)
+
+    def _why_not_ready(self, session: zenoh.Session, name: str) -> str:
+        """``radio (cf1, cf2: no mocap pose yet)``: the service's own reason, from its status queryable."""
+        service, _, instance = name.partition("/")
+        status = query_status(session, self.keys, service, instance or "main", REASON_QUERY_TIMEOUT_S)
+        if status is None:
+            return f"{name} (no answer)"
+        return f"{name} ({status.waiting_for})" if status.waiting_for else name
 
     def start_processes(self) -> list[str]:
         """Start the router (unless joining one) and every service; the endpoints to connect to."""
@@ -297,7 +309,7 @@ class Mission:
         return ["--backend", "sim", "--model", self.args.model]
 
     def _mocap_args(self) -> list[str]:
-        if self.args.mocap == "sim":
+        if self.args.mocap in (None, "sim"):
             return ["--source", "sim"]
         return ["--source", "motioncapture", "--type", self.args.mocap,
                 *(["--hostname", self.args.mocap_host] if self.args.mocap_host else [])]
@@ -319,7 +331,7 @@ class Mission:
             sequence = MissionSequence(1, self.scenario.goal_slots()[None], MissionTimes(
                 takeoff_timeout_s=TAKEOFF_TIMEOUT_S, time_limit_s=self.args.timeout, land_timeout_s=LAND_TIMEOUT_S))
             try:
-                self.wait_ready(watch)
+                self.wait_ready(watch, session)
                 log.info("all %d services ready", len(self.expected))
                 self.ready = True
                 while not sequence.done:  # the mission steps of swarmpath experiment, on the wall clock
@@ -356,12 +368,14 @@ class Mission:
             log.warning("dashboard exited with %s; the recording may be incomplete", codes["dashboard"])
 
 
-def _summary_or_none(record: Path, scenario: Scenario, namespace: str) -> dict | None:
-    """The summary of ``record``, or None (said in one line) if there is no readable recording."""
+def _summary_or_none(record: Path, scenario: Scenario, namespace: str, quiet: bool = False) -> dict | None:
+    """The summary of ``record``, or None (said in one line unless ``quiet``: a run that failed before it
+    flew has no recording worth a line) if there is no readable recording."""
     try:
         return summarize_recording(record, scenario, namespace)
-    except Exception as exc:  # no file, or nothing readable in it: the failure line already says why
-        print(f"swarmpath run: no summary: {record}: {exc}", file=sys.stderr)
+    except Exception as exc:  # no file, or nothing readable in it
+        if not quiet:
+            print(f"swarmpath run: no summary: {record}: {exc}", file=sys.stderr)
         return None
 
 
@@ -376,6 +390,10 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.backend == "cflib" and not args.crazyflies:
         print("swarmpath run: --backend cflib needs --crazyflies FILE.yaml", file=sys.stderr)
+        return EXIT_USAGE
+    if args.backend == "cflib" and args.mocap is None:
+        print("swarmpath run: real drones need a motion-capture system: --mocap TYPE --mocap-host HOST "
+              "(--mocap sim feeds the simulator's truth, for fakes only)", file=sys.stderr)
         return EXIT_USAGE
     if args.external:
         unknown = set(args.external.split(",")) - set(EXTERNAL_SERVICES)
@@ -414,16 +432,19 @@ def run(args: argparse.Namespace) -> int:
         failure = RunError("interrupted", 130)
     finally:
         mission.stop()
-    if failure is not None:
-        print(f"swarmpath run: {failure}", file=sys.stderr)
-    summary = _summary_or_none(mission.record, scenario, args.namespace)
+    summary = _summary_or_none(mission.record, scenario, args.namespace,
+                               quiet=failure is not None and not mission.airborne)
     if summary is None:
-        return failure.code if failure is not None else EXIT_PROCESS_FAILED
+        if failure is not None:
+            print(f"swarmpath run: {failure}", file=sys.stderr)  # the last line: why the run ended
+            return failure.code
+        return EXIT_PROCESS_FAILED
     if args.json:
         print(json.dumps(summary))
     else:
         print(format_summary(summary))
     if failure is not None:
+        print(f"swarmpath run: {failure}", file=sys.stderr)
         return failure.code
     code, why = mission_outcome(summary, mission.lost)
     if why:

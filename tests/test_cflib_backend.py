@@ -60,7 +60,7 @@ def flight_over_cflib(tmp_path: Path):
             fleet_holder["fleet"] = FakeFleet(tmp_path, endpoint, battery, crash, extra)
 
         flight.before_run = start_fake
-        flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"))
+        flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"), "--mocap", "sim")
         return flight, fleet_holder["fleet"]
 
     return start
@@ -149,6 +149,32 @@ def test_no_crazyradio_is_one_line_and_a_non_zero_exit(router: str) -> None:
     assert missing.returncode == 2 and "needs --crazyflies" in missing.stderr
 
 
+def test_real_drones_without_a_motion_capture_system_are_refused_at_once() -> None:
+    started = time.monotonic()
+    result = run_cli("run", str(GATE), "--backend", "cflib", "--crazyflies", str(SCENARIOS / "crazyflies.yaml"))
+    assert result.returncode == 2 and time.monotonic() - started < 10
+    assert result.stderr.strip().splitlines() == [
+        "swarmpath run: real drones need a motion-capture system: --mocap TYPE --mocap-host HOST "
+        "(--mocap sim feeds the simulator's truth, for fakes only)"]
+
+
+def test_drones_that_never_get_a_pose_end_the_run_with_the_radio_bridges_own_reason(tmp_path: Path) -> None:
+    flight = Flight(GATE, tmp_path / "no-pose.mcap")
+    flight.before_run = lambda endpoint: fleet.update(fake=FakeFleet(tmp_path, endpoint))
+    fleet: dict = {}
+    started = time.monotonic()
+    # libmotioncapture's mock system with no bodies: the mocap bridge runs, and no drone is ever seen
+    flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"), "--mocap", "mock")
+    try:
+        code, _ = flight.finish(timeout_s=60)
+    finally:
+        flight.stop()
+        fleet["fake"].report()
+    assert code == 3 and time.monotonic() - started < 40, (code, flight.log()[-2000:])
+    assert flight.lines[-1].strip() == ("swarmpath run: not ready after 30 s: radio (cf1, cf2, cf3, cf4: "
+                                        "no mocap pose yet)"), flight.log()[-2000:]
+
+
 AT_START_SLOTS = ";".join(f"{d}({x},{y},0,1,0,0,0)" for d, (x, y) in
                           (("cf1", (-3.6, 1.5)), ("cf2", (-3.0, 2.1)), ("cf3", (-2.4, 1.5)), ("cf4", (-3.0, 0.9))))
 """libmotioncapture's mock system with each drone's body on its start slot."""
@@ -205,3 +231,25 @@ def test_check_reports_every_drone_and_a_low_battery(tmp_path: Path, router: str
     assert any("0.70 m from its start slot" in p for p in drones["cf4"]["problems"]), drones["cf4"]
     assert drones["cf1"]["mocap_rate_hz"] > 50 and drones["cf1"]["from_start_slot_m"] < 0.01
     assert all(seen.get("takeoff", 0) == 0 and seen.get("arm", 0) == 0 for seen in report.values())
+
+
+def test_swarmpath_status_shows_why_the_radio_bridge_is_not_ready(tmp_path: Path, router: str) -> None:
+    fake = FakeFleet(tmp_path, router)
+    procs = ProcessGroup()
+    try:
+        procs.start("radio", [sys.executable, "-m", "services.radio_bridge", "--scenario", str(GATE), "--connect",
+                              router, "--backend", "cflib", "--crazyflies", str(fake.file)])
+        deadline = time.monotonic() + 30
+        while True:  # connecting to the fakes takes a few seconds; then it waits for poses that never come
+            result = run_cli("status", "--connect", router, "--json")
+            radio = [s for s in json.loads(result.stdout or "[]") if s["service"] == "radio"]
+            if (radio and radio[0]["waiting_for"]) or time.monotonic() > deadline:
+                break
+        assert radio and radio[0]["ready"] is False, result.stdout
+        assert radio[0]["waiting_for"] == "cf1, cf2, cf3, cf4: no mocap pose yet"
+        table = run_cli("status", "--connect", router, "--require", "radio")
+        assert "not ready: cf1, cf2, cf3, cf4: no mocap pose yet" in table.stdout, table.stdout
+        assert table.returncode == 1 and "no answer (or not ready) from radio" in table.stderr
+    finally:
+        procs.stop()
+        fake.report()

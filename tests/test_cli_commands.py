@@ -44,7 +44,7 @@ def test_cmd_reaches_the_radio_and_status_lists_services(router: str, gate_path)
         healthy = run_cli("status", "--require", "radio", "--require", "planner/main", "--connect", router)
         assert healthy.returncode == 0, healthy.stderr
         absent = run_cli("status", "--require", "dashboard", "--connect", router)  # a healthcheck failing
-        assert absent.returncode == 1 and "no answer from dashboard" in absent.stderr
+        assert absent.returncode == 1 and "no answer (or not ready) from dashboard" in absent.stderr
     finally:
         procs.stop()
 

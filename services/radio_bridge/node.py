@@ -30,6 +30,23 @@ STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
 
 
 NOT_READY_LOG_PERIOD_S = 5.0
+REASON_IDS_SHOWN = 8
+"""A reason shared by more drones names this many and counts the rest (a status string is short)."""
+
+
+def group_reasons(waiting: list[str]) -> str:
+    """``["cf1: no pose", "cf2: no pose"]`` as ``cf1, cf2: no pose``: one clause per reason, in order."""
+    by_reason: dict[str, list[str]] = {}
+    for item in waiting:
+        drone_id, sep, reason = item.partition(": ")
+        by_reason.setdefault(reason if sep else item, []).append(drone_id if sep else "")
+    clauses = []
+    for reason, ids in by_reason.items():
+        named = [i for i in ids if i]
+        shown = ", ".join(named[:REASON_IDS_SHOWN]) + (f" and {len(named) - REASON_IDS_SHOWN} more"
+                                                     if len(named) > REASON_IDS_SHOWN else "")
+        clauses.append(f"{shown}: {reason}" if named else reason)
+    return "; ".join(clauses)
 
 
 class _Rows:
@@ -163,9 +180,11 @@ class RadioNode:
         waiting = self.drones.not_ready()
         if not waiting:
             self.ctx.declare_ready()
-        elif now_s - self._not_ready_logged_s >= NOT_READY_LOG_PERIOD_S:
+            return
+        self.ctx.waiting_for = group_reasons(waiting)
+        if now_s - self._not_ready_logged_s >= NOT_READY_LOG_PERIOD_S:
             self._not_ready_logged_s = now_s
-            self.ctx.log.info("not ready yet: %s", "; ".join(waiting)[:400])
+            self.ctx.log.info("not ready yet: %s", self.ctx.waiting_for)
 
     def _land_all_before_stopping(self) -> bool:
         """Called once stopping: land every drone still up; True if there are any."""
