@@ -14,6 +14,7 @@ guard.
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import os
 import signal
@@ -57,7 +58,22 @@ def _context() -> multiprocessing.context.BaseContext:
         return multiprocessing.get_context("fork")
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["swarmpath.offline"])
+    atexit.register(_reap_helpers)
     return context
+
+
+def _reap_helpers() -> None:
+    """At exit, stop and wait for the fork server and its resource tracker: left to outlive this process,
+    they become orphans that a container's init may never reap (zombies)."""
+    from multiprocessing import forkserver, resource_tracker
+
+    for helper in (forkserver._forkserver, resource_tracker._resource_tracker):
+        stop = getattr(helper, "_stop", None)  # CPython's own way to stop them (private, present since 3.8)
+        if stop is not None:
+            try:
+                stop()
+            except Exception:  # not running, or already gone
+                pass
 
 
 def _work(sender: Connection, progress: MutableSequence[float], part: int, scenarios: list[Scenario], method: str,

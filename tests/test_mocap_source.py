@@ -6,12 +6,14 @@ from __future__ import annotations
 import collections
 import itertools
 import logging
-import multiprocessing
+import os
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
+import msgpack
 import pytest
 
 from services.mocap_bridge.motioncapture_source import MotionCaptureSource
@@ -52,16 +54,45 @@ def test_a_bad_system_type_or_config_is_one_clear_error() -> None:
         MotionCaptureSource("qualisys", "127.0.0.1", connect_timeout_s=8)
 
 
-def test_an_unreachable_vicon_ends_the_bridge_with_one_line_within_10_s(router: str) -> None:
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` now (from /proc)."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _state(pid: int) -> str | None:
+    """A process's state letter (``Z``: a zombie), or None once it is gone from the process table."""
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return None
+
+
+def test_an_unreachable_vicon_ends_the_bridge_with_one_line_within_10_s_and_leaves_no_process(router: str) -> None:
     started = time.monotonic()
-    result = subprocess.run([sys.executable, "-m", "services.mocap_bridge", "--scenario",
-                             str(SCENARIOS / "gate.yaml"), "--connect", router, "--source",
-                             "motioncapture", "--type", "vicon", "--hostname", f"127.0.0.1:{free_port()}"],
-                            cwd=ROOT, capture_output=True, text=True, timeout=30)
+    proc = subprocess.Popen([sys.executable, "-m", "services.mocap_bridge", "--scenario", str(SCENARIOS / "gate.yaml"),
+                             "--connect", router, "--source", "motioncapture", "--type", "vicon", "--hostname",
+                             f"127.0.0.1:{free_port()}"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    children: set[int] = set()
+    while proc.poll() is None and time.monotonic() - started < 30:
+        children |= _children(proc.pid)  # the driver's child (and any helper) while the bridge waits for it
+        time.sleep(0.05)
+    _, stderr = proc.communicate(timeout=30)
     elapsed = time.monotonic() - started
-    assert result.returncode != 0 and elapsed < 10.0, (result.returncode, elapsed)
-    problem = [line for line in result.stderr.splitlines() if "vicon" in line]
-    assert problem and "Traceback" not in result.stderr, result.stderr
+    assert proc.returncode != 0 and elapsed < 10.0, (proc.returncode, elapsed)
+    problem = [line for line in stderr.splitlines() if "vicon" in line]
+    assert problem and "Traceback" not in stderr, stderr
+    assert children, "the driver runs in a child process"
+    left = {pid: _state(pid) for pid in children if _state(pid) is not None}
+    assert not left, f"left behind (Z: a zombie): {left}"
 
 
 class ScriptedSource:
@@ -191,9 +222,12 @@ def test_a_frame_the_bridge_cannot_read_ends_the_source_with_one_line() -> None:
     source = MotionCaptureSource.__new__(MotionCaptureSource)  # the reader alone, without a driver process
     source.kind, source.hostname, source.error, source.received = "mock", "", None, 0
     source._frames, source._lock = collections.deque(), threading.Lock()
-    source._conn, child = multiprocessing.Pipe(duplex=False)
-    child.send(("frame", (["cf1"], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])))
-    child.send(("frame", (["cf1", "cf2"], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])))
+    read_end, write_end = os.pipe()
+    with os.fdopen(write_end, "wb") as child:  # what the child writes: msgpack items
+        child.write(msgpack.packb(["frame", [["cf1"], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]]))
+        child.write(msgpack.packb(["frame", [["cf1", "cf2"], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]]))
+    source._out = os.fdopen(read_end, "rb", buffering=0)
+    source._items = msgpack.Unpacker(source._out)
     source._read()  # returns at the bad frame
     assert source.received == 1 and "cannot read" in (source.error or "")
     assert len(source.frames(time.time_ns())) == 1  # the good frame still comes out ...

@@ -119,3 +119,29 @@ def test_a_bad_argument_fails_in_the_caller_before_any_worker_starts() -> None:
     with pytest.raises(ValueError, match="unknown method"):
         run_runs([forest_scenario(seed, 6) for seed in range(8)], method="nope", jobs=2)
     assert not _workers()
+
+
+REAP_PROBE = """
+import os, threading, time
+from shared.scenario import load_scenario
+from swarmpath.offline_pool import run_runs
+threading.Thread(target=time.sleep, args=(30,), daemon=True).start()  # a thread: the pool takes a fork server
+scenario = load_scenario("scenarios/gate.yaml")
+run_runs([scenario, scenario], jobs=2)
+print(" ".join(str(p) for p in sorted({int(c) for t in os.listdir("/proc/self/task")
+                                      for c in open(f"/proc/self/task/{t}/children").read().split()})))
+"""
+
+
+def test_a_pool_with_a_fork_server_leaves_no_helper_process_not_even_a_zombie() -> None:
+    result = subprocess.run([sys.executable, "-c", REAP_PROBE], cwd=ROOT, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    helpers = [int(p) for p in result.stdout.split()]
+    assert helpers, "the fork server and its resource tracker run while the process lives"
+    deadline = time.monotonic() + 5
+    while (left := [p for p in helpers if Path(f"/proc/{p}").exists()]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    states = {p: (Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]) for p in left
+              if Path(f"/proc/{p}/stat").exists()}
+    assert not states, f"left behind (Z: a zombie): {states}"

@@ -1,23 +1,26 @@
 """``--source motioncapture --type vicon|optitrack|qualisys|vrpn|mock --hostname H``: a real motion-capture
 system through the ``motioncapture`` package (libmotioncapture).
 
-The library is driven in a child process: with no server, ``vicon`` and ``optitrack`` block in ``connect``
-holding the GIL (so a thread would freeze the whole service, signal handlers included). The child
-connects, says so, and streams each frame's bodies down a pipe; the parent stamps each frame on arrival
+The library is driven in a child process (:mod:`~services.mocap_bridge.motioncapture_child`, a plain
+subprocess: no multiprocessing helper processes to outlive the service): with no server, ``vicon`` and
+``optitrack`` block in ``connect`` holding the GIL (so a thread would freeze the whole service, signal
+handlers included). The child connects, says so, and streams each frame's bodies down a pipe; the parent stamps each frame on arrival
 (the systems' frames carry no timestamp) and keeps only the newest few. A child that does not connect
-within ``CONNECT_TIMEOUT_S`` is killed and the bridge exits with one line; one that dies later (the system
-went away) is a :class:`SourceError` the node reports.
+within ``CONNECT_TIMEOUT_S`` is killed, reaped, and the bridge exits with one line; one that dies later (the
+system went away) is a :class:`SourceError` the node reports. The child is always waited for.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
-import multiprocessing
+import select
+import subprocess
+import sys
 import threading
-from multiprocessing.connection import Connection
 from typing import Any
 
+import msgpack
 import numpy as np
 
 from services.mocap_bridge.source import Frame, SourceError
@@ -30,32 +33,10 @@ CONNECT_TIMEOUT_S = 8.0
 MAX_PENDING_FRAMES = 8
 """Frames kept between two reads of the node (older ones are dropped: only the newest pose matters)."""
 POLL_S = 0.01
-
-
-def _stream(kind: str, options: dict[str, str], conn: Connection) -> None:
-    """Child process: connect, report, then send ``(names, [x, y, z, ...], [qx, qy, qz, qw, ...])`` per frame."""
-    try:
-        import motioncapture
-
-        mc = motioncapture.connect(kind, options)
-    except Exception as exc:  # the library raises RuntimeError with the driver's message
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        return
-    conn.send(("connected", ""))
-    try:
-        while True:
-            mc.waitForNextFrame()
-            names, positions, orientations = [], [], []
-            for name, body in mc.rigidBodies.items():
-                p, q = body.position, body.rotation
-                names.append(str(name))
-                positions += (float(p[0]), float(p[1]), float(p[2]))
-                orientations += (float(q.x), float(q.y), float(q.z), float(q.w))
-            conn.send(("frame", (names, positions, orientations)))
-    except (BrokenPipeError, EOFError, KeyboardInterrupt):
-        return
-    except Exception as exc:
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+CHILD_EXIT_S = 2.0
+"""How long a killed child may take to be reaped [s]."""
+MAX_ITEM_BYTES = 4 * 1024 * 1024
+"""Largest item the child may send (a frame of 10,000 bodies is about 1 MB)."""
 
 
 class MotionCaptureSource:
@@ -70,12 +51,17 @@ class MotionCaptureSource:
         self.kind, self.hostname = kind, hostname
         self.name = kind
         config = {"hostname": hostname, **(options or {})}
-        ctx = multiprocessing.get_context("spawn")  # a clean interpreter: no Zenoh session, no threads copied
-        self._conn, child_conn = ctx.Pipe(duplex=False)
-        self._child = ctx.Process(target=_stream, args=(kind, config, child_conn), daemon=True,
-                                  name=f"motioncapture-{kind}")
-        self._child.start()
-        child_conn.close()
+        # a clean interpreter of its own (no Zenoh session, no threads copied), waited for when it ends
+        self._child = subprocess.Popen([sys.executable, "-m", "services.mocap_bridge.motioncapture_child"],
+                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+        assert self._child.stdin is not None and self._child.stdout is not None
+        self._out = self._child.stdout
+        self._items = msgpack.Unpacker(self._out, max_buffer_size=MAX_ITEM_BYTES, use_list=True)
+        try:
+            self._child.stdin.write(msgpack.packb({"kind": kind, "options": config}))
+            self._child.stdin.close()
+        except BrokenPipeError:
+            pass  # it died at once: reported as exiting while connecting
         self._frames: collections.deque[Frame] = collections.deque(maxlen=MAX_PENDING_FRAMES)
         self._lock = threading.Lock()
         self.error: str | None = None
@@ -84,13 +70,26 @@ class MotionCaptureSource:
         self._reader = threading.Thread(target=self._read, name="motioncapture-reader", daemon=True)
         self._reader.start()
 
+    def _recv(self) -> tuple[str, Any]:
+        """The child's next item; EOFError once it has closed its end."""
+        try:
+            item = next(self._items)
+        except StopIteration:
+            raise EOFError from None
+        except (ValueError, msgpack.UnpackException) as exc:
+            raise EOFError(f"unreadable item from the driver ({type(exc).__name__})") from None
+        if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str)):
+            raise EOFError("unreadable item from the driver")
+        return item[0], item[1]
+
     def _wait_connected(self, timeout_s: float) -> None:
         where = f"{self.kind} at {self.hostname!r}"
-        if not self._conn.poll(timeout_s):
+        ready, _, _ = select.select([self._out], [], [], timeout_s)
+        if not ready:
             self._stop_child()
             raise SourceError(f"no answer from {where} within {timeout_s:.0f} s (is the system on and reachable?)")
         try:
-            what, detail = self._conn.recv()
+            what, detail = self._recv()
         except EOFError:
             self._stop_child()
             raise SourceError(f"the motion-capture driver for {where} exited while connecting") from None
@@ -101,7 +100,7 @@ class MotionCaptureSource:
     def _read(self) -> None:
         while True:
             try:
-                what, payload = self._conn.recv()
+                what, payload = self._recv()
             except (EOFError, OSError):
                 self.error = self.error or f"lost the connection to {self.kind} at {self.hostname!r}"
                 return
@@ -132,13 +131,17 @@ class MotionCaptureSource:
         return POLL_S
 
     def _stop_child(self) -> None:
-        if self._child.is_alive():
-            self._child.kill()  # a driver blocked in C++ ignores gentler signals
-        self._child.join(timeout=2.0)
+        """Kill the child (a driver blocked in C++ ignores gentler signals) and reap it."""
+        if self._child.poll() is None:
+            self._child.kill()
+        try:
+            self._child.wait(timeout=CHILD_EXIT_S)
+        except subprocess.TimeoutExpired:  # SIGKILL cannot be ignored: only an unkillable (D-state) child
+            pass
 
     def close(self) -> None:
         self._stop_child()
-        self._conn.close()
+        self._out.close()
 
 
 def parse_options(items: list[str]) -> dict[str, str]:
