@@ -21,6 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 from swarmpath.forest import forest_scenario  # noqa: E402
 from swarmpath.offline_pool import run_runs  # noqa: E402
+from swarmpath.progress import progress_bar  # noqa: E402
 
 FIGURES = ROOT / "docs" / "figures"
 PAPER_TABLES = {  # per-drone trajectory length [m], the paper's Tables I-III (4 drones, ranges as printed)
@@ -104,7 +105,8 @@ def forests(lines: list[str], law: str) -> None:
     scenarios = [forest_scenario(seed, 6 + seed % 5).with_repulsion(law) for seed in range(100)]
     rows = {}
     for method in ("swarmpath", "apf"):
-        results = [r.summary for r in run_runs(scenarios, method)]
+        with progress_bar(f"forests, {method}, {law}") as advance:
+            results = [r.summary for r in run_runs(scenarios, method, on_progress=advance)]
         ok = [s["reached_goal"] and s["collisions"] == 0 for s in results]
         times = [s["completion_time_s"] for s in results if s["completion_time_s"] is not None]
         rows[method] = (sum(ok), sum(s["reached_goal"] for s in results), sum(s["collisions"] > 0 for s in results),

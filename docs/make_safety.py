@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -23,6 +24,9 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from swarmpath.progress import progress_bar  # noqa: E402
 
 FINDINGS: list[tuple[str, str, list[str]]] = [
     ("1. Geofence bypass", "a 50 m/s velocity in an in-arena setpoint flew a drone 5 m past the edge",
@@ -82,11 +86,31 @@ CAMPAIGNS = ["tests/test_hostile_codec.py", "tests/test_campaign_hostile.py", "t
 
 
 def run_tests(targets: list[str], full: bool, results: Path, junit: Path) -> int:
+    """pytest's exit code. On a terminal a progress bar stands in for pytest's output, of which only the
+    failures' part is shown; otherwise pytest prints as it always does."""
     env = {**os.environ, "SWARMPATH_SAFETY_RESULTS": str(results)}
     if full:
         env["SWARMPATH_CAMPAIGN"] = "full"
-    return subprocess.call([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={junit}",
-                            *targets], cwd=ROOT, env=env)
+    command = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", f"--junitxml={junit}", *targets]
+    if not sys.stderr.isatty():
+        return subprocess.call([*command[:3], "-q", *command[3:]], cwd=ROOT, env=env)
+    with progress_bar("safety campaigns", total=100) as advance:
+        pytest = subprocess.Popen([*command[:3], "-v", *command[3:]], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        lines = []
+        for line in pytest.stdout:
+            lines.append(line)
+            if done := PERCENT.search(line):
+                advance(int(done.group(1)))
+        code = pytest.wait()
+    failures = next((i for i, line in enumerate(lines) if FAILURES.match(line)), len(lines) - 1)
+    sys.stderr.write("".join(lines[failures:]))
+    return code
+
+
+PERCENT = re.compile(r"\[\s*(\d+)%\]\s*$")
+"""pytest -v's "[ 42%]" at the end of each test's line."""
+FAILURES = re.compile(r"^=+ (FAILURES|ERRORS) =+$")
 
 
 def outcomes(junit: Path) -> dict[str, str]:

@@ -18,6 +18,7 @@ sys.path.insert(0, str(ROOT))
 from shared.scenario import load_scenario  # noqa: E402
 from swarmpath.offline import OfflineBatch  # noqa: E402
 from swarmpath.offline_pool import run_runs  # noqa: E402
+from swarmpath.progress import Advance, progress_bar  # noqa: E402
 from swarmpath.scenes import KINDS, scene  # noqa: E402
 
 SCENES = 100
@@ -31,8 +32,9 @@ BEFORE = {  # completion [s] and largest pair [m] before the flyable setpoints (
     ("cluttered", "point"): (15.7, 1.3158), ("cluttered", "quadrotor"): (15.69, 1.4112)}
 
 
-def campaign(kind: str, model: str) -> dict:
-    results = run_runs([scene(kind, seed) for seed in range(SCENES)], time_limit_s=90, model=model)
+def campaign(kind: str, model: str, on_progress: Advance) -> dict:
+    results = run_runs([scene(kind, seed) for seed in range(SCENES)], time_limit_s=90, model=model,
+                       on_progress=on_progress)
     row = {"reached": 0, "contacts": 0, "close_pairs": 0, "spread": 0, "clearance": 9.0, "min_pair": 9.0,
            "max_pair": 0.0, "times": []}
     for r in results:
@@ -61,9 +63,10 @@ def main() -> None:
              "| kind | model | goal reached | contacts | close pairs | spread | min clearance [m] | min pair [m] "
              "| max pair [m] | mean completion [s] |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    for kind in KINDS:
-        for model in ("point", "quadrotor"):
-            r = campaign(kind, model)
+    cases = [(kind, model) for kind in KINDS for model in ("point", "quadrotor")]
+    with progress_bar("scene campaigns", total=len(cases)) as advance:
+        for done, (kind, model) in enumerate(cases):
+            r = campaign(kind, model, lambda fraction, done=done: advance(done + fraction))
             mean = sum(r["times"]) / len(r["times"]) if r["times"] else float("nan")
             lines.append(f"| {kind} | {model} | {r['reached']}/{SCENES} | {r['contacts']} | {r['close_pairs']} | "
                          f"{r['spread']} | {r['clearance']:.3f} | {r['min_pair']:.3f} | {r['max_pair']:.2f} | "

@@ -149,6 +149,7 @@ def _fold(result: SizeResult, statuses: list[m.ServiceStatus]) -> None:
 def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0) -> SizeResult:
     """Fly ``drones`` for ``seconds`` on the live stack and measure it."""
     from swarmpath.run import Mission, MissionWatch, add_run_args
+    from swarmpath.run_console import RunConsole
 
     path = workdir / f"bench-{drones}.yaml"
     path.write_text(yaml.safe_dump(bench_scenario(drones, seconds)))
@@ -159,7 +160,8 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
     args = parser.parse_args([str(path), "--log-level", "WARNING", "--json", "--drones-per-follower", str(per_follower),
                               "--record", str(workdir / f"bench-{drones}-{int(dashboard)}.mcap"),
                               "--dashboard-port", str(port)])
-    mission = Mission(args, scenario)
+    record = workdir / f"bench-{drones}-{int(dashboard)}.mcap"
+    mission = Mission(args, scenario, RunConsole(record.with_suffix(".log")), record)
     if not dashboard:
         mission.without = {"dashboard"}
     result = SizeResult(drones, dashboard)
@@ -178,7 +180,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
                 seq += 1
 
             try:
-                mission.wait_ready(watch)
+                mission.wait_ready(watch, session)
                 mission.ready = True
                 page = PageClient(port) if dashboard else None
                 deadline = time.monotonic() + TAKEOFF_WAIT_S
@@ -228,6 +230,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
         if page is not None:
             page.close()
         mission.stop()
+        mission.console.close()
     return result
 
 

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 log = logging.getLogger("swarmpath.run")
@@ -46,32 +47,49 @@ class Child:
     proc: subprocess.Popen[str]
     ready_prefix: str | None = None
     ready: threading.Event = field(default_factory=threading.Event)
+    reader: threading.Thread | None = None
+    """Forwards the child's lines; ends when the child (and anything holding its pipe) has exited."""
+
+
+READER_DRAIN_S = 1.0
+"""How long ``stop`` waits for a stopped child's last lines [s] (a grandchild holding its pipe open would
+otherwise keep us waiting)."""
+LineSink = Callable[[str, str], None]
+"""Takes (child name, one line it printed, newline included)."""
+
+
+def to_stderr(_name: str, line: str) -> None:
+    sys.stderr.write(line)
 
 
 class ProcessGroup:
-    """Processes started by one ``run``."""
+    """Processes started by one ``run``; every line they print (stdout and stderr) goes to ``on_line``
+    (default: our stderr)."""
 
-    def __init__(self) -> None:
+    def __init__(self, on_line: LineSink = to_stderr) -> None:
         self.children: list[Child] = []
+        self.on_line = on_line
 
     def start(self, name: str, argv: list[str], ready_prefix: str | None = None,
               env: dict[str, str] | None = None) -> Child:
-        """Start ``argv`` (with ``env`` added to our environment); its stderr is ours, its stdout goes to our
-        stderr. If ``ready_prefix`` is given, ``child.ready`` is set when the child prints a line starting with it."""
-        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=None, text=True,
-                                preexec_fn=_die_with_parent, env={**os.environ, **env} if env else None)
+        """Start ``argv`` (with ``env`` added to our environment); its stdout and stderr go line by line to
+        ``on_line``. If ``ready_prefix`` is given, ``child.ready`` is set when the child prints a line starting
+        with it."""
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, errors="replace", preexec_fn=_die_with_parent,
+                                env={**os.environ, **env} if env else None)
         child = Child(name, proc, ready_prefix)
-        threading.Thread(target=self._forward, args=(child,), daemon=True).start()
+        child.reader = threading.Thread(target=self._forward, args=(child,), name=f"lines-{name}", daemon=True)
+        child.reader.start()
         self.children.append(child)
         return child
 
-    @staticmethod
-    def _forward(child: Child) -> None:
+    def _forward(self, child: Child) -> None:
         assert child.proc.stdout is not None
         for line in child.proc.stdout:
             if child.ready_prefix and line.startswith(child.ready_prefix):
                 child.ready.set()
-            sys.stderr.write(line)
+            self.on_line(child.name, line)
 
     def wait_ready_line(self, child: Child, timeout_s: float) -> None:
         """Wait for ``child``'s ready line; raise if it exits first or the time runs out."""
@@ -101,4 +119,7 @@ class ProcessGroup:
                 log.warning("%s did not stop within %.0f s; killing it", c.name, timeout_s)
                 c.proc.kill()
                 codes[c.name] = c.proc.wait()
+        for c in chosen:  # its last lines (a traceback, say) are forwarded before we go on
+            if c.reader is not None:
+                c.reader.join(timeout=READER_DRAIN_S)
         return codes

@@ -3,7 +3,9 @@
 Starts a private router (unless ``--connect``), the planner, the followers, the mocap and
 radio bridges and the dashboard (which records); waits for every liveliness token; takes off,
 starts, waits for the goal, lands; stops every process; prints a summary computed from the
-recording. Any process that dies or never becomes ready aborts the run, naming it.
+recording. A process that dies or never becomes ready aborts the run, naming it (once airborne,
+those in ``SURVIVABLE`` leave their drones to the radio bridge's safety rules instead). What the
+terminal shows and the log file beside the recording: :mod:`swarmpath.run_console`.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
+import secrets
 import signal
 import sys
 import threading
@@ -26,14 +30,15 @@ from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
-from shared.runtime import Mailbox, setup_logging
+from shared.runtime import Mailbox
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
 from swarmpath.acl import SERVICE_ROLES
 from swarmpath.commands import query_status
-from swarmpath.mission import UNKNOWN, MissionSequence, MissionTimes, MissionView
+from swarmpath.mission import PHASE_NAMES, UNKNOWN, MissionSequence, MissionTimes, MissionView
 from swarmpath.processes import ProcessGroup, free_port
 from swarmpath.router import READY_LINE
+from swarmpath.run_console import RunConsole
 from swarmpath.secure import role_files_problem
 from swarmpath.summary import format_summary, summarize_recording
 
@@ -91,7 +96,10 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--secure", metavar="DIR",
                         help="fly over mutual TLS with access control: the certificates and configs of "
                              "'swarmpath secure init DIR' (each process its role's)")
-    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                        help="the services' log level, in the log file (default %(default)s)")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="show every service's log on the terminal too (else warnings and errors only)")
     add_zenoh_args(parser)
 
 
@@ -179,12 +187,11 @@ class MissionWatch:
 class Mission:
     """One ``run``: the processes, the watch, the steps."""
 
-    def __init__(self, args: argparse.Namespace, scenario: Scenario) -> None:
-        self.args, self.scenario = args, scenario
+    def __init__(self, args: argparse.Namespace, scenario: Scenario, console: RunConsole, record: Path) -> None:
+        self.args, self.scenario, self.console = args, scenario, console
         self.keys = Keys(args.namespace)
-        self.procs = ProcessGroup()
-        stamp = time.strftime("%Y%m%dT%H%M%S")
-        self.record = Path(args.record or f"runs/{scenario.name}-{stamp}.mcap")
+        self.procs = ProcessGroup(on_line=console.child_line)
+        self.record = record
         self.expected: dict[str, str] = {}  # liveliness key -> process name
         self.airborne = False
         self.ready = False
@@ -192,6 +199,8 @@ class Mission:
         self.lost: list[str] = []  # processes that died (or went out of reach) mid-flight
         self.without: set[str] = set()
         """Services neither started nor waited for (the live benchmark leaves out the dashboard)."""
+        self._safety_seen: set[tuple[str, str]] = set()
+        """(drone, reason) of every safety rule seen acting so far."""
 
     def _check_processes(self) -> None:
         for name, code in self.procs.dead():
@@ -231,7 +240,9 @@ class Mission:
 
     def wait_ready(self, watch: MissionWatch, session: zenoh.Session) -> None:
         deadline = time.monotonic() + READY_TIMEOUT_S
-        while watch.missing_tokens(set(self.expected)):
+        while missing := watch.missing_tokens(set(self.expected)):
+            self.console.progress("starting", f"{len(self.expected) - len(missing)} of {len(self.expected)} "
+                                              "services ready")
             self.watch_once(watch)
             if time.monotonic() > deadline:
                 missing = sorted(self.expected[k] for k in watch.missing_tokens(set(self.expected)))
@@ -259,6 +270,8 @@ class Mission:
         common = [*(arg for e in connect for arg in ("--connect", e)), "--namespace", self.keys.ns,
                   "--scenario", self.scenario.source, "--log-level", self.args.log_level]
         port = self.args.dashboard_port or free_port()
+        # the control token reaches the dashboard in its environment (not its argv, which anyone may read)
+        token = os.environ.get("SWARMPATH_TOKEN") or secrets.token_urlsafe(16)
         services: list[tuple[str, str, str, list[str]]] = [
             ("planner", "main", "services.planner", []),
             ("radio", "main", "services.radio_bridge", self._radio_args()),
@@ -277,12 +290,14 @@ class Mission:
             if service in self.external:
                 log.info("%s runs elsewhere: waiting for its liveliness token", name)
                 continue
-            self.procs.start(name, [py, "-m", module, *common, *self._config_args(service), *extra])
+            self.procs.start(name, [py, "-m", module, *common, *self._config_args(service), *extra],
+                             env={"SWARMPATH_TOKEN": token} if service == "dashboard" else None)
         if "dashboard" in self.without:
             return connect
         log.info("dashboard: http://127.0.0.1:%d (recording to %s)", port, self.record)
-        if not self.args.json:
-            print(f"dashboard: http://127.0.0.1:{port}", flush=True)
+        shown = "from $SWARMPATH_TOKEN" if os.environ.get("SWARMPATH_TOKEN") else token
+        print(f"dashboard: http://127.0.0.1:{port}  control token: {shown}", flush=True,
+              file=sys.stderr if self.args.json else sys.stdout)
         return connect
 
     @property
@@ -336,6 +351,7 @@ class Mission:
                 self.ready = True
                 while not sequence.done:  # the mission steps of swarmpath experiment, on the wall clock
                     self.watch_once(watch)
+                    self._show_progress(sequence, watch)
                     for _, command in sequence.step(time.monotonic(), watch.view()):
                         if command == "land" and sequence.failure[0] is None:
                             log.info("goal reached after %.1f s", time.monotonic() - sequence.start_s[0])
@@ -354,9 +370,25 @@ class Mission:
                 cmd.undeclare()
                 watch.close()
 
+    def _show_progress(self, sequence: MissionSequence, watch: MissionWatch) -> None:
+        """The progress line: phase, mission time, drones flying and landed, safety events so far."""
+        phase = int(sequence.phase[0])
+        started = sequence.start_s[0]
+        clock = "" if np.isnan(started) else f"t={time.monotonic() - started:5.1f} s, "
+        states = [watch.status[d].state if d in watch.status else "" for d in self.scenario.drone_ids]
+        n = len(states)
+        for d, status in watch.status.items():
+            if status.reason.startswith(m.SAFETY_REASON_PREFIX):
+                self._safety_seen.add((d, status.reason))
+        self.console.progress(PHASE_NAMES[phase], f"{clock}{states.count('flying')} of {n} flying, "
+                                                  f"{states.count('landed')} landed, "
+                                                  f"{len(self._safety_seen)} safety event(s)")
+
     def stop(self) -> None:
         """Stop the radio bridge first (told to stop, it lands any drone still up and exits once all are
         down), then the other services, then the recorder, then the router."""
+        self.console.progress("stopping", "the services")
+        self.console.flight_over = True
         codes = self.procs.stop({"radio"}, timeout_s=STOP_LANDING_TIMEOUT_S + 5.0)
         if codes.get("radio", 0) not in (0, None):
             log.warning("radio bridge exited with %s", codes["radio"])
@@ -379,9 +411,13 @@ def _summary_or_none(record: Path, scenario: Scenario, namespace: str, quiet: bo
         return None
 
 
+def recording_path(args: argparse.Namespace, scenario: Scenario) -> Path:
+    """``--record``, else ``runs/<scenario>-<time>.mcap``."""
+    return Path(args.record or f"runs/{scenario.name}-{time.strftime('%Y%m%dT%H%M%S')}.mcap")
+
+
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``swarmpath run``; returns the exit code."""
-    setup_logging(args.log_level)
     scenario = load_scenario_or_report(args.scenario, "swarmpath run")
     if scenario is None:
         return EXIT_USAGE
@@ -419,7 +455,20 @@ def run(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, interrupted)
-    mission = Mission(args, scenario)
+    record = recording_path(args, scenario)
+    console = RunConsole(record.with_suffix(".log"), verbose=args.verbose)
+    logging.basicConfig(level=args.log_level, handlers=console.log_handler(args.log_level), force=True)
+    print(f"log: {console.log_path}", flush=True, file=sys.stderr if args.json else sys.stdout)
+    try:
+        return _fly_and_report(args, Mission(args, scenario, console, record))
+    finally:
+        logging.getLogger().handlers.clear()
+        console.close()
+
+
+def _fly_and_report(args: argparse.Namespace, mission: Mission) -> int:
+    """Fly ``mission``, stop every process, print the summary; the exit code."""
+    scenario, console = mission.scenario, mission.console
     failure: RunError | None = None
     try:
         connect = mission.start_processes()
@@ -432,23 +481,25 @@ def run(args: argparse.Namespace) -> int:
         failure = RunError("interrupted", 130)
     finally:
         mission.stop()
+        console.end_progress()
     summary = _summary_or_none(mission.record, scenario, args.namespace,
                                quiet=failure is not None and not mission.airborne)
     if summary is None:
         if failure is not None:
-            print(f"swarmpath run: {failure}", file=sys.stderr)  # the last line: why the run ended
+            console.say(f"swarmpath run: {failure}")  # the last line: why the run ended
             return failure.code
         return EXIT_PROCESS_FAILED
+    summary["log"] = str(console.log_path)
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary), flush=True)
     else:
-        print(format_summary(summary))
+        print(format_summary(summary), flush=True)
     if failure is not None:
-        print(f"swarmpath run: {failure}", file=sys.stderr)
+        console.say(f"swarmpath run: {failure}")
         return failure.code
     code, why = mission_outcome(summary, mission.lost)
     if why:
-        print(f"swarmpath run: {why}", file=sys.stderr)
+        console.say(f"swarmpath run: {why}")
     return code
 
 

@@ -17,6 +17,7 @@ from typing import Any
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS
 from swarmpath.offline_pool import WorkerFailed, run_runs
+from swarmpath.progress import progress_bar
 
 SECTIONS = ("planner", "impedance", "follower", "formation")
 
@@ -73,13 +74,6 @@ def expand_grid(scenario: Scenario, sets: list[str]) -> list[tuple[dict[str, flo
             for combo in combos]
 
 
-def _progress(fraction: float) -> None:
-    width = 30
-    done = int(fraction * width)
-    end = "\n" if fraction >= 1 else ""
-    print(f"\rsweep [{'#' * done}{'.' * (width - done)}] {fraction:4.0%}", end=end, file=sys.stderr, flush=True)
-
-
 def _value(v: float | str) -> str:
     return v if isinstance(v, str) else f"{v:g}"
 
@@ -117,15 +111,13 @@ def add_sweep_args(parser: argparse.ArgumentParser) -> None:
 
 
 def run_grid(scenario: Scenario, sets: list[str], method: str = "swarmpath",
-             time_limit_s: float = DEFAULT_TIME_LIMIT_S, progress: bool = False,
-             jobs: int | None = None) -> list[dict[str, Any]]:
+             time_limit_s: float = DEFAULT_TIME_LIMIT_S, jobs: int | None = None) -> list[dict[str, Any]]:
     """Run the grid in batches over ``jobs`` worker processes (:func:`~swarmpath.offline_pool.run_runs`); one
-    summary (plus its ``set``) per grid point."""
+    summary (plus its ``set``) per grid point. A progress bar on a terminal."""
     grid = expand_grid(scenario, sets)
-    results = run_runs([sc for _, sc in grid], method, time_limit_s, jobs=jobs,
-                       on_progress=_progress if progress else None)
-    if progress:
-        _progress(1.0)
+    with progress_bar(f"sweep: {len(grid)} runs") as advance:
+        results = run_runs([sc for _, sc in grid], method, time_limit_s, jobs=jobs, on_progress=advance)
+        advance(1.0)
     return [{"set": assignment, **res.summary} for (assignment, _), res in zip(grid, results, strict=True)]
 
 
@@ -140,8 +132,7 @@ def sweep(args: argparse.Namespace) -> int:
         print(f"swarmpath sweep: --jobs must be at least 1 (got {args.jobs})", file=sys.stderr)
         return 2
     try:
-        results = run_grid(scenario, args.set, args.method, args.time_limit, progress=sys.stderr.isatty(),
-                           jobs=args.jobs)
+        results = run_grid(scenario, args.set, args.method, args.time_limit, jobs=args.jobs)
     except WorkerFailed as exc:
         print(f"swarmpath sweep: {exc}", file=sys.stderr)
         return 1

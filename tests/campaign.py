@@ -69,7 +69,7 @@ class Flight:
             if self.before_run is not None:
                 self.before_run(self.endpoint)
         self.proc = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(self.scenario), "--json",
-                                      "--record", str(self.record), *join, *extra],
+                                      "--verbose", "--record", str(self.record), *join, *extra],
                                      cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()

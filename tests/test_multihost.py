@@ -115,7 +115,7 @@ class Lab:
         """``swarmpath run`` on the workstation, the mocap and radio bridges left to their own hosts."""
         return subprocess.Popen(self.argv("ws", sys.executable, "-m", "swarmpath", "run", str(GATE), "--secure",
                                           str(self.keys), "--connect", "tls/localhost:7447", "--external",
-                                          "radio,mocap", "--json", "--record", str(record), *extra),
+                                          "radio,mocap", "--json", "--verbose", "--record", str(record), *extra),
                                 cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
     def close(self) -> None:

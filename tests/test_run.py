@@ -87,8 +87,41 @@ def test_run_gate_flies_to_the_goal_and_records_everything(gate_flight, tmp_path
     assert compared["compare"]["compared_seconds"] > 10
 
 
+TERMINAL_LINES_AT_MOST = 25
+SERVICES_OF_THE_GATE = ("router", "planner", "radio", "mocap", "dashboard", "follower/cf1", "follower/cf2",
+                        "follower/cf3", "follower/cf4")
+
+
+def test_a_clean_flight_prints_a_screenful_and_logs_every_service_to_the_file_it_names(tmp_path: Path) -> None:
+    """`swarmpath run scenarios/gate.yaml` as `make demo` runs it, its output not a terminal: the address, the
+    log's path, one line per phase, the summary; every service's lines in the log file beside the recording."""
+    record = tmp_path / "demo.mcap"
+    result = run_cli("run", str(SCENARIOS / "gate.yaml"), "--record", str(record), timeout=240)
+    assert result.returncode == 0, result.stdout + result.stderr
+    printed = result.stdout.splitlines() + result.stderr.splitlines()
+    assert len(printed) <= TERMINAL_LINES_AT_MOST, "\n".join(printed)
+    assert "scenario gate: reached the goal in" in result.stdout
+    assert f"recording: {record}" in result.stdout
+    assert any(line.startswith("dashboard: http://127.0.0.1:") and "control token: " in line for line in printed)
+    phases = [line.split(":")[0] for line in result.stderr.splitlines() if ":" in line]
+    for phase in ("starting", "takeoff", "hover", "mission", "landing", "stopping"):
+        assert phase in phases, result.stderr
+    assert "INFO" not in result.stdout + result.stderr  # the services' INFO lines are in the file only
+
+    log_path = tmp_path / "demo.log"
+    assert f"log: {log_path}" in printed
+    logged = log_path.read_text().splitlines()
+    by_service = Counter(line.split(" | ", 1)[0] for line in logged)
+    for service in SERVICES_OF_THE_GATE:
+        assert by_service[service] > 0, (service, by_service)
+    assert any(line.startswith("radio | ") and "signal 15, stopping" in line for line in logged)
+    assert any(line.startswith("run | ") and "sent takeoff" in line for line in logged)
+    token = next(line for line in printed if "control token: " in line).rsplit(" ", 1)[-1]
+    assert token not in log_path.read_text()  # the operator's secret is shown, never logged
+
+
 def start_run(scenario: Path, record: Path) -> subprocess.Popen[str]:
-    argv = [sys.executable, "-m", "swarmpath", "run", str(scenario), "--json", "--record", str(record)]
+    argv = [sys.executable, "-m", "swarmpath", "run", str(scenario), "--json", "--verbose", "--record", str(record)]
     return subprocess.Popen(argv,
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

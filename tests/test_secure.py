@@ -208,7 +208,7 @@ def test_swarmpath_run_flies_the_gate_over_mutual_tls_with_access_control(keys_d
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads(result.stdout)
     assert summary["reached_goal"] and summary["collisions"] == 0
-    assert "tls/127.0.0.1" in result.stderr  # the router's ready line: TLS only
+    assert "tls/127.0.0.1" in Path(summary["log"]).read_text()  # the router's ready line: TLS only
 
 
 def _listening(pid: int) -> list[str]:

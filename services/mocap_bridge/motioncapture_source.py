@@ -4,10 +4,11 @@ system through the ``motioncapture`` package (libmotioncapture).
 The library is driven in a child process (:mod:`~services.mocap_bridge.motioncapture_child`, a plain
 subprocess: no multiprocessing helper processes to outlive the service): with no server, ``vicon`` and
 ``optitrack`` block in ``connect`` holding the GIL (so a thread would freeze the whole service, signal
-handlers included). The child connects, says so, and streams each frame's bodies down a pipe; the parent stamps each frame on arrival
-(the systems' frames carry no timestamp) and keeps only the newest few. A child that does not connect
-within ``CONNECT_TIMEOUT_S`` is killed, reaped, and the bridge exits with one line; one that dies later (the
-system went away) is a :class:`SourceError` the node reports. The child is always waited for.
+handlers included). The child connects, says so, and streams each frame's bodies down a pipe; the parent
+stamps each frame on arrival (the systems' frames carry no timestamp) and keeps only the newest few. A child
+that does not connect within ``CONNECT_TIMEOUT_S`` is killed, reaped, and the bridge exits with one line; one
+that dies later (the system went away) is a :class:`SourceError` the node reports. The child is always
+waited for.
 """
 
 from __future__ import annotations
