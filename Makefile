@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint setup clean browser safety scenes bench
+.PHONY: demo test lint setup clean browser safety scenes bench load
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -44,6 +44,11 @@ scenes: $(STAMP)
 # The live stack at 4, 16, 50 and 200 drones, with and without the dashboard (about 5 minutes) -> docs/speed.md
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_live.py --drones 4,16,50,200 --seconds 10 --both
+
+# The gate beside a busy workstation: 10 flights with no load and with each of four loads (about 25 minutes)
+# -> docs/speed.md, "Beside a busy workstation"
+load: $(STAMP) browser
+	$(BIN)/python benchmarks/bench_load.py --flights 10 --docs docs/speed.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

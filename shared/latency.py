@@ -34,20 +34,25 @@ class TopicMeter:
 
     arrivals_ns: collections.deque[int] = field(default_factory=lambda: collections.deque(maxlen=WINDOW_MAX_SAMPLES))
     latencies_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=WINDOW_MAX_SAMPLES))
+    gaps_s: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=WINDOW_MAX_SAMPLES))
+    """Per arrival: the time since the last arrival on its key [s] (0 for a key's first)."""
     late: int = 0
     lost: int = 0
     last_seq: dict[str, int] = field(default_factory=dict)
+    last_arrival_ns: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class TopicFigures:
-    """latency p50, p99, max [s] over the window (0 with no arrivals), late and lost since the start."""
+    """latency p50, p99, max [s] and the longest gap between two arrivals on one key [s] over the window (0
+    with no arrivals), late and lost since the start."""
 
     p50_s: float
     p99_s: float
     max_s: float
     late: int
     lost: int
+    gap_max_s: float = 0.0
 
 
 class InputMeter:
@@ -67,8 +72,11 @@ class InputMeter:
 
     @staticmethod
     def _observe(meter: TopicMeter, key: str, seq: int, latency: float, arrival_ns: int, superseded: int) -> None:
+        before = meter.last_arrival_ns.get(key)
+        meter.last_arrival_ns[key] = arrival_ns
         meter.arrivals_ns.append(arrival_ns)
         meter.latencies_s.append(latency)
+        meter.gaps_s.append(0.0 if before is None else (arrival_ns - before) / 1e9)
         meter.late += latency > LATE_AFTER_S
         last = meter.last_seq.get(key)
         if last is not None and seq > last + 1:
@@ -88,10 +96,12 @@ class InputMeter:
             while meter.arrivals_ns and meter.arrivals_ns[0] < horizon:
                 meter.arrivals_ns.popleft()
                 meter.latencies_s.popleft()
+                meter.gaps_s.popleft()
             if meter.latencies_s:
                 values = np.fromiter(meter.latencies_s, float, len(meter.latencies_s))
                 p50, p99 = np.percentile(values, [50, 99])
-                out[topic] = TopicFigures(float(p50), float(p99), float(values.max()), meter.late, meter.lost)
+                out[topic] = TopicFigures(float(p50), float(p99), float(values.max()), meter.late, meter.lost,
+                                          max(meter.gaps_s))
             else:
                 out[topic] = TopicFigures(0.0, 0.0, 0.0, meter.late, meter.lost)
         return out

@@ -327,12 +327,15 @@ class ServiceStatus(Message):
                                                       "stamp, since the start")
     lost_inputs: tuple[int, ...] = _spec("uint_list", "per input topic: messages lost on the way (gaps in seq, "
                                                       "less those the inbox replaced unread), since the start")
+    gap_max_s: tuple[float, ...] = _spec("float_list", "per input topic: the longest time between two arrivals on "
+                                                       "one key over the last 2 s [s]", 1e9)
 
     TYPE: ClassVar[str] = "ServiceStatus"
     MAX_BYTES: ClassVar[int] = 4096
 
     def _check(self) -> None:
-        lists = (self.latency_p50_s, self.latency_p99_s, self.latency_max_s, self.late_inputs, self.lost_inputs)
+        lists = (self.latency_p50_s, self.latency_p99_s, self.latency_max_s, self.late_inputs, self.lost_inputs,
+                 self.gap_max_s)
         if any(len(x) != len(self.input_topics) for x in lists):
             raise DecodeError("input_topics and the latency, late and lost lists differ in length")
         if len(self.input_topics) > MAX_INPUT_TOPICS:

@@ -24,6 +24,7 @@ import collections
 import dataclasses
 import faulthandler
 import logging
+import os
 import signal
 import sys
 import threading
@@ -39,6 +40,7 @@ from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys
 from shared.latency import InputMeter
+from shared.realtime import MODES, SAID_ENV, raise_priority
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
 
@@ -66,7 +68,7 @@ class Counters:
             msgs_out=self.msgs_out, bad_inputs=self.bad_inputs, stale_inputs=self.stale_inputs,
             dropped_inputs=self.dropped_inputs, loop_overruns=self.loop_overruns,
             uptime_s=time.monotonic() - self.started, waiting_for="", clock_skew_s=0.0, input_topics=(),
-            latency_p50_s=(), latency_max_s=(), latency_p99_s=(), late_inputs=(), lost_inputs=(),
+            latency_p50_s=(), latency_max_s=(), latency_p99_s=(), late_inputs=(), lost_inputs=(), gap_max_s=(),
         )
 
 
@@ -314,7 +316,8 @@ class ServiceContext:
         column = lambda name: tuple(getattr(f, name) for f in figures.values())  # noqa: E731
         return dataclasses.replace(status, input_topics=tuple(figures), latency_p50_s=column("p50_s"),
                                    latency_p99_s=column("p99_s"), latency_max_s=column("max_s"),
-                                   late_inputs=column("late"), lost_inputs=column("lost"))
+                                   late_inputs=column("late"), lost_inputs=column("lost"),
+                                   gap_max_s=column("gap_max_s"))
 
     def undeclare_all(self) -> None:
         for entity in reversed(self._declared):
@@ -339,8 +342,23 @@ def service_parser(description: str, scenario_required: bool = True) -> argparse
                         help="scenario file (arena, obstacles, drones, parameters)")
     parser.add_argument("--instance", default="main", help="instance name for liveliness and status")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    add_realtime_arg(parser)
     add_zenoh_args(parser)
     return parser
+
+
+def add_realtime_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--realtime", default="auto", choices=MODES,
+                        help="auto (default): a flight-critical service runs SCHED_RR with its memory locked when "
+                             "permitted, else at normal priority, saying so; off: normal priority")
+
+
+def enter_realtime(name: str, mode: str) -> None:
+    """:func:`shared.realtime.raise_priority`, logged: a WARNING when a flight-critical service cannot (an INFO
+    only if ``swarmpath run`` has already said so on the terminal)."""
+    result = raise_priority(name, mode)
+    quiet = result.priority or mode == "off" or result.problem == "not flight-critical" or os.environ.get(SAID_ENV)
+    (log.info if quiet else log.warning)("%s", result.describe(name))
 
 
 def setup_logging(level: str) -> None:
@@ -392,7 +410,7 @@ def run_service(name: str, args: argparse.Namespace, make_node: Callable[[Servic
         return 2
 
     stop = stop_on_signals(name)
-
+    enter_realtime(name, getattr(args, "realtime", "auto"))  # before the session: its threads inherit the class
     session = open_session(conf, f"swarmpath-{name}")
     if session is None:
         return 1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from shared.runtime import stop_on_signals
+from shared.runtime import add_realtime_arg, enter_realtime, setup_logging, stop_on_signals
 from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, listen_endpoints, open_session, zenoh_config
 
 READY_LINE = "swarmpath-router: ready"
@@ -17,6 +17,7 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"endpoint to listen on, repeatable (default: the config file's, else {DEFAULT_ROUTER})")
     parser.add_argument("--connect", action="append", metavar="ENDPOINT", help="other routers to connect to")
     parser.add_argument("--zenoh-config", metavar="FILE.json5", help="Zenoh configuration file loaded first")
+    add_realtime_arg(parser)
     args = parser.parse_args(argv)
     try:
         conf = zenoh_config(args.connect, args.listen, "router", args.zenoh_config)  # the file's endpoints count
@@ -25,6 +26,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarmpath router: {exc}", file=sys.stderr)
         return 2
     stop = stop_on_signals("router")
+    setup_logging("INFO")
+    enter_realtime("router", args.realtime)  # before the session: its threads inherit the class
     session = open_session(conf, "swarmpath router")
     if session is None:
         return 1

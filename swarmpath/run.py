@@ -30,7 +30,8 @@ from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
-from shared.runtime import Mailbox
+from shared.realtime import SAID_ENV, realtime_problem
+from shared.runtime import Mailbox, add_realtime_arg
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
 from swarmpath.acl import SERVICE_ROLES
@@ -41,6 +42,7 @@ from swarmpath.router import READY_LINE
 from swarmpath.run_console import RunConsole
 from swarmpath.secure import role_files_problem
 from swarmpath.summary import format_summary, summarize_recording
+from swarmpath.timing_health import TimingHealth, TimingWatch
 
 log = logging.getLogger("swarmpath.run")
 
@@ -78,6 +80,8 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print only the summary as JSON on stdout")
     parser.add_argument("--dashboard-port", type=int, help="dashboard HTTP port (default: a free one)")
     parser.add_argument("--timeout", type=float, default=120.0, help="mission time limit [s] (default %(default)s)")
+    parser.add_argument("--ready-timeout", type=float, default=READY_TIMEOUT_S, metavar="S",
+                        help="longest wait for every service to be ready [s] (default %(default)s)")
     parser.add_argument("--drones-per-follower", type=int, default=0,
                         help=f"drones per follower process (default: 1 up to {AUTO_GROUPING_ABOVE} drones, "
                              f"else {AUTO_GROUP_SIZE})")
@@ -100,6 +104,7 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
                         help="the services' log level, in the log file (default %(default)s)")
     parser.add_argument("-v", "--verbose", action="store_true",
                         help="show every service's log on the terminal too (else warnings and errors only)")
+    add_realtime_arg(parser)
     add_zenoh_args(parser)
 
 
@@ -201,6 +206,8 @@ class Mission:
         """Services neither started nor waited for (the live benchmark leaves out the dashboard)."""
         self._safety_seen: set[tuple[str, str]] = set()
         """(drone, reason) of every safety rule seen acting so far."""
+        self.timing: TimingHealth | None = None
+        """What the radio bridge's statuses said of its inputs' timing while the drones were up."""
 
     def _check_processes(self) -> None:
         for name, code in self.procs.dead():
@@ -239,14 +246,15 @@ class Mission:
         self._check_presence(watch)
 
     def wait_ready(self, watch: MissionWatch, session: zenoh.Session) -> None:
-        deadline = time.monotonic() + READY_TIMEOUT_S
+        limit_s = self.args.ready_timeout
+        deadline = time.monotonic() + limit_s
         while missing := watch.missing_tokens(set(self.expected)):
             self.console.progress("starting", f"{len(self.expected) - len(missing)} of {len(self.expected)} "
                                               "services ready")
             self.watch_once(watch)
             if time.monotonic() > deadline:
                 missing = sorted(self.expected[k] for k in watch.missing_tokens(set(self.expected)))
-                raise RunError(f"not ready after {READY_TIMEOUT_S:.0f} s: "
+                raise RunError(f"not ready after {limit_s:.0f} s: "
                                + ", ".join(self._why_not_ready(session, name) for name in missing), EXIT_PROCESS_FAILED)
 
     def _why_not_ready(self, session: zenoh.Session, name: str) -> str:
@@ -264,11 +272,13 @@ class Mission:
         if not connect:
             endpoint = f"{'tls' if self.secure else 'tcp'}/127.0.0.1:{free_port()}"
             router = self.procs.start("router", [py, "-m", "swarmpath", "router", "--listen", endpoint,
-                                                 *self._config_args("router")], ready_prefix=READY_LINE)
+                                                 "--realtime", self.args.realtime, *self._config_args("router")],
+                                      ready_prefix=READY_LINE)
             self.procs.wait_ready_line(router, READY_TIMEOUT_S)
             connect = [endpoint]
         common = [*(arg for e in connect for arg in ("--connect", e)), "--namespace", self.keys.ns,
-                  "--scenario", self.scenario.source, "--log-level", self.args.log_level]
+                  "--scenario", self.scenario.source, "--log-level", self.args.log_level,
+                  "--realtime", self.args.realtime]
         port = self.args.dashboard_port or free_port()
         # the control token reaches the dashboard in its environment (not its argv, which anyone may read)
         token = os.environ.get("SWARMPATH_TOKEN") or secrets.token_urlsafe(16)
@@ -334,6 +344,7 @@ class Mission:
         config = zenoh_config(connect=connect, mode="client", config_file=self.config_file("operator"))
         with zenoh.open(config) as session:
             watch = MissionWatch(session, self.keys, self.scenario)
+            timing = TimingWatch(session, self.keys)
             cmd = session.declare_publisher(self.keys.cmd)
             seq = 0
 
@@ -357,6 +368,8 @@ class Mission:
                             log.info("goal reached after %.1f s", time.monotonic() - sequence.start_s[0])
                         send(command)
                         self.airborne = self.airborne or command == "takeoff"
+                        if self.airborne:
+                            timing.flying.set()
                 if sequence.failure[0] is not None:
                     raise RunError(sequence.failure[0], EXIT_MISSION_FAILED)
             except BaseException:
@@ -367,6 +380,7 @@ class Mission:
                         log.warning("could not send land; the radio bridge lands its drones as it stops")
                 raise
             finally:
+                self.timing = timing.close()
                 cmd.undeclare()
                 watch.close()
 
@@ -421,8 +435,9 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario_or_report(args.scenario, "swarmpath run")
     if scenario is None:
         return EXIT_USAGE
-    if args.timeout <= 0:
-        print("swarmpath run: --timeout must be positive", file=sys.stderr)
+    if args.timeout <= 0 or args.ready_timeout <= 0:
+        print(f"swarmpath run: --{'timeout' if args.timeout <= 0 else 'ready-timeout'} must be positive",
+              file=sys.stderr)
         return EXIT_USAGE
     if args.backend == "cflib" and not args.crazyflies:
         print("swarmpath run: --backend cflib needs --crazyflies FILE.yaml", file=sys.stderr)
@@ -459,6 +474,10 @@ def run(args: argparse.Namespace) -> int:
     console = RunConsole(record.with_suffix(".log"), verbose=args.verbose)
     logging.basicConfig(level=args.log_level, handlers=console.log_handler(args.log_level), force=True)
     print(f"log: {console.log_path}", flush=True, file=sys.stderr if args.json else sys.stdout)
+    if args.realtime == "auto" and (problem := realtime_problem()):
+        console.say(f"swarmpath run: the flight services run at normal priority ({problem}); a busy machine "
+                    "can delay them: see README, Timing on a busy machine")
+        os.environ[SAID_ENV] = "1"  # the services' own line about it goes to the log file only
     try:
         return _fly_and_report(args, Mission(args, scenario, console, record))
     finally:
@@ -490,6 +509,8 @@ def _fly_and_report(args: argparse.Namespace, mission: Mission) -> int:
             return failure.code
         return EXIT_PROCESS_FAILED
     summary["log"] = str(console.log_path)
+    if mission.timing is not None:
+        summary["timing"] = mission.timing.as_dict()
     if args.json:
         print(json.dumps(summary), flush=True)
     else:

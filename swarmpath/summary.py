@@ -208,6 +208,17 @@ def format_summary(summary: dict[str, Any]) -> str:
     for drone_id, events in summary.get("safety_events", {}).items():
         for e in events:
             lines.append(f"  {drone_id} safety at {e['time_s']:.1f} s: {e['reason']}")
+    if "timing" in summary:
+        lines.append(format_timing(summary["timing"]))
     lines.append(f"  recording: {summary['recording']}")
     return "\n".join(lines)
+
+
+def format_timing(timing: dict[str, float | int]) -> str:
+    """One summary line, in ms."""
+    if not timing.get("statuses"):
+        return "  timing at the radio bridge: no status answered"
+    return (f"  timing at the radio bridge (worst 2 s): setpoint p99 {1e3 * timing['setpoint_latency_p99_s']:.1f} ms, "
+            f"pose p99 {1e3 * timing['pose_latency_p99_s']:.1f} ms, longest gap "
+            f"{1e3 * max(timing['setpoint_gap_max_s'], timing['pose_gap_max_s']):.0f} ms")
 

@@ -164,14 +164,15 @@ def test_drones_that_never_get_a_pose_end_the_run_with_the_radio_bridges_own_rea
     fleet: dict = {}
     started = time.monotonic()
     # libmotioncapture's mock system with no bodies: the mocap bridge runs, and no drone is ever seen
-    flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"), "--mocap", "mock")
+    flight.start("--backend", "cflib", "--crazyflies", str(tmp_path / "crazyflies.yaml"), "--mocap", "mock",
+                 "--ready-timeout", "10")  # the default 30 s would prove no more, and take 20 s longer
     try:
         code, _ = flight.finish(timeout_s=60)
     finally:
         flight.stop()
         fleet["fake"].report()
-    assert code == 3 and time.monotonic() - started < 40, (code, flight.log()[-2000:])
-    assert flight.lines[-1].strip() == ("swarmpath run: not ready after 30 s: radio (cf1, cf2, cf3, cf4: "
+    assert code == 3 and time.monotonic() - started < 20, (code, flight.log()[-2000:])
+    assert flight.lines[-1].strip() == ("swarmpath run: not ready after 10 s: radio (cf1, cf2, cf3, cf4: "
                                         "no mocap pose yet)"), flight.log()[-2000:]
 
 

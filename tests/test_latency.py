@@ -33,6 +33,21 @@ def test_the_meter_gives_percentiles_over_its_window_and_counts_late_and_lost() 
     assert (later.p50_s, later.p99_s, later.max_s) == (0.0, 0.0, 0.0) and later.lost == 3   # the window emptied
 
 
+def test_the_longest_gap_is_per_key_over_the_window() -> None:
+    """Two keys at 100 Hz interleaved: the topic never goes 10 ms without an arrival, but a key that pauses for
+    250 ms is a 250 ms gap; once the pause leaves the window, so does the gap."""
+    meter = InputMeter(("pose",))
+    t0 = 10**18
+    arrivals = [(key, t) for t in range(0, 1000, 10) for key in ("a", "b") if not (key == "b" and 400 < t < 650)]
+    for seq, (key, t) in enumerate(arrivals):
+        meter.observe("pose", key, seq, t0 + t * MS, t0 + t * MS + MS)
+    assert meter.figures(t0 + 1000 * MS)["pose"].gap_max_s == pytest.approx(0.250)
+    for t in range(1000, 3000, 10):
+        meter.observe("pose", "a", 0, t0 + t * MS, t0 + t * MS + MS)
+        meter.observe("pose", "b", 0, t0 + t * MS, t0 + t * MS + MS)
+    assert meter.figures(t0 + 3000 * MS)["pose"].gap_max_s == pytest.approx(0.010)
+
+
 def test_a_status_carries_one_figure_per_measured_topic_and_refuses_mismatched_lists() -> None:
     ctx, _ = fake_context("radio", load_scenario(SCENARIOS / "gate.yaml"))
     ctx.measure("setpoint", "pose")

@@ -62,6 +62,11 @@ def test_run_gate_flies_to_the_goal_and_records_everything(gate_flight, tmp_path
     for pair in summary["pairs"].values():
         assert 0.12 < pair["min_distance_m"] <= pair["max_distance_m"] < 1.5
     assert Path(summary["recording"]) == record
+    timing = summary["timing"]  # what the radio bridge saw of its inputs, polled through the flight
+    assert timing["statuses"] >= 10
+    for topic in ("setpoint", "pose"):  # measured (not zero) and sane on an idle machine
+        assert 0 < timing[f"{topic}_latency_p99_s"] < 0.5
+        assert 0.009 < timing[f"{topic}_gap_max_s"] < 1.0  # both arrive at 100 Hz: no gap under 10 ms
 
     topics = Counter(r.topic for r in read_records(record))
     for drone_id in ("cf1", "cf2", "cf3", "cf4"):
@@ -107,6 +112,7 @@ def test_a_clean_flight_prints_a_screenful_and_logs_every_service_to_the_file_it
     for phase in ("starting", "takeoff", "hover", "mission", "landing", "stopping"):
         assert phase in phases, result.stderr
     assert "INFO" not in result.stdout + result.stderr  # the services' INFO lines are in the file only
+    assert "  timing at the radio bridge (worst 2 s): setpoint p99 " in result.stdout
 
     log_path = tmp_path / "demo.log"
     assert f"log: {log_path}" in printed
@@ -116,6 +122,11 @@ def test_a_clean_flight_prints_a_screenful_and_logs_every_service_to_the_file_it
         assert by_service[service] > 0, (service, by_service)
     assert any(line.startswith("radio | ") and "signal 15, stopping" in line for line in logged)
     assert any(line.startswith("run | ") and "sent takeoff" in line for line in logged)
+    if os.geteuid() == 0:  # the flight path in the real-time class, the dashboard not
+        assert any(line.startswith("radio | ") and "radio: real-time priority 30 (SCHED_RR), memory locked" in line
+                   for line in logged)
+        assert any(line.startswith("dashboard | ") and "normal priority (not flight-critical)" in line
+                   for line in logged)
     token = next(line for line in printed if "control token: " in line).rsplit(" ", 1)[-1]
     assert token not in log_path.read_text()  # the operator's secret is shown, never logged
 

@@ -1,0 +1,130 @@
+"""Real-time scheduling for the flight-critical services: the router, the radio and mocap bridges, the
+followers and the planner. The dashboard and every tool stay at normal priority.
+
+On a busy workstation (a browser, a build, the next sweep) the flight path must still run at 100 Hz: a
+service in a real-time class (``SCHED_RR``) runs before every normal process the moment it wakes, and its
+memory is locked so a page of it is never evicted and faulted back in from disk. Both need a privilege
+(root, ``CAP_SYS_NICE`` / ``CAP_IPC_LOCK``, or ``RLIMIT_RTPRIO`` / ``RLIMIT_MEMLOCK``); without it a service
+flies at normal priority as it always has, and says so in one line. README, "Timing on a busy machine",
+says how a lab grants it (limits.d for ``swarmpath run``, systemd, docker-compose).
+
+Must be called before the Zenoh session opens: threads inherit their creator's class, so Zenoh's own
+threads (which run the subscriber callbacks) get it too.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import resource
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+PRIORITY = {"radio": 30, "mocap": 29, "router": 28, "follower": 27, "planner": 26}
+"""SCHED_RR priority per service: the radio bridge (the last line before the drones) above its inputs. At
+most ``MAX_PRIORITY``, so a lab's ``rtprio`` limit of that suffices."""
+MAX_PRIORITY = 30
+POLICY = os.SCHED_RR
+"""Round-robin rather than FIFO: the followers share one priority, and a runaway among them is sliced."""
+_MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
+MODES = ("auto", "off")
+"""``--realtime``: ``auto`` raises the priority when permitted (else says why once), ``off`` never does."""
+SAID_ENV = "SWARMPATH_REALTIME_SAID"
+"""Set by ``swarmpath run`` once it has said on the terminal that priorities cannot be raised: its services
+then put that line in their logs only (as INFO), not on the terminal eight times over."""
+
+
+@dataclass(frozen=True)
+class Realtime:
+    """What :func:`raise_priority` did: the priority (0: normal), memory locked, and why not (empty if it did)."""
+
+    priority: int
+    memory_locked: bool
+    problem: str
+
+    def describe(self, service: str) -> str:
+        if self.priority:
+            return (f"{service}: real-time priority {self.priority} (SCHED_RR)"
+                    + (", memory locked" if self.memory_locked else f"; memory not locked: {self.problem}"))
+        chosen = self.problem in ("not flight-critical", "--realtime off")
+        advice = "" if chosen else "; see README, Timing on a busy machine"
+        return f"{service}: normal priority ({self.problem}){advice}"
+
+
+CAP_IPC_LOCK = 14
+
+
+def _has_capability(bit: int) -> bool:
+    """Whether this process's effective capabilities hold ``bit`` (root's, unless dropped, do)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("CapEff:"):
+                return bool(int(line.split()[1], 16) >> bit & 1)
+    except OSError:
+        pass
+    return False
+
+
+def _lock_memory() -> str:
+    """Lock every page once it is touched, now and later; the problem, or empty. On fault, not all at once:
+    each thread's stack and each arena is reserved far beyond what it uses, and populating them whole would
+    take several times the memory. Only when the limit cannot bite (root or an unlimited ``RLIMIT_MEMLOCK``):
+    past a finite limit, later allocations would fail, not just go unlocked."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+    if not _has_capability(CAP_IPC_LOCK) and soft != resource.RLIM_INFINITY:
+        return f"no CAP_IPC_LOCK and a memlock limit of {soft} bytes, not unlimited"
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    except OSError:
+        return "no libc"
+    if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT) != 0:
+        return f"mlockall: {os.strerror(ctypes.get_errno())}"
+    return ""
+
+
+def _set_every_thread(priority: int) -> None:
+    """SCHED_RR at ``priority`` for each thread of this process (the call acts on one thread on Linux)."""
+    for tid in (int(t) for t in os.listdir("/proc/self/task")):
+        try:
+            os.sched_setscheduler(tid, POLICY, os.sched_param(priority))
+        except ProcessLookupError:  # a thread that has just ended
+            pass
+
+
+def raise_priority(service: str, mode: str = "auto") -> Realtime:
+    """Put this process in the real-time class at ``service``'s priority and lock its memory, if permitted
+    and ``mode`` is ``auto``; never raises. A service not in :data:`PRIORITY` is left alone."""
+    priority = PRIORITY.get(service, 0)
+    if mode == "off" or not priority:
+        return Realtime(0, False, "--realtime off" if mode == "off" else "not flight-critical")
+    try:
+        _set_every_thread(priority)
+    except PermissionError:
+        limit, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+        return Realtime(0, False, f"SCHED_RR {priority} not permitted: needs CAP_SYS_NICE or an rtprio limit "
+                                  f"of at least {priority}, which is {limit}")
+    except OSError as exc:
+        return Realtime(0, False, f"SCHED_RR {priority}: {exc.strerror}")
+    return Realtime(priority, not (problem := _lock_memory()), problem)
+
+
+def realtime_problem() -> str:
+    """Why this user's processes could not raise their priority (empty if they can), tried on a thread of its
+    own so that nothing here changes."""
+    result: list[str] = []
+
+    def attempt() -> None:
+        try:
+            os.sched_setscheduler(0, POLICY, os.sched_param(MAX_PRIORITY))
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            result.append("")
+        except OSError as exc:
+            limit, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+            result.append(f"SCHED_RR {MAX_PRIORITY}: {exc.strerror}: needs CAP_SYS_NICE or an rtprio limit of "
+                          f"at least {MAX_PRIORITY}, which is {limit}")
+
+    probe = threading.Thread(target=attempt, name="realtime-probe")
+    probe.start()
+    probe.join()
+    return result[0] if result else "the probe failed"
