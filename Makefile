@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint setup clean browser safety scenes bench load
+.PHONY: demo test quick lint setup clean browser safety scenes bench load
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,9 +29,15 @@ browser:
 	  else echo "note: no /usr/bin/chromium, the browser test will be skipped (apt-get install chromium)"; fi; \
 	fi
 
+# Flights one at a time on one worker, the other tests beside them on a second, the timing tests last, alone
+# (tests/conftest.py)
 test: $(STAMP) browser
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
+
+# The inner loop: every test that does not fly the live stack (about a minute)
+quick: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 -m "not flight and not solo"
 
 # The safety campaigns in full (every fault, many hostile inputs; about 10 minutes) -> docs/safety.md
 safety: $(STAMP) browser

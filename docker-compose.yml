@@ -20,6 +20,10 @@ x-swarmpath: &swarmpath
   network_mode: host
   restart: unless-stopped
   volumes: ["/etc/swarmpath:/etc/swarmpath:ro"]
+  # the flight-critical services run SCHED_RR with their memory locked (shared/realtime.py); the dashboard
+  # does not use it. Without these they fly at normal priority and say so (README "Timing on a busy machine")
+  cap_add: [SYS_NICE, IPC_LOCK]
+  ulimits: {rtprio: 30, memlock: -1}
 
 x-router: &router
   image: eclipse/zenoh:1.10.2

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import signal
 import sys
 import time
 from pathlib import Path
@@ -37,7 +38,12 @@ def write_section(path: Path, lines: list[str]) -> None:
     path.write_text(text)
 
 
+def interrupted(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt  # so that the flight and its load are stopped on the way out
+
+
 def main() -> int:
+    signal.signal(signal.SIGTERM, interrupted)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--flights", type=int, default=10, help="flights per load (default %(default)s)")
     parser.add_argument("--loads", default=",".join(LOADS), help="comma-separated, of: " + ", ".join(LOADS))
@@ -60,7 +66,7 @@ def main() -> int:
                   f"{1e3 * t.get('setpoint_latency_p99_s', float('nan')):.1f} ms, pose p99 "
                   f"{1e3 * t.get('pose_latency_p99_s', float('nan')):.1f} ms, gaps "
                   f"{1e3 * t.get('setpoint_gap_max_s', float('nan')):.0f} / "
-                  f"{1e3 * t.get('pose_gap_max_s', float('nan')):.0f} ms"
+                  f"{1e3 * t.get('pose_gap_max_s', float('nan')):.0f} ms, {flight.steal:.0%} stolen"
                   + ("" if flight.code == 0 else f" ({flight.last_line})"), flush=True)
     rows = table(flights)
     print("\n".join(rows))

@@ -30,6 +30,9 @@ POLICY = os.SCHED_RR
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 MODES = ("auto", "off")
 """``--realtime``: ``auto`` raises the priority when permitted (else says why once), ``off`` never does."""
+REALTIME_ENV = "SWARMPATH_REALTIME"
+"""The ``--realtime`` default of every service and of ``swarmpath run`` (the test suite sets ``off`` for the
+tests that do not fly, so that their services never compete with a flight's)."""
 SAID_ENV = "SWARMPATH_REALTIME_SAID"
 """Set by ``swarmpath run`` once it has said on the terminal that priorities cannot be raised: its services
 then put that line in their logs only (as INFO), not on the terminal eight times over."""

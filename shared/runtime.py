@@ -40,7 +40,7 @@ from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys
 from shared.latency import InputMeter
-from shared.realtime import MODES, SAID_ENV, raise_priority
+from shared.realtime import MODES, REALTIME_ENV, SAID_ENV, raise_priority
 from shared.scenario import Scenario, ScenarioError, load_scenario
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
 
@@ -348,9 +348,11 @@ def service_parser(description: str, scenario_required: bool = True) -> argparse
 
 
 def add_realtime_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--realtime", default="auto", choices=MODES,
-                        help="auto (default): a flight-critical service runs SCHED_RR with its memory locked when "
-                             "permitted, else at normal priority, saying so; off: normal priority")
+    default = os.environ.get(REALTIME_ENV, "auto")
+    parser.add_argument("--realtime", default=default if default in MODES else "auto", choices=MODES,
+                        help="auto: a flight-critical service runs SCHED_RR with its memory locked when permitted, "
+                             f"else at normal priority, saying so; off: normal priority (default: ${REALTIME_ENV}, "
+                             "else auto)")
 
 
 def enter_realtime(name: str, mode: str) -> None:

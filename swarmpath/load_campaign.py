@@ -37,6 +37,8 @@ class Flight:
     safety_events: int
     timing: dict[str, float] = field(default_factory=dict)
     last_line: str = ""
+    steal: float = float("nan")
+    """The share of this machine's CPU time its hypervisor took for others during the flight (/proc/stat)."""
 
     @property
     def held(self) -> bool:
@@ -45,9 +47,28 @@ class Flight:
                 and self.timing["setpoint_latency_p99_s"] <= SETPOINT_P99_LIMIT_S)
 
 
+def cpu_times() -> list[int]:
+    """The machine's CPU time so far per kind, as /proc/stat's first line counts it (user, nice, system, idle,
+    iowait, irq, softirq, steal, ...) [clock ticks]."""
+    with open("/proc/stat") as f:
+        return [int(x) for x in f.readline().split()[1:]]
+
+
+STEAL = 7
+"""/proc/stat's column of the time a virtual machine's CPUs wanted to run and its hypervisor ran others."""
+
+
+def steal_share(before: list[int], after: list[int]) -> float:
+    """The share of all CPU time between two :func:`cpu_times` that was stolen by the hypervisor."""
+    spent = [b - a for a, b in zip(before, after, strict=True)]
+    total = sum(spent[:8])  # guest time is already in user and nice
+    return spent[STEAL] / total if total else 0.0
+
+
 def fly_beside(load: str, realtime: str = "auto", scenario: Path = GATE, extra: tuple[str, ...] = ()) -> Flight:
     """Fly ``scenario`` once with ``load`` (``none``: nothing) started at take-off and stopped after landing."""
     port = free_port()
+    before = cpu_times()
     with tempfile.TemporaryDirectory(prefix="swarmpath-load-") as tmp:
         run = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(scenario), "--json",
                                 "--dashboard-port", str(port), "--record", str(Path(tmp) / "flight.mcap"),
@@ -81,7 +102,8 @@ def fly_beside(load: str, realtime: str = "auto", scenario: Path = GATE, extra: 
             reader.join(timeout=5)
     summary = _last_json(out)
     events = sum(len(e) for e in summary.get("safety_events", {}).values())
-    return Flight(load, run.returncode, events, summary.get("timing", {}), stderr[-1].strip() if stderr else "")
+    return Flight(load, run.returncode, events, summary.get("timing", {}), stderr[-1].strip() if stderr else "",
+                  steal_share(before, cpu_times()))
 
 
 def _last_json(out: str) -> dict:
@@ -96,7 +118,7 @@ def _last_json(out: str) -> dict:
 def table(flights: list[Flight]) -> list[str]:
     """A markdown table, one row per load: flights held, worst setpoint and pose p99, longest gap, overruns."""
     rows = ["| load | flights held | exit codes | safety events | setpoint p99, worst [ms] | pose p99, worst [ms] "
-            "| longest gap [ms] |", "|---|---|---|---|---|---|---|"]
+            "| longest gap [ms] | CPU stolen by the hypervisor |", "|---|---|---|---|---|---|---|---|"]
     for load in dict.fromkeys(f.load for f in flights):
         mine = [f for f in flights if f.load == load]
         timed = [f.timing for f in mine if f.timing]
@@ -105,5 +127,6 @@ def table(flights: list[Flight]) -> list[str]:
         codes = ", ".join(str(c) for c in sorted({f.code for f in mine}))
         rows.append(f"| {load} | {sum(f.held for f in mine)} of {len(mine)} | {codes} | "
                     f"{sum(f.safety_events for f in mine)} | {worst('setpoint_latency_p99_s'):.1f} | "
-                    f"{worst('pose_latency_p99_s'):.1f} | {gap:.0f} |")
+                    f"{worst('pose_latency_p99_s'):.1f} | {gap:.0f} | "
+                    f"{min(f.steal for f in mine):.0%} - {max(f.steal for f in mine):.0%} |")
     return rows

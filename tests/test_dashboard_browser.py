@@ -160,8 +160,6 @@ def test_the_page_survives_hostile_drone_ids(router: str, tmp_path: Path) -> Non
 
 PAGES = 3
 BIG_SWARM = 50
-BROWSER_NICE = 10
-"""The three pages' browser runs at this nice value (it stands in for operators' laptops, not this machine)."""
 API_AGE_P99_LIMIT_S = 0.100
 """Issue 12: with 50 drones and three pages open, pose ages in the API stay under this (p99)."""
 PAGE_AGE_MEDIAN_LIMIT_S = 0.5
@@ -179,8 +177,9 @@ time (90-110 polls of a ~10 s flight here), not over the ~50 polls the pages' sl
 stall of the machine was 2 % of them."""
 API_MIN_POLLS = 50
 """Fewer polls of every drone than this and the percentile would say little (CI's machine made 95)."""
-PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')]"
-                ".map(td => td.textContent).filter(t => t.endsWith(' ms')).map(t => parseFloat(t) / 1000)")
+PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')].map(td => td.textContent)"
+                ".filter(t => t.endsWith(' ms') || t.endsWith(' s'))"
+                ".map(t => t.endsWith(' ms') ? parseFloat(t) / 1000 : parseFloat(t))")  # '136 ms', '1.2 s'
 
 
 def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(tmp_path: Path) -> None:
@@ -188,12 +187,10 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     the pose ages the API gives stay under 100 ms at the 99th percentile, and what the pages show never
     backs up (the issue saw poses 6 s old on one page, and growing: a backlog in ingestion and in the feed).
 
-    The browser runs at low priority (nice 10 for it and its session's autogroup): it stands in for
-    operators' laptops, so it gets the CPU the flight stack leaves, on either core; at normal priority three
-    software-rendered pages (0.6-0.8 of a core on this 2-core machine) take the CPU the stack needs (safety
-    holds followed in some runs), and the mission must complete with no safety event. Starved, the pages draw
-    later, never older snapshots. (Until the eleventh session the browser was also held to one core, which
-    left three pages about 0.7 of a core and made their p99 mostly the wait for it.)"""
+    The browser is not niced, as a lab's is not: three software-rendered pages take 0.6-0.8 of a core on this
+    2-core machine, and the flight stack keeps its timing because its services run in the real-time class
+    (shared/realtime.py; before issue 24 the browser had to be niced for the mission to complete without a
+    safety event). Starved, the pages draw later, never older snapshots."""
     import subprocess
     import threading
     import time
@@ -206,13 +203,6 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
 
     scenario = tmp_path / "fifty.yaml"
     scenario.write_text(yaml.safe_dump(bench_scenario(BIG_SWARM, 2.0)))
-    browser_at_low_priority = tmp_path / "chromium"
-    # Playwright starts the browser in a session of its own: with the kernel's autogroups (on here) its nice
-    # value would count only inside that session, and the browser's group would get as much CPU as the whole
-    # flight stack's; so the session's own group is niced too
-    browser_at_low_priority.write_text(f'#!/bin/sh\necho {BROWSER_NICE} > /proc/self/autogroup 2>/dev/null\n'
-                                       f'exec nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
-    browser_at_low_priority.chmod(0o755)
     port = free_port()
     run_log = tmp_path / "run.log"
     run_log_file = run_log.open("w")
@@ -241,7 +231,7 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     try:
         assert wait_until(lambda: _answers(port), 60), "the dashboard never answered"
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(browser_at_low_priority), args=[
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[
                 "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                 "--disable-component-update", "--disable-sync", "--no-first-run"])
             pages = [browser.new_page(viewport={"width": 1500, "height": 950}) for _ in range(PAGES)]

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from shared import messages as m
 from shared.realtime import PRIORITY, Realtime, raise_priority
@@ -80,9 +81,13 @@ def test_a_service_that_is_not_flight_critical_or_told_off_is_left_alone() -> No
 
 @privileged
 def test_without_the_privilege_a_run_flies_as_before_and_says_so_once(tmp_path: Path) -> None:
-    record = tmp_path / "gate.mcap"
-    result = subprocess.run([*WITHOUT_PRIVILEGE, sys.executable, "-m", "swarmpath", "run",
-                             str(SCENARIOS / "gate.yaml"), "--json", "--record", str(record)], cwd=ROOT,
+    short = yaml.safe_load((SCENARIOS / "gate.yaml").read_text())
+    short["goal"] = [-2.0, 1.5]  # a metre from the start: a whole mission, take-off to landing, in a few seconds
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(yaml.safe_dump(short))
+    record = tmp_path / "short.mcap"
+    result = subprocess.run([*WITHOUT_PRIVILEGE, sys.executable, "-m", "swarmpath", "run", str(scenario), "--json",
+                             "--record", str(record)], cwd=ROOT,
                             capture_output=True, text=True, timeout=240)
     assert result.returncode == 0, result.stderr[-3000:]
     said = [line for line in result.stderr.splitlines() if "normal priority" in line]
