@@ -1,6 +1,10 @@
-"""Zenoh key expressions of the SwarmPath contract, all under one namespace.
+"""Zenoh key expressions of the SwarmPath contract, all under one namespace: the topic table.
 
-Who publishes what is in docs/architecture.md. Keep a strict hierarchy: one chunk per level.
+Every topic is one row of :data:`TOPICS`: its pattern, message type, the roles that publish it, whether a
+subscriber keeps only the latest message per key or every one in order, and whether it commands drones.
+``Keys`` (the key expressions), the message-type lookup, the routers' access rules (swarmpath/acl.py),
+replay's control set and every service's subscriptions come from it. Keep a strict hierarchy: one chunk per
+level; a ``*`` chunk is the name of a drone, an obstacle or a service instance.
 """
 
 from __future__ import annotations
@@ -27,6 +31,66 @@ def group_instance(drone_ids: list[str] | tuple[str, ...]) -> str:
 
 
 @dataclass(frozen=True)
+class Topic:
+    """One topic of the contract, under the namespace."""
+
+    pattern: str
+    """Chunks separated by ``/``; ``*`` where a name goes (at most one)."""
+    message: type[m.Message]
+    publishers: tuple[str, ...]
+    """Roles (certificate common names, swarmpath/acl.py) that may publish it."""
+    latest: bool
+    """A subscriber keeps only the newest message per key (a pose, a setpoint), else every one in order."""
+    control: bool = False
+    """It commands drones: replayed only when asked (``swarmpath replay --include-control``)."""
+    readers: tuple[str, ...] | None = None
+    """The only roles that may receive it (None: every role)."""
+
+
+SETPOINT_READERS = ("radio", "dashboard")
+"""Setpoints reach the radio bridge, which flies them, and the dashboard, which records them: no one else."""
+LEADER_STATE = Topic("leader/state", m.LeaderState, ("planner",), latest=False)
+LEADER_PATH = Topic("leader/path", m.LeaderPath, ("planner",), latest=True)
+DRONE_POSE = Topic("drone/*/pose", m.Pose, ("mocap",), latest=True)
+DRONE_SETPOINT = Topic("drone/*/setpoint", m.Setpoint, ("follower",), latest=True, control=True,
+                       readers=SETPOINT_READERS)
+DRONE_STATUS = Topic("drone/*/status", m.DroneStatus, ("radio",), latest=True)
+DRONE_LINK = Topic("drone/*/link", m.Link, ("follower",), latest=True)
+SETPOINT_BATCH = Topic("follower/*/setpoints", m.SetpointBatch, ("follower",), latest=True, control=True,
+                       readers=SETPOINT_READERS)
+MOCAP_FRAME = Topic("mocap/*/frame", m.MocapFrame, ("mocap",), latest=True)
+MOCAP_STATUS = Topic("mocap/*/status", m.MocapStatus, ("mocap",), latest=True)
+OBSTACLE_POSE = Topic("obstacle/*/pose", m.ObstaclePose, ("mocap",), latest=True)
+COMMAND = Topic("cmd", m.Command, ("dashboard", "operator"), latest=False, control=True)
+SIM_TRUTH = Topic("sim/truth", m.SimTruth, ("radio",), latest=True)
+TOPICS: tuple[Topic, ...] = (LEADER_STATE, LEADER_PATH, DRONE_POSE, DRONE_SETPOINT, DRONE_STATUS, DRONE_LINK,
+                             SETPOINT_BATCH, MOCAP_FRAME, MOCAP_STATUS, OBSTACLE_POSE, COMMAND, SIM_TRUTH)
+"""Every topic of the contract. Liveliness tokens (``alive/{service}/{instance}``) and status queryables
+(``svc/{service}/{instance}/status``) are not topics: :class:`Keys` writes them too."""
+_BY_SHAPE: dict[tuple[int, str, str], Topic] = {}
+"""Each topic by its chunk count, first chunk and last chunk: all a key's topic is told by (a lookup per
+message on every hot path)."""
+for _topic in TOPICS:
+    _chunks = _topic.pattern.split("/")
+    assert all(c == "*" for c in _chunks[1:-1]) and "*" not in (_chunks[0], _chunks[-1]), _topic.pattern
+    _BY_SHAPE[(len(_chunks), _chunks[0], _chunks[-1])] = _topic
+assert len(_BY_SHAPE) == len(TOPICS), "two topics of one shape: message_type could not tell them apart"
+
+
+def topic_table() -> str:
+    """The topic table as markdown: docs/architecture.md holds it between ``<!-- topics -->`` markers and a
+    test keeps the two equal (``python -m shared.keys`` prints it)."""
+    rows = ["| topic | message | published by | subscribers keep | commands drones | received by |",
+            "|---|---|---|---|---|---|"]
+    for topic in TOPICS:
+        rows.append(f"| `{{ns}}/{topic.pattern}` | `{topic.message.TYPE}` | {', '.join(topic.publishers)} | "
+                    f"{'the latest per key' if topic.latest else 'every one, in order'} | "
+                    f"{'yes' if topic.control else 'no'} | "
+                    f"{', '.join(topic.readers) if topic.readers else 'every role'} |")
+    return "\n".join(rows)
+
+
+@dataclass(frozen=True)
 class Keys:
     """Key expressions for namespace ``ns``."""
 
@@ -36,43 +100,71 @@ class Keys:
         for chunk in self.ns.split("/"):
             check_name("namespace chunk", chunk)
 
+    def every(self, topic: Topic) -> str:
+        """The key expression of ``topic`` for every name (``swarm/drone/*/pose``)."""
+        return f"{self.ns}/{topic.pattern}"
+
+    def of(self, topic: Topic, name: str) -> str:
+        """``topic``'s key for one drone, obstacle or instance (``swarm/drone/cf1/pose``)."""
+        if "*" not in topic.pattern:
+            raise ValueError(f"topic {topic.pattern} has no name")
+        return f"{self.ns}/{topic.pattern.replace('*', name)}"
+
+    def topic(self, key: str) -> Topic | None:
+        """The topic ``key`` belongs to, or None for keys outside the contract."""
+        rel = self.relative(key)
+        if rel is None:
+            return None
+        chunks = rel.split("/")
+        return _BY_SHAPE.get((len(chunks), chunks[0], chunks[-1]))
+
+    def message_type(self, key: str) -> type[m.Message] | None:
+        """The message type carried on ``key``, or None for keys outside the contract."""
+        found = self.topic(key)
+        return found.message if found is not None else None
+
+    def name_in(self, key: str) -> str:
+        """The name a topic's ``*`` stands for in ``key`` (``cf1`` in ``swarm/drone/cf1/pose``); raises
+        ``ValueError`` for a key of no named topic."""
+        found = self.topic(key)
+        if found is None or "*" not in found.pattern:
+            raise ValueError(f"{key!r} is not a key of a named topic")
+        return key[len(self.ns) + 1:].split("/")[1]  # every named topic is chunk, name[, chunk]
+
     @property
     def all(self) -> str:
         return f"{self.ns}/**"
 
     @property
     def leader_state(self) -> str:
-        return f"{self.ns}/leader/state"
+        return self.every(LEADER_STATE)
 
     @property
     def leader_path(self) -> str:
-        return f"{self.ns}/leader/path"
-
-    def drone(self, drone_id: str, topic: str) -> str:
-        return f"{self.ns}/drone/{drone_id}/{topic}"
+        return self.every(LEADER_PATH)
 
     def pose(self, drone_id: str) -> str:
-        return self.drone(drone_id, "pose")
+        return self.of(DRONE_POSE, drone_id)
 
     def setpoint(self, drone_id: str) -> str:
-        return self.drone(drone_id, "setpoint")
+        return self.of(DRONE_SETPOINT, drone_id)
 
     def status(self, drone_id: str) -> str:
-        return self.drone(drone_id, "status")
+        return self.of(DRONE_STATUS, drone_id)
 
     def link(self, drone_id: str) -> str:
-        return self.drone(drone_id, "link")
+        return self.of(DRONE_LINK, drone_id)
 
     def obstacle_pose(self, name: str) -> str:
-        return f"{self.ns}/obstacle/{name}/pose"
+        return self.of(OBSTACLE_POSE, name)
 
     @property
     def cmd(self) -> str:
-        return f"{self.ns}/cmd"
+        return self.every(COMMAND)
 
     @property
     def sim_truth(self) -> str:
-        return f"{self.ns}/sim/truth"
+        return self.every(SIM_TRUTH)
 
     def alive(self, service: str, instance: str) -> str:
         return f"{self.ns}/alive/{service}/{instance}"
@@ -82,26 +174,35 @@ class Keys:
         return f"{self.ns}/alive/**"
 
     def mocap_status(self, instance: str) -> str:
-        return f"{self.ns}/mocap/{instance}/status"
+        return self.of(MOCAP_STATUS, instance)
 
     def setpoint_batch(self, instance: str) -> str:
         """A follower process's setpoints, one message a tick for the drones it serves."""
-        return f"{self.ns}/follower/{instance}/setpoints"
+        return self.of(SETPOINT_BATCH, instance)
 
     @property
     def setpoint_batches(self) -> str:
-        return f"{self.ns}/follower/*/setpoints"
+        return self.every(SETPOINT_BATCH)
 
     def mocap_frame(self, instance: str) -> str:
-        return f"{self.ns}/mocap/{instance}/frame"
+        return self.of(MOCAP_FRAME, instance)
 
     @property
     def mocap_frames(self) -> str:
         """Every mocap bridge's frames."""
-        return f"{self.ns}/mocap/*/frame"
+        return self.every(MOCAP_FRAME)
 
     def svc_status(self, service: str, instance: str) -> str:
         return f"{self.ns}/svc/{service}/{instance}/status"
+
+    @property
+    def svc_status_all(self) -> str:
+        """Every service's status queryable."""
+        return f"{self.ns}/svc/*/*/status"
+
+    @property
+    def svc_all(self) -> str:
+        return f"{self.ns}/svc/**"
 
     def relative(self, key: str) -> str | None:
         """``key`` without the namespace prefix, or None if it lies outside the namespace."""
@@ -124,28 +225,6 @@ class Keys:
             return parts[1], parts[2]
         return None
 
-    def message_type(self, key: str) -> type[m.Message] | None:
-        """The message type carried on ``key``, or None for keys outside the contract."""
-        rel = self.relative(key)
-        if rel is None:
-            return None
-        parts = rel.split("/")
-        if len(parts) == 3 and parts[0] == "drone":
-            return _DRONE_TOPICS.get(parts[2])
-        if len(parts) == 3 and parts[0] == "obstacle" and parts[2] == "pose":
-            return m.ObstaclePose
-        if len(parts) == 3 and parts[0] == "mocap" and parts[2] == "status":
-            return m.MocapStatus
-        if len(parts) == 3 and parts[0] == "mocap" and parts[2] == "frame":
-            return m.MocapFrame
-        if len(parts) == 3 and parts[0] == "follower" and parts[2] == "setpoints":
-            return m.SetpointBatch
-        return _FIXED_TOPICS.get(rel)
 
-
-_DRONE_TOPICS: dict[str, type[m.Message]] = {
-    "pose": m.Pose, "setpoint": m.Setpoint, "status": m.DroneStatus, "link": m.Link,
-}
-_FIXED_TOPICS: dict[str, type[m.Message]] = {
-    "leader/state": m.LeaderState, "leader/path": m.LeaderPath, "cmd": m.Command, "sim/truth": m.SimTruth,
-}
+if __name__ == "__main__":
+    print(topic_table())

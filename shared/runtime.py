@@ -38,7 +38,7 @@ import zenoh
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
-from shared.keys import Keys
+from shared.keys import Keys, Topic
 from shared.latency import InputMeter
 from shared.realtime import MODES, REALTIME_ENV, SAID_ENV, raise_priority
 from shared.scenario import Scenario, ScenarioError, load_scenario
@@ -237,6 +237,12 @@ class ServiceContext:
         """Remember a declared Zenoh entity so it is undeclared at shutdown."""
         self._declared.append(entity)
         return entity
+
+    def subscribe(self, topic: Topic, name: str | None = None) -> None:
+        """Subscribe to ``topic`` (for every name, or only ``name``), keeping the latest message per key or every
+        one in order as the topic table says."""
+        key_expr = self.keys.every(topic) if name is None else self.keys.of(topic, name)
+        (self.subscribe_latest if topic.latest else self.subscribe_queued)(key_expr, topic.message)
 
     def subscribe_latest(self, key_expr: str, *types: type[m.Message]) -> None:
         """Keep only the newest sample per key matching ``key_expr``, which carries ``types``

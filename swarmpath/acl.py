@@ -19,22 +19,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from shared.keys import Keys
+from shared.keys import SETPOINT_READERS, TOPICS, Keys
 
 ROLES = ("router", "planner", "follower", "mocap", "radio", "dashboard", "operator")
 SERVICE_ROLES = tuple(r for r in ROLES if r != "router")
-PUBLISHES: dict[str, tuple[str, ...]] = {
-    "planner": ("leader/state", "leader/path"),
-    "follower": ("drone/*/setpoint", "follower/*/setpoints", "drone/*/link"),
-    "mocap": ("drone/*/pose", "mocap/*/frame", "obstacle/*/pose", "mocap/*/status"),
-    "radio": ("drone/*/status", "sim/truth"),
-    "dashboard": ("cmd",),
-    "operator": ("cmd",),
-}
-SETPOINT_READERS = ("radio", "dashboard")
-READABLE = ("leader/**", "drone/*/pose", "drone/*/status", "drone/*/link", "obstacle/**", "cmd", "sim/**",
-            "mocap/**", "alive/**", "svc/**")
-"""What every role may receive (setpoints apart)."""
+PUBLISHES: dict[str, tuple[str, ...]] = {role: tuple(t.pattern for t in TOPICS if role in t.publishers)
+                                         for role in SERVICE_ROLES}
+"""What each role may publish: the topic table's publishers."""
+READABLE = (*(t.pattern for t in TOPICS if t.readers is None), "alive/**", "svc/**")
+"""What every role may receive: every topic but those only some roles read (setpoints), presence, statuses."""
+RESTRICTED = {t.pattern: t.readers for t in TOPICS if t.readers is not None}
+assert set(RESTRICTED.values()) == {SETPOINT_READERS}, "one restricted set of readers: one 'receive setpoints' rule"
 CONTROL = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query")
 
 
@@ -45,15 +40,15 @@ def access_control(keys: Keys, common_name: Callable[[str], str]) -> dict:
         {"id": "routers", "permission": "allow", "flows": ["ingress", "egress"],
          "messages": ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
                       "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"],
-         "key_exprs": [f"{ns}/**", "@/**"]},
+         "key_exprs": [keys.all, "@/**"]},
         {"id": "observe", "permission": "allow", "flows": ["ingress"], "messages": list(CONTROL),
-         "key_exprs": [f"{ns}/**"]},
+         "key_exprs": [keys.all]},
         {"id": "receive", "permission": "allow", "flows": ["egress"], "messages": ["put", "reply", "liveliness_token"],
          "key_exprs": [f"{ns}/{k}" for k in READABLE]},
         {"id": "learn interest", "permission": "allow", "flows": ["egress"],  # who listens (a publisher needs
-         "messages": [*CONTROL, "declare_queryable"], "key_exprs": [f"{ns}/**"]},  # it to send), never what
+         "messages": [*CONTROL, "declare_queryable"], "key_exprs": [keys.all]},  # it to send), never what
         {"id": "receive setpoints", "permission": "allow", "flows": ["egress"], "messages": ["put"],
-         "key_exprs": [f"{ns}/drone/*/setpoint", f"{ns}/follower/*/setpoints"]},
+         "key_exprs": [f"{ns}/{pattern}" for pattern in RESTRICTED]},
     ]
     subjects = [{"id": role, "cert_common_names": [common_name(role)]} for role in ROLES]
     policies = [{"rules": ["routers"], "subjects": ["router"]}]
@@ -62,7 +57,7 @@ def access_control(keys: Keys, common_name: Callable[[str], str]) -> dict:
         rules.append({"id": own, "permission": "allow", "flows": ["ingress"],
                       "messages": ["put", "declare_queryable", "reply", "liveliness_token"],
                       "key_exprs": [f"{ns}/{k}" for k in PUBLISHES[role]]
-                      + [f"{ns}/alive/{role}/*", f"{ns}/svc/{role}/*/status"]})
+                      + [keys.alive(role, "*"), keys.svc_status(role, "*")]})
         allowed = ["observe", "receive", "learn interest", own] + (["receive setpoints"] if role in SETPOINT_READERS
                                                                    else [])
         policies.append({"rules": allowed, "subjects": [role]})

@@ -104,7 +104,7 @@ def query_status(session: zenoh.Session, keys: Keys, service: str, instance: str
 def _answering(session: zenoh.Session, keys: Keys) -> set[tuple[str, str]]:
     """Every service answering on the status key, live or still getting ready."""
     found = set()
-    for reply in session.get(f"{keys.ns}/svc/*/*/status", timeout=STATUS_TIMEOUT_S,
+    for reply in session.get(keys.svc_status_all, timeout=STATUS_TIMEOUT_S,
                              consolidation=zenoh.ConsolidationMode.NONE):
         if reply.ok is not None:
             parts = str(reply.ok.key_expr).split("/")
@@ -120,7 +120,7 @@ def show_status(args: argparse.Namespace) -> int:
     statuses: list[m.ServiceStatus] = []
     offsets: dict[tuple[str, str], float] = {}
     with session:
-        querier = session.declare_querier(f"{keys.ns}/svc/**")
+        querier = session.declare_querier(keys.svc_all)
         wait_matching(querier)
         querier.undeclare()
         alive = {keys.alive_parts(str(r.ok.key_expr)) for r in session.liveliness().get(keys.alive_all)

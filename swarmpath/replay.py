@@ -32,7 +32,7 @@ import zenoh
 
 from shared import messages as m
 from shared.clock import wall_ns
-from shared.keys import Keys
+from shared.keys import TOPICS, Keys
 from shared.mcap_reader import SCENARIO_METADATA, Record, RecordingError, read_metadata, read_records
 from shared.runtime import setup_logging, stop_on_signals
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
@@ -41,8 +41,8 @@ log = logging.getLogger("swarmpath.replay")
 DISCOVERY_TIMEOUT_S = 5.0
 
 
-CONTROL_TOPICS = ("{ns}/cmd", "{ns}/drone/*/setpoint", "{ns}/follower/*/setpoints")
-"""Keys that command drones: replayed only with ``--include-control``."""
+CONTROL_TOPICS = tuple("{ns}/" + t.pattern for t in TOPICS if t.control)
+"""Keys that command drones (the topic table's control topics): replayed only with ``--include-control``."""
 
 
 class RecordingSource:

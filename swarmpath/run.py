@@ -25,6 +25,7 @@ import numpy as np
 import zenoh
 
 from services.radio_bridge.node import STOP_LANDING_TIMEOUT_S
+from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
@@ -130,7 +131,7 @@ class MissionWatch:
         self.presence = Presence(session, keys.alive_all, on_change=self._presence_changed.set)
         self._entities = [
             session.declare_subscriber(keys.leader_state, self.mailbox.put_latest),
-            session.declare_subscriber(f"{keys.ns}/drone/*/status",
+            session.declare_subscriber(keys.every(topics.DRONE_STATUS),
                                        lambda s: self.mailbox.put_latest(s, m.DroneStatus.MAX_BYTES)),
             session.declare_subscriber(keys.mocap_frames,
                                        lambda s: self.mailbox.put_latest(s, m.MocapFrame.MAX_BYTES)),

@@ -94,7 +94,7 @@ class SwarmState:
             elif isinstance(msg, m.LeaderPath):
                 self._path = msg
             elif isinstance(msg, m.MocapStatus):
-                instance = key.split("/")[-2]
+                instance = self.keys.name_in(key)
                 if instance in self._mocap or len(self._mocap) < MAX_SERVICES:
                     self._mocap[instance] = (msg, recv_ns)
             elif isinstance(msg, m.Command):

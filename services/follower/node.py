@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from services.follower.core import FollowerGroup
+from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import NS_PER_S, FreshnessRule, PoleReports
@@ -32,11 +33,11 @@ class FollowerNode:
         self.pose_rule = FreshnessRule()
         """Poses and statuses of the other drones: acted on only while fresh."""
         self.others = [d for d in ctx.scenario.drone_ids if d not in drone_ids]
-        ctx.subscribe_queued(ctx.keys.leader_state, m.LeaderState)
+        ctx.subscribe(topics.LEADER_STATE)
         if self.others:  # where the drones other processes serve are, and whether they fly
-            ctx.subscribe_latest(ctx.keys.mocap_frames, m.MocapFrame)
-            ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/status", m.DroneStatus)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
+            ctx.subscribe(topics.MOCAP_FRAME)
+            ctx.subscribe(topics.DRONE_STATUS)
+        ctx.subscribe(topics.OBSTACLE_POSE)
         ctx.measure("leader", *(("pose",) if self.others else ()))
         self.other_set = frozenset(self.others)
         self.other_positions: dict[str, np.ndarray] = {}
@@ -83,7 +84,7 @@ class FollowerNode:
         for key, payload in latest.items():
             cls = self.ctx.keys.message_type(key)
             if cls is m.DroneStatus:
-                drone = key.split("/")[-2]
+                drone = self.ctx.keys.name_in(key)
                 if drone not in self.other_set:
                     continue
                 status = self.ctx.decode_fresh(m.DroneStatus, payload, key, self.pose_rule, now)
@@ -101,7 +102,7 @@ class FollowerNode:
                 obstacle = self.ctx.decode(m.ObstaclePose, payload, key)
                 if obstacle is None:
                     continue
-                name = key.split("/")[-2]
+                name = self.ctx.keys.name_in(key)
                 problem = self.poles.accept(name, obstacle.position[:2], obstacle.stamp_ns, now,
                                             self.ctx.skew_ns(key, obstacle.stamp_ns, now))
                 if problem is not None:

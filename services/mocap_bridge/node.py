@@ -23,6 +23,7 @@ import dataclasses
 import numpy as np
 
 from services.mocap_bridge.source import Frame, PoseSource, SourceError
+from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import NS_PER_S, FreshnessRule
@@ -69,7 +70,7 @@ class MocapNode:
         assert ctx.scenario is not None
         self.ctx, self.source = ctx, source
         if source.needs_truth:
-            ctx.subscribe_latest(ctx.keys.sim_truth, m.SimTruth)
+            ctx.subscribe(topics.SIM_TRUTH)
         self.tracked = frozenset(drone_ids)
         self.pose_out = {d: ctx.outlet(ctx.keys.pose(d)) for d in drone_ids} if per_drone_poses else {}
         self.frame_out = ctx.outlet(ctx.keys.mocap_frame(ctx.instance))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from services.planner.core import ApfLeader
+from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule, PoleReports, bounded_step_s
@@ -21,8 +22,8 @@ class PlannerNode:
         self.leader = ApfLeader(ctx.scenario)
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
         self.poles = PoleReports({o.name: o.center for o in ctx.scenario.obstacles}, wall_ns())
-        ctx.subscribe_queued(ctx.keys.cmd, m.Command)
-        ctx.subscribe_latest(f"{ctx.keys.ns}/obstacle/*/pose", m.ObstaclePose)
+        ctx.subscribe(topics.COMMAND)
+        ctx.subscribe(topics.OBSTACLE_POSE)
         self.state_out = ctx.outlet(ctx.keys.leader_state)
         self.path_out = ctx.outlet(ctx.keys.leader_path)
 
@@ -35,12 +36,13 @@ class PlannerNode:
             pose = self.ctx.decode(m.ObstaclePose, payload, key)
             if pose is None:
                 continue
-            problem = self.poles.accept(key.split("/")[-2], pose.position[:2], pose.stamp_ns, now,
+            name = self.ctx.keys.name_in(key)
+            problem = self.poles.accept(name, pose.position[:2], pose.stamp_ns, now,
                                         self.ctx.skew_ns(key, pose.stamp_ns, now))
             if problem is not None:
                 self.ctx.drop_stale("obstacle pose", key, problem)
             else:
-                self.leader.move_obstacle(key.split("/")[-2], pose.position[:2])
+                self.leader.move_obstacle(name, pose.position[:2])
         for key, payload in queued:
             cmd = self.ctx.decode_fresh(m.Command, payload, key, self.command_rule, now)
             if cmd is not None:

@@ -15,6 +15,7 @@ import numpy as np
 from services.radio_bridge.backend import DroneBackend
 from services.radio_bridge.core import RadioCore
 from services.radio_bridge.safety import SafetyLimits
+from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule
@@ -96,10 +97,10 @@ class RadioNode:
         self.pose_rule = FreshnessRule(max_age_s=self.safety.limits.pose_stale_s)
         self.command_rule = FreshnessRule(max_age_s=COMMAND_MAX_AGE_S)
         self.setpoint_rule = FreshnessRule()
-        ctx.subscribe_latest(f"{ctx.keys.ns}/drone/*/setpoint", m.Setpoint)
-        ctx.subscribe_latest(ctx.keys.setpoint_batches, m.SetpointBatch)
-        ctx.subscribe_latest(ctx.keys.mocap_frames, m.MocapFrame)
-        ctx.subscribe_queued(ctx.keys.cmd, m.Command)
+        ctx.subscribe(topics.DRONE_SETPOINT)
+        ctx.subscribe(topics.SETPOINT_BATCH)
+        ctx.subscribe(topics.MOCAP_FRAME)
+        ctx.subscribe(topics.COMMAND)
         ctx.measure("setpoint", "pose")
         self.truth_out = ctx.outlet(ctx.keys.sim_truth) if backend.truth() is not None else None
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
@@ -152,7 +153,7 @@ class RadioNode:
                     self.ctx.observe("setpoint", key, batch, arrived[key])
                     setpoints.add(self._drone_rows(key, batch.ids), batch.positions, batch.velocities)
             elif cls is m.Setpoint:  # one drone (tools, tests)
-                drone_id = key.split("/")[-2]
+                drone_id = self.ctx.keys.name_in(key)
                 sp = self.ctx.decode_fresh(m.Setpoint, payload, key, self.setpoint_rule, now_ns)
                 if sp is not None:
                     self.ctx.observe("setpoint", key, sp, arrived[key])
