@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-NS_PER_S = 1_000_000_000
+from shared.units import NS_PER_S
 
 MAX_FUTURE_S = 0.5
 """A stamp this far [s] ahead of the receiver's clock is refused (also bounds tolerated clock offset)."""

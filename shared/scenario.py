@@ -27,6 +27,8 @@ DRONE_RADIUS_M = 0.06
 COORDINATE_LIMIT_M = 1000.0
 """No position in a scenario is further than this from the origin on any axis [m]."""
 MAX_OBSTACLES = 1000
+MAX_DRONES = 500
+"""Most drones a scenario, and so every service, the dashboard and every tool, takes."""
 MAX_FILE_BYTES = 1024 * 1024
 """A scenario file (or one stored in a recording) longer than this is refused unread."""
 
@@ -383,10 +385,10 @@ def _drone_ids(r: _Reader, value: Any) -> tuple[str, ...]:
     if isinstance(value, bool):
         raise r.fail("drones", f"expected a count or a list of ids, got {value!r}")
     if isinstance(value, int):
-        if not 1 <= value <= 500:
-            raise r.fail("drones", f"count must be 1..500, got {value}")
+        if not 1 <= value <= MAX_DRONES:
+            raise r.fail("drones", f"count must be 1..{MAX_DRONES}, got {value}")
         return tuple(f"cf{i + 1}" for i in range(value))
-    if isinstance(value, list) and 0 < len(value) <= 500:
+    if isinstance(value, list) and 0 < len(value) <= MAX_DRONES:
         ids = []
         for i, item in enumerate(value):
             if not isinstance(item, str):

@@ -33,7 +33,7 @@ import zenoh
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.keys import Keys
-from shared.scenario import Scenario, load_scenario
+from shared.scenario import MAX_DRONES, Scenario, load_scenario
 from shared.zenoh_config import zenoh_config
 from swarmpath.page_client import PageClient, PageFigures
 from swarmpath.processes import free_port
@@ -386,10 +386,11 @@ def add_bench_args(parser: argparse.ArgumentParser) -> None:
 def bench(args: argparse.Namespace) -> int:
     try:
         sizes = [int(x) for x in args.drones.split(",")]
-        if not sizes or min(sizes) < 1 or max(sizes) > 500:
+        if not sizes or min(sizes) < 1 or max(sizes) > MAX_DRONES:
             raise ValueError
     except ValueError:
-        print(f"swarmpath bench: --drones {args.drones!r}: expected sizes 1-500 separated by commas", file=sys.stderr)
+        print(f"swarmpath bench: --drones {args.drones!r}: expected sizes 1-{MAX_DRONES} separated by commas",
+              file=sys.stderr)
         return 2
     if not 1.0 <= args.seconds <= 600.0:
         print("swarmpath bench: --seconds must be within 1-600", file=sys.stderr)

@@ -18,6 +18,7 @@ from typing import Any
 from services.mocap_bridge.motioncapture_source import TYPES, MotionCaptureSource, parse_options
 from services.mocap_bridge.source import SourceError
 from services.radio_bridge.cflib_backend import CflibBackend
+from services.radio_bridge.core import GROUND_Z_TOLERANCE_M
 from services.radio_bridge.crazyflies import MAX_START_OFFSET_M, FleetError, load_fleet
 from shared.clock import wall_ns
 from shared.scenario import load_scenario_or_report
@@ -110,7 +111,7 @@ def check(args: argparse.Namespace) -> int:
                     entry["from_start_slot_m"] = round(off, 3)
                     if off > MAX_START_OFFSET_M:
                         problems.append(f"{off:.2f} m from its start slot (at most {MAX_START_OFFSET_M} m)")
-                    if abs(position[2]) > 0.3:
+                    if abs(position[2]) > GROUND_Z_TOLERANCE_M:  # what the radio bridge refuses to take off from
                         problems.append(f"mocap says z = {position[2]:.2f} m on the ground: is the system Z-up?")
                     if count / LISTEN_S < MIN_MOCAP_HZ:
                         problems.append(f"mocap rate {count / LISTEN_S:.0f} Hz, below {MIN_MOCAP_HZ:.0f} Hz")

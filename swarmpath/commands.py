@@ -14,6 +14,7 @@ from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import MAX_SKEW_S
 from shared.keys import Keys, check_name
+from shared.units import NS_PER_S
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args, open_session
 
 STATUS_TIMEOUT_S = 2.0
@@ -131,7 +132,7 @@ def show_status(args: argparse.Namespace) -> int:
             if status is None:
                 continue
             # its clock against ours: the reply was stamped about halfway through the round trip
-            offsets[(status.service, status.instance)] = (status.stamp_ns - (asked_ns + wall_ns()) / 2) / 1e9
+            offsets[(status.service, status.instance)] = (status.stamp_ns - (asked_ns + wall_ns()) / 2) / NS_PER_S
             statuses.append(status)
     statuses.sort(key=lambda s: (s.service, s.instance))
     ready = [s for s in statuses if (s.service, s.instance) in alive]

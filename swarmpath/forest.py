@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from shared.scenario import Scenario, parse_scenario
+from shared.scenario import MAX_DRONES, Scenario, parse_scenario
 
 START = (-3.5, 0.0)
 GOAL = (3.5, 0.0)
@@ -91,8 +91,8 @@ def add_forest_args(parser: argparse.ArgumentParser) -> None:
 
 def forest(args: argparse.Namespace) -> int:
     try:
-        if not 1 <= args.drones <= 500:
-            raise ForestError("--drones must be 1..500")
+        if not 1 <= args.drones <= MAX_DRONES:
+            raise ForestError(f"--drones must be 1..{MAX_DRONES}")
         if args.kind == "forest":
             if args.obstacles is None:
                 raise ForestError("a forest needs --obstacles K")

@@ -35,6 +35,7 @@ from shared.clock import wall_ns
 from shared.keys import TOPICS, Keys
 from shared.mcap_reader import SCENARIO_METADATA, Record, RecordingError, read_metadata, read_records
 from shared.runtime import setup_logging, stop_on_signals
+from shared.units import NS_PER_S
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
 
 log = logging.getLogger("swarmpath.replay")
@@ -95,7 +96,7 @@ class ReplayPlan:
         origin = None
         for rec in self.records:
             first = rec.log_time_ns if first is None else first
-            t = (rec.log_time_ns - first) / 1e9
+            t = (rec.log_time_ns - first) / NS_PER_S
             if t < self.start_s or (self.end_s is not None and t > self.end_s) or not self.selected(rec.topic):
                 continue
             origin = t if origin is None else origin

@@ -29,6 +29,7 @@ from shared import messages as m
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule, SenderClocks
 from shared.keys import Keys
 from shared.scenario import DRONE_RADIUS_M, Scenario
+from shared.units import NS_PER_S
 
 GOAL_TOLERANCE_M = 0.2
 PATH_SAMPLE_S = 0.1
@@ -118,9 +119,9 @@ def load_mission(path: str | Path, scenario: Scenario,
         stamps = [s for s in stamps if s >= start_ns and (land_ns is None or s <= land_ns)]
     positions = np.array([[frames[s][d] for s in stamps] for d in ids], dtype=float).reshape(len(ids), len(stamps), 3)
     origin = start_ns if start_ns is not None else (stamps[0] if stamps else 0)
-    times = (np.array(stamps, dtype=np.int64) - origin) / 1e9
-    events = {d: [{"time_s": round((t - origin) / 1e9, 3), "reason": r[len(m.SAFETY_REASON_PREFIX):]} for t, r in seen]
-              for d, seen in reasons.items()}
+    times = (np.array(stamps, dtype=np.int64) - origin) / NS_PER_S
+    events = {d: [{"time_s": round((t - origin) / NS_PER_S, 3), "reason": r[len(m.SAFETY_REASON_PREFIX):]}
+                  for t, r in seen] for d, seen in reasons.items()}
     return Trajectories(ids, times, positions), start_ns, events
 
 

@@ -9,8 +9,9 @@ import numpy as np
 from services.follower.node import FollowerNode
 from services.planner.node import PlannerNode
 from shared import messages as m
-from shared.freshness import NS_PER_S, FreshnessRule, OrderedStream, PoleReports, SenderClocks, bounded_step_s
+from shared.freshness import FreshnessRule, OrderedStream, PoleReports, SenderClocks, bounded_step_s
 from shared.scenario import load_scenario
+from shared.units import NS_PER_S
 from tests.conftest import SCENARIOS
 from tests.fake_context import fake_context
 

@@ -21,6 +21,7 @@ from mcap.reader import make_reader
 
 from shared.keys import Keys
 from shared.mcap_writer import McapRecorder
+from shared.units import NS_PER_S
 
 log = logging.getLogger("swarmpath.dashboard")
 
@@ -188,7 +189,7 @@ class Recordings:
                     with open(path, "rb") as f:
                         stats = make_reader(f).get_summary().statistics
                     item["messages"] = stats.message_count
-                    item["duration_s"] = round((stats.message_end_time - stats.message_start_time) / 1e9, 3)
+                    item["duration_s"] = round((stats.message_end_time - stats.message_start_time) / NS_PER_S, 3)
                 except Exception:  # cut short by a crash: readable, but without a summary
                     pass
             out.append(item)

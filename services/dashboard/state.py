@@ -15,8 +15,9 @@ from typing import Any
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.keys import Keys
+from shared.scenario import MAX_DRONES
+from shared.units import NS_PER_S
 
-MAX_DRONES = 500
 """Most drones a dashboard without a scenario keeps (a scenario's own limit)."""
 MAX_SERVICES = 1000
 """Most service instances listed (liveliness tokens beyond it are not shown)."""
@@ -126,7 +127,7 @@ class SwarmState:
                 if self.body_names is None and name not in bodies and len(bodies) >= MAX_DRONES:
                     continue
                 bodies[name] = {"state": state, "rate_hz": rate, "age_s": age, "source": status.source,
-                                "status_age_s": (now - recv) / 1e9}
+                                "status_age_s": (now - recv) / NS_PER_S}
         return dict(sorted(bodies.items()))
 
     def _per_drone(self) -> dict[str, dict[str, tuple[dict[str, Any], int]]]:
@@ -156,17 +157,17 @@ class SwarmState:
             leader = m.to_dict(self._leader) if self._leader else None
             path = [list(p) for p in self._path.points] if self._path else []
             mission = {"last_command": self._last_command, "phase": leader["phase"] if leader else None,
-                       "elapsed_s": (now - self._started_ns) / 1e9 if self._started_ns else None}
+                       "elapsed_s": (now - self._started_ns) / NS_PER_S if self._started_ns else None}
             bodies = self._bodies(now)
         drones = {
             drone_id: {
                 **{topic: row for topic, (row, _) in topics.items()},
-                **{f"{topic}_age_s": (now - recv) / 1e9 for topic, (_, recv) in topics.items()},
+                **{f"{topic}_age_s": (now - recv) / NS_PER_S for topic, (_, recv) in topics.items()},
             }
             for drone_id, topics in sorted(per_drone.items())
         }
         return {"drones": drones, "leader": leader, "path": path, "mission": mission, "mocap": bodies,
-                "services": self.services(), "built_s": now / 1e9}
+                "services": self.services(), "built_s": now / NS_PER_S}
 
     def snapshot_since(self, asked_s: float, now_s: float | None = None) -> str | float:
         """The JSON snapshot for a client that asked at ``asked_s`` [s, monotonic]: the shared one if it was built

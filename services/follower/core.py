@@ -50,10 +50,11 @@ from services.follower.flyable import (
     within_reach,
 )
 from services.follower.impedance import ImpedanceLink
-from shared.freshness import NS_PER_S, OrderedStream
+from shared.freshness import OrderedStream
 from shared.numeric import cap_norm, row_norm
 from shared.obstacles import ObstacleField
 from shared.scenario import DRONE_RADIUS_M, FollowerParams, ImpedanceParams, Scenario
+from shared.units import NS_PER_S
 
 SPEED_AVERAGE_TAU_S = 1.0
 SIDE_KEEP_FRACTION = 0.5

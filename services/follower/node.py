@@ -8,9 +8,10 @@ from services.follower.core import FollowerGroup
 from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
-from shared.freshness import NS_PER_S, FreshnessRule, PoleReports
+from shared.freshness import FreshnessRule, PoleReports
 from shared.runtime import ServiceContext
 from shared.turns import Turns
+from shared.units import NS_PER_S
 
 LINK_PERIOD_S = 1.0
 """A drone's link goes out when it changes (leader or which pole), else at least this often [s] (its offset);
@@ -69,7 +70,7 @@ class FollowerNode:
 
     def _publish_links(self, stamp: int, links: np.ndarray, offsets: np.ndarray) -> None:
         """The links of the drones whose link changed, or whose turn it is (``LINK_PERIOD_S``)."""
-        due = self._link_turns.due(stamp * 1e-9)
+        due = self._link_turns.due(stamp / NS_PER_S)
         for i in np.flatnonzero(due | (links != self._published_links)):
             obstacle = int(links[i])
             self.link_out[self.group.ids[i]].publish(

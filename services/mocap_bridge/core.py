@@ -15,6 +15,7 @@ import numpy as np
 
 from services.mocap_bridge.source import Frame
 from shared.scenario import MocapParams
+from shared.units import NS_PER_S
 
 
 class SimMocap:
@@ -24,7 +25,7 @@ class SimMocap:
         self.ids = tuple(ids)
         self.effects = effects or MocapParams()
         self.rng = np.random.default_rng(self.effects.seed)
-        self.period_ns = int(1e9 / self.effects.rate_hz)
+        self.period_ns = int(NS_PER_S / self.effects.rate_hz)
         self.next_capture_ns: int | None = None
         self.dropout_left = np.zeros(len(ids), dtype=int)
         self._ids_array = np.array(self.ids, dtype=object)
@@ -54,7 +55,7 @@ class SimMocap:
         truth = np.asarray(positions, dtype=float).reshape(-1, 3)
         names = self.ids if shown.all() else tuple(self._ids_array[shown].tolist())
         frame = Frame.of(stamp_ns, names, truth[rows[shown]] + noise[shown])
-        self.pending.append((stamp_ns + int(e.latency_s * 1e9), frame))
+        self.pending.append((stamp_ns + int(e.latency_s * NS_PER_S), frame))
 
     def _rows_of(self, ids: tuple[str, ...]) -> np.ndarray:
         """For each tracked drone, its row in a truth sample listing ``ids`` (-1: not in it); the same ids

@@ -26,8 +26,9 @@ from services.mocap_bridge.source import Frame, PoseSource, SourceError
 from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
-from shared.freshness import NS_PER_S, FreshnessRule
+from shared.freshness import FreshnessRule
 from shared.runtime import ServiceContext
+from shared.units import NS_PER_S
 
 TRUTH_RULE = FreshnessRule(max_age_s=0.1, max_future_s=0.02)
 """The simulator's truth comes from the radio bridge on this host: a stamp 20 ms ahead is already a lie (it

@@ -9,6 +9,7 @@ import numpy as np
 from services.mocap_bridge.core import SimMocap
 from services.mocap_bridge.source import Frame
 from shared.scenario import MocapParams, Scenario
+from shared.units import NS_PER_S
 
 IDLE_WAIT_S = 0.05
 
@@ -30,7 +31,7 @@ class SimSource:
 
     def wait_s(self, now_ns: int) -> float:
         release = self.core.next_release_ns()
-        return IDLE_WAIT_S if release is None else min(IDLE_WAIT_S, max(0.0, (release - now_ns) / 1e9))
+        return IDLE_WAIT_S if release is None else min(IDLE_WAIT_S, max(0.0, (release - now_ns) / NS_PER_S))
 
     def close(self) -> None:
         pass

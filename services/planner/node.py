@@ -8,6 +8,7 @@ from shared import messages as m
 from shared.clock import wall_ns
 from shared.freshness import COMMAND_MAX_AGE_S, FreshnessRule, PoleReports, bounded_step_s
 from shared.runtime import RateLoop, ServiceContext
+from shared.units import NS_PER_S
 
 PATH_PERIOD_S = 1.0
 
@@ -68,6 +69,6 @@ class PlannerNode:
             self.state_out.publish(m.LeaderState, stamp, position=tuple(map(float, tick.position)),
                                    velocity=tuple(map(float, tick.velocity)), phase=tick.phase,
                                    progress=tick.progress)
-            if changed or abs(stamp - last_path) >= PATH_PERIOD_S * 1e9:
+            if changed or abs(stamp - last_path) >= PATH_PERIOD_S * NS_PER_S:
                 self._publish_path(stamp)
                 last_path = stamp

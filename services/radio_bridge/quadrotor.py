@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-GRAVITY = 9.81
+from shared.units import GRAVITY
 
 
 @dataclass(frozen=True)

@@ -22,11 +22,11 @@ from services.radio_bridge.quadrotor import QuadrotorParams, position_control, s
 from shared.messages import DRONE_STATES
 from shared.numeric import cap_norm
 from shared.scenario import Scenario
+from shared.units import GRAVITY
 
 MODELS = ("point", "quadrotor")
 
 LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = range(5)
-GRAVITY = 9.81
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ from pydantic import BaseModel, Field
 
 from services.dashboard.api.auth import require_token
 from shared.keys import check_name
+from shared.scenario import MAX_DRONES
 
 router = APIRouter(tags=["control"])
 
@@ -16,7 +17,7 @@ router = APIRouter(tags=["control"])
 class CommandBody(BaseModel):
     """Which drones the command is for; empty or absent means all."""
 
-    drones: list[str] = Field(default_factory=list, max_length=500)
+    drones: list[str] = Field(default_factory=list, max_length=MAX_DRONES)
 
 
 @router.post("/api/cmd/{command}", dependencies=[Depends(require_token)])
