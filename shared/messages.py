@@ -23,6 +23,7 @@ import itertools
 import json
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, ClassVar, TypeVar
 
 import msgpack
@@ -202,7 +203,18 @@ class SetpointBatch(_RowsMessage, Message):
                                       self.yaws.tolist(), strict=True)]
 
 
-DRONE_STATES = ("landed", "taking_off", "flying", "landing", "emergency")
+class DroneState(StrEnum):
+    """A drone's flight state, as the radio bridge reports it (its index in ``DRONE_STATES`` is its code in
+    arrays)."""
+
+    LANDED = "landed"
+    TAKING_OFF = "taking_off"
+    FLYING = "flying"
+    LANDING = "landing"
+    EMERGENCY = "emergency"
+
+
+DRONE_STATES: tuple[DroneState, ...] = tuple(DroneState)
 SAFETY_REASON_PREFIX = "safety: "
 """A ``DroneStatus.reason`` starting with this is an event of the radio bridge's safety rules."""
 
@@ -222,11 +234,18 @@ class DroneStatus(Message):
     MAX_BYTES: ClassVar[int] = 2048
 
 
+class LinkKind(StrEnum):
+    """What a drone's impedance link ties it to."""
+
+    LEADER = "leader"
+    OBSTACLE = "obstacle"
+
+
 @dataclass(frozen=True, slots=True)
 class Link(Message):
     """Which impedance link a drone's follower is using now."""
 
-    kind: str = _spec("enum", "link partner kind", choices=("leader", "obstacle"))
+    kind: str = _spec("enum", "link partner kind", choices=tuple(LinkKind))
     target: str = _spec("str", "obstacle name when kind is obstacle, else empty")
     offset: Vec3 = _spec("vec3", "impedance offset from the formation slot [m, world]", POSITION_LIMIT_M)
 
@@ -244,7 +263,17 @@ class ObstaclePose(Message):
     TYPE: ClassVar[str] = "ObstaclePose"
 
 
-COMMANDS = ("takeoff", "start", "pause", "land", "estop")
+class MissionCommand(StrEnum):
+    """What an operator (``swarmpath cmd``, the dashboard, ``swarmpath run``) tells the swarm."""
+
+    TAKEOFF = "takeoff"
+    START = "start"
+    PAUSE = "pause"
+    LAND = "land"
+    ESTOP = "estop"
+
+
+COMMANDS: tuple[MissionCommand, ...] = tuple(MissionCommand)
 
 
 @dataclass(frozen=True, slots=True)

@@ -190,7 +190,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
                         raise RuntimeError("the motion capture did not see every drone")
                 send("takeoff")
                 mission.airborne = True
-                while not all(watch.status.get(d) is not None and watch.status[d].state == "flying"
+                while not all(watch.status.get(d) is not None and watch.status[d].state == m.DroneState.FLYING
                               for d in scenario.drone_ids):
                     mission.watch_once(watch)
                     if time.monotonic() > deadline:

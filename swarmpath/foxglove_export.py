@@ -24,6 +24,8 @@ from swarmpath.report import scenario_of
 
 SCENE_PERIOD_NS = 100_000_000
 TRAIL_POINTS = 30
+OBSTACLE_LINK_RGB = (0.23, 0.65, 0.34)
+LEADER_LINK_RGB = (0.6, 0.6, 0.6)
 COLORS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74)]
 
 
@@ -96,15 +98,15 @@ def export(src: Path, dst: Path, scenario_file: str | None = None) -> int:
                                           points=[point(p) for p in trails[d]], color=color(rgb))]
                 link = links.get(d)
                 target = None
-                if link is not None and link.kind == "obstacle" and link.target in centers:
+                if link is not None and link.kind == m.LinkKind.OBSTACLE and link.target in centers:
                     target = (*centers[link.target], latest[d][2])
                 elif leader is not None:
                     target = leader
                 if target is not None:
                     lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
                                                   points=[point(latest[d]), point(target)],
-                                                  color=color((0.23, 0.65, 0.34) if link and link.kind == "obstacle"
-                                                              else (0.6, 0.6, 0.6))))
+                                                  color=color(OBSTACLE_LINK_RGB if link and link.kind
+                                                              == m.LinkKind.OBSTACLE else LEADER_LINK_RGB)))
                 entities.append(fm.SceneEntity(timestamp=ts, frame_id="world", id=f"drone-{d}", lines=lines,
                                                spheres=[fm.SpherePrimitive(pose=at(latest[d]),
                                                                            size=fm.Vector3(x=0.12, y=0.12, z=0.05),

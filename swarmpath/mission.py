@@ -19,17 +19,17 @@ from functools import cached_property
 
 import numpy as np
 
-from shared.messages import DRONE_STATES, SAFETY_REASON_PREFIX
+from shared.messages import DRONE_STATES, SAFETY_REASON_PREFIX, DroneState
 from shared.numeric import norm_along
 
 TAKEOFF, HOVER, MISSION, LANDING, DONE = range(5)
 PHASE_NAMES = ("takeoff", "hover", "mission", "landing", "done")
 HOVER_S = 1.0
 SETTLE_TOLERANCE_M = 0.05
-FLYING = DRONE_STATES.index("flying")
-DOWN = np.isin(DRONE_STATES, ("landed", "landing", "emergency"))
+FLYING = DRONE_STATES.index(DroneState.FLYING)
+DOWN = np.isin(DRONE_STATES, (DroneState.LANDED, DroneState.LANDING, DroneState.EMERGENCY))
 """Per state index: the drone is no longer on the mission."""
-ON_GROUND = np.isin(DRONE_STATES, ("landed", "emergency"))
+ON_GROUND = np.isin(DRONE_STATES, (DroneState.LANDED, DroneState.EMERGENCY))
 UNKNOWN = -1
 """State index of a drone nobody has heard of yet."""
 

@@ -69,7 +69,8 @@ class FrameRecorder:
                       orientation=m.IDENTITY_QUATERNION)
             if links_due[i]:
                 obstacle = int(frame.link[r, i])
-                self._put(k.link(drone), m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
+                kind = m.LinkKind.OBSTACLE if obstacle >= 0 else m.LinkKind.LEADER
+                self._put(k.link(drone), m.Link, stamp, kind=kind,
                           target=self.obstacle_names[obstacle] if obstacle >= 0 else "",
                           offset=tuple(frame.offset[r, i].tolist()))
             if status_due[i]:

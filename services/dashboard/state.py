@@ -100,7 +100,7 @@ class SwarmState:
                     self._mocap[instance] = (msg, recv_ns)
             elif isinstance(msg, m.Command):
                 self._last_command = msg.command
-                if msg.command == "start" and self._started_ns is None:
+                if msg.command == m.MissionCommand.START and self._started_ns is None:
                     self._started_ns = recv_ns
         return True
 

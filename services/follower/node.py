@@ -74,7 +74,7 @@ class FollowerNode:
         for i in np.flatnonzero(due | (links != self._published_links)):
             obstacle = int(links[i])
             self.link_out[self.group.ids[i]].publish(
-                m.Link, stamp, kind="obstacle" if obstacle >= 0 else "leader",
+                m.Link, stamp, kind=m.LinkKind.OBSTACLE if obstacle >= 0 else m.LinkKind.LEADER,
                 target=self.obstacle_names[obstacle] if obstacle >= 0 else "", offset=tuple(offsets[i].tolist()))
         self._published_links = links.copy()
 
@@ -90,7 +90,7 @@ class FollowerNode:
                     continue
                 status = self.ctx.decode_fresh(m.DroneStatus, payload, key, self.pose_rule, now)
                 if status is not None:
-                    (self.other_flying.add if status.state == "flying" else self.other_flying.discard)(drone)
+                    (self.other_flying.add if status.state == m.DroneState.FLYING else self.other_flying.discard)(drone)
             elif cls is m.MocapFrame:
                 frame = self.ctx.decode_fresh(m.MocapFrame, payload, key, self.pose_rule, now)
                 if frame is None:

@@ -33,7 +33,7 @@ import numpy as np
 
 from services.radio_bridge.backend import DroneSnapshot, Truth
 from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, merge_params, radio_budget
-from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX
+from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX, DroneState, MissionCommand
 from shared.scenario import Scenario
 
 log = logging.getLogger("swarmpath.radio.cflib")
@@ -54,7 +54,8 @@ BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
                "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
 TOC_CACHE = Path.home() / ".cache" / "swarmpath" / "cflib-toc"
 """cflib's cache of log and parameter tables (a reconnect skips downloading them)."""
-LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = "landed", "taking_off", "flying", "landing", "emergency"
+LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = (DroneState.LANDED, DroneState.TAKING_OFF, DroneState.FLYING,
+                                                  DroneState.LANDING, DroneState.EMERGENCY)
 
 
 @dataclass
@@ -197,7 +198,7 @@ class CflibBackend:
         for link in self._select(drones):
             if not self._usable(link):
                 continue
-            if name == "takeoff" and link.state == LANDED:
+            if name == MissionCommand.TAKEOFF and link.state == LANDED:
                 if not link.estimator_reset:
                     link.reason = f"{SAFETY_REASON_PREFIX}no mocap pose yet, take-off refused"
                     continue
@@ -212,14 +213,14 @@ class CflibBackend:
                     link.cf.supervisor.send_arming_request(True)
                     link.arm_deadline_s, link.takeoff_reason = self.now_s + ARM_TIMEOUT_S, reason
                     log.info("%s: arming before take-off", link.drone.id)
-            elif name == "land" and link.arm_deadline_s is not None:
+            elif name == MissionCommand.LAND and link.arm_deadline_s is not None:
                 link.arm_deadline_s = None  # the take-off waiting for arming is called off
-            elif name == "land" and link.state in (TAKING_OFF, FLYING):
+            elif name == MissionCommand.LAND and link.state in (TAKING_OFF, FLYING):
                 self._stop_streaming(link)
                 duration = max(1.5 * self.altitude / LAND_SPEED_MPS, 1.0)
                 link.cf.high_level_commander.land(0.0, duration)
                 link.state, link.reason, link.phase_ends_s = LANDING, reason, self.now_s + duration + 0.5
-            elif name == "estop":
+            elif name == MissionCommand.ESTOP:
                 for _ in range(ESTOP_REPEATS):
                     link.cf.supervisor.send_emergency_stop()
                 link.state, link.reason, link.streaming = EMERGENCY, reason or "emergency stop", False

@@ -17,7 +17,7 @@ import numpy as np
 
 from services.radio_bridge.backend import DroneBackend
 from services.radio_bridge.safety import HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
-from shared.messages import IDENTITY_QUATERNION
+from shared.messages import IDENTITY_QUATERNION, MissionCommand
 from shared.messages import SAFETY_REASON_PREFIX as REASON_PREFIX
 from shared.scenario import Arena
 
@@ -45,7 +45,7 @@ class RadioCore:
     def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
         """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty); a take-off only for drones
         whose mocap pose passes :meth:`ground_problem`."""
-        if name == "takeoff":
+        if name == MissionCommand.TAKEOFF:
             wanted = [d for d in (drones or self.drones.ids) if d in self.drones.index]
             refused = {d: why for d in wanted if (why := self.ground_problem(self.drones.index[d])) is not None}
             for drone_id, why in refused.items():

@@ -132,7 +132,7 @@ class RadioNode:
             cmd = self.ctx.decode_fresh(m.Command, payload, key, self.command_rule, now_ns)
             if cmd is None:
                 continue
-            if self.stopping and cmd.command != "estop":
+            if self.stopping and cmd.command != m.MissionCommand.ESTOP:
                 continue  # landing before exit: only an emergency stop may still change that
             self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones)[:200] or "all")
             self.core.command(cmd.command, cmd.drones)
@@ -191,7 +191,7 @@ class RadioNode:
         """Called once stopping: land every drone still up; True if there are any."""
         self.stopping = True
         up = [d for i, d in enumerate(self.drones.ids) if self.drones.airborne()[i]
-              and self.drones.snapshot(i).state != "landing"]
+              and self.drones.snapshot(i).state != m.DroneState.LANDING]
         if up:
             self.ctx.log.warning("stopping with %d drone(s) in the air: landing them first "
                                  "(signal again to stop at once)", len(up))

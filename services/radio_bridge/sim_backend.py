@@ -19,14 +19,16 @@ import numpy as np
 
 from services.radio_bridge.backend import DroneSnapshot, Truth
 from services.radio_bridge.quadrotor import QuadrotorParams, position_control, so_rpy_derivatives
-from shared.messages import DRONE_STATES
+from shared.messages import DRONE_STATES, DroneState, MissionCommand
 from shared.numeric import cap_norm
 from shared.scenario import Scenario
 from shared.units import GRAVITY
 
 MODELS = ("point", "quadrotor")
 
-LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = range(5)
+LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = (DRONE_STATES.index(s) for s in (
+    DroneState.LANDED, DroneState.TAKING_OFF, DroneState.FLYING, DroneState.LANDING, DroneState.EMERGENCY))
+"""Each state's code in the arrays: its index in ``DRONE_STATES``."""
 
 
 @dataclass(frozen=True)
@@ -97,19 +99,19 @@ class SimDrones:
     def command(self, name: str, drones: list[str] | tuple[str, ...] = (), reason: str = "") -> None:
         """Apply takeoff, land or estop to the listed drones (all if empty); ``reason`` goes in their status."""
         idx = self._select(drones)
-        if name == "takeoff":
+        if name == MissionCommand.TAKEOFF:
             idx = idx[self.mode[idx] == LANDED]
             self.reference[idx] = self.position[idx]
             self.mode[idx] = TAKING_OFF
             self._start_vertical(idx, self.altitude[idx], self.params.takeoff_speed)
             self._set_reason(idx, reason)
-        elif name == "land":
+        elif name == MissionCommand.LAND:
             idx = idx[(self.mode[idx] == TAKING_OFF) | (self.mode[idx] == FLYING)]
             self.reference[idx] = self.position[idx]
             self.mode[idx] = LANDING
             self._start_vertical(idx, 0.0, self.params.land_speed)
             self._set_reason(idx, reason)
-        elif name == "estop":
+        elif name == MissionCommand.ESTOP:
             self.mode[idx] = EMERGENCY
             self._set_reason(idx, reason or "emergency stop")
 

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Literal
-
 from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import BaseModel, Field
 
 from services.dashboard.api.auth import require_token
 from shared.keys import check_name
+from shared.messages import MissionCommand
 from shared.scenario import MAX_DRONES
 
 router = APIRouter(tags=["control"])
@@ -21,7 +20,7 @@ class CommandBody(BaseModel):
 
 
 @router.post("/api/cmd/{command}", dependencies=[Depends(require_token)])
-def command(request: Request, command: Literal["takeoff", "start", "pause", "land", "estop"],
+def command(request: Request, command: MissionCommand,
             body: CommandBody | None = None) -> dict[str, object]:
     """Send ``command`` on ``{ns}/cmd``."""
     drones = (body.drones if body else [])
