@@ -74,7 +74,7 @@ def test_without_the_privilege_the_router_runs_as_before_and_says_why_in_one_war
 
 
 def test_a_service_that_is_not_flight_critical_or_told_off_is_left_alone() -> None:
-    assert raise_priority("dashboard") == Realtime(0, False, "not flight-critical")
+    assert raise_priority("replay") == Realtime(0, False, "not flight-critical")
     assert raise_priority("radio", "off") == Realtime(0, False, "--realtime off")
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
 
