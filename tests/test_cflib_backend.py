@@ -24,6 +24,19 @@ from tests.conftest import ROOT, SCENARIOS, run_cli
 GATE = SCENARIOS / "gate.yaml"
 
 
+SHORT_GOAL = [-1.5, 0.6]
+"""A third of the way from the gate's start to its goal, on the same heading (so the same start slots), before
+the gate: a mission of about 4 s instead of 15."""
+
+
+def short_course(tmp: Path) -> Path:
+    course = yaml.safe_load(GATE.read_text())
+    course["goal"] = SHORT_GOAL
+    path = tmp / "short-gate.yaml"
+    path.write_text(yaml.safe_dump(course))
+    return path
+
+
 class FakeFleet:
     """The fake Crazyflies of the gate scenario on free UDP ports, and a fleet file pointing at them."""
 
@@ -51,8 +64,10 @@ class FakeFleet:
 
 @pytest.fixture
 def flight_over_cflib(tmp_path: Path):
-    def start(battery: str = "", crash: str | None = None, extra: tuple[str, ...] = ()) -> tuple[Flight, FakeFleet]:
-        flight = Flight(GATE, tmp_path / "cflib.mcap")
+    def start(battery: str = "", crash: str | None = None, extra: tuple[str, ...] = (),
+              short: bool = False) -> tuple[Flight, FakeFleet]:
+        """``short``: the gate's course stopped before the gate (a take-off test needs no more)."""
+        flight = Flight(short_course(tmp_path) if short else GATE, tmp_path / "cflib.mcap")
         flight.endpoint = ""
         fleet_holder: dict = {}
 
@@ -89,7 +104,7 @@ def test_the_gate_mission_flies_through_cflib_to_fake_crazyflies(flight_over_cfl
 
 
 def test_brushless_drones_are_armed_at_take_off_and_one_that_never_arms_stays_down(flight_over_cflib) -> None:
-    flight, fake = flight_over_cflib(extra=("--brushless", "--refuse-arming", "cf3"))
+    flight, fake = flight_over_cflib(extra=("--brushless", "--refuse-arming", "cf3"), short=True)
     try:
         code, summary = flight.finish()
     finally:
@@ -127,7 +142,7 @@ def test_a_crazyflie_lost_mid_flight_is_reported_and_the_others_finish(flight_ov
 
 
 def test_take_off_is_refused_below_the_warning_voltage(flight_over_cflib) -> None:
-    flight, fake = flight_over_cflib(battery="3.6,4.1,4.1,4.1")
+    flight, fake = flight_over_cflib(battery="3.6,4.1,4.1,4.1", short=True)
     try:
         code, summary = flight.finish()
     finally:
