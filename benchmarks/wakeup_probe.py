@@ -12,18 +12,18 @@ from __future__ import annotations
 import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from swarmpath.load_campaign import STEAL, cpu_times
+
 PROBE_PRIORITY = 40
 SLEEP_S = 0.005
-USER, NICE, SYSTEM, IDLE, IRQ, SOFTIRQ, STEAL = 0, 1, 2, 3, 5, 6, 7
+USER, NICE, SYSTEM, IDLE, IRQ, SOFTIRQ = 0, 1, 2, 3, 5, 6
 """/proc/stat's columns."""
-
-
-def cpu_ticks() -> list[int]:
-    with open("/proc/stat") as f:
-        return [int(x) for x in f.readline().split()[1:]]
 
 
 def main() -> int:
@@ -31,13 +31,13 @@ def main() -> int:
     realtime = len(sys.argv) > 2 and sys.argv[2] == "rt"
     if realtime:
         os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(PROBE_PRIORITY))
-    before, late = cpu_ticks(), []
+    before, late = cpu_times(), []
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         t = time.monotonic()
         time.sleep(SLEEP_S)
         late.append(time.monotonic() - t - SLEEP_S)
-    spent = [b - a for a, b in zip(before, cpu_ticks(), strict=True)]
+    spent = [b - a for a, b in zip(before, cpu_times(), strict=True)]
     ms = np.array(late) * 1e3
     per_s = lambda *cols: sum(spent[c] for c in cols) / seconds  # noqa: E731
     print(f"{'SCHED_RR ' + str(PROBE_PRIORITY) if realtime else 'normal'}: oversleep p50 {np.percentile(ms, 50):.2f} "

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from shared.units import NS_PER_S
+
 WINDOW_S = 2.0
 """Latency percentiles are over the arrivals of the last this many seconds."""
 LATE_AFTER_S = 0.02
@@ -76,7 +78,7 @@ class InputMeter:
         meter.last_arrival_ns[key] = arrival_ns
         meter.arrivals_ns.append(arrival_ns)
         meter.latencies_s.append(latency)
-        meter.gaps_s.append(0.0 if before is None else (arrival_ns - before) / 1e9)
+        meter.gaps_s.append(0.0 if before is None else (arrival_ns - before) / NS_PER_S)
         meter.late += latency > LATE_AFTER_S
         last = meter.last_seq.get(key)
         if last is not None and seq > last + 1:

@@ -46,13 +46,25 @@ class Realtime:
     memory_locked: bool
     problem: str
 
+    @property
+    def by_choice(self) -> bool:
+        """Normal priority because it was asked for or is meant (not for want of the privilege)."""
+        return self.problem in (NOT_FLIGHT_CRITICAL, OFF)
+
     def describe(self, service: str) -> str:
         if self.priority:
             return (f"{service}: real-time priority {self.priority} (SCHED_RR)"
                     + (", memory locked" if self.memory_locked else f"; memory not locked: {self.problem}"))
-        chosen = self.problem in ("not flight-critical", "--realtime off")
-        advice = "" if chosen else "; see README, Timing on a busy machine"
+        advice = "" if self.by_choice else "; see README, Timing on a busy machine"
         return f"{service}: normal priority ({self.problem}){advice}"
+
+
+NOT_FLIGHT_CRITICAL, OFF = "not flight-critical", "--realtime off"
+
+
+def _not_permitted(priority: int, why: str) -> str:
+    limit, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return f"SCHED_RR {priority} {why}: needs CAP_SYS_NICE or an rtprio limit of at least {priority}, which is {limit}"
 
 
 CAP_IPC_LOCK = 14
@@ -100,13 +112,11 @@ def raise_priority(service: str, mode: str = "auto") -> Realtime:
     and ``mode`` is ``auto``; never raises. A service not in :data:`PRIORITY` is left alone."""
     priority = PRIORITY.get(service, 0)
     if mode == "off" or not priority:
-        return Realtime(0, False, "--realtime off" if mode == "off" else "not flight-critical")
+        return Realtime(0, False, OFF if mode == "off" else NOT_FLIGHT_CRITICAL)
     try:
         _set_every_thread(priority)
     except PermissionError:
-        limit, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
-        return Realtime(0, False, f"SCHED_RR {priority} not permitted: needs CAP_SYS_NICE or an rtprio limit "
-                                  f"of at least {priority}, which is {limit}")
+        return Realtime(0, False, _not_permitted(priority, "not permitted"))
     except OSError as exc:
         return Realtime(0, False, f"SCHED_RR {priority}: {exc.strerror}")
     return Realtime(priority, not (problem := _lock_memory()), problem)
@@ -123,9 +133,7 @@ def realtime_problem() -> str:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
             result.append("")
         except OSError as exc:
-            limit, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
-            result.append(f"SCHED_RR {MAX_PRIORITY}: {exc.strerror}: needs CAP_SYS_NICE or an rtprio limit of "
-                          f"at least {MAX_PRIORITY}, which is {limit}")
+            result.append(_not_permitted(MAX_PRIORITY, f"({exc.strerror})"))
 
     probe = threading.Thread(target=attempt, name="realtime-probe")
     probe.start()

@@ -365,7 +365,7 @@ def enter_realtime(name: str, mode: str) -> None:
     """:func:`shared.realtime.raise_priority`, logged: a WARNING when a flight-critical service cannot (an INFO
     only if ``swarmpath run`` has already said so on the terminal)."""
     result = raise_priority(name, mode)
-    quiet = result.priority or mode == "off" or result.problem == "not flight-critical" or os.environ.get(SAID_ENV)
+    quiet = result.priority or result.by_choice or os.environ.get(SAID_ENV)
     (log.info if quiet else log.warning)("%s", result.describe(name))
 
 

@@ -368,8 +368,8 @@ class Mission:
                         if command == "land" and sequence.failure[0] is None:
                             log.info("goal reached after %.1f s", time.monotonic() - sequence.start_s[0])
                         send(command)
-                        self.airborne = self.airborne or command == "takeoff"
-                        if self.airborne:
+                        if command == m.MissionCommand.TAKEOFF:
+                            self.airborne = True
                             timing.flying.set()
                 if sequence.failure[0] is not None:
                     raise RunError(sequence.failure[0], EXIT_MISSION_FAILED)
@@ -395,8 +395,8 @@ class Mission:
         for d, status in watch.status.items():
             if status.reason.startswith(m.SAFETY_REASON_PREFIX):
                 self._safety_seen.add((d, status.reason))
-        self.console.progress(PHASE_NAMES[phase], f"{clock}{states.count('flying')} of {n} flying, "
-                                                  f"{states.count('landed')} landed, "
+        self.console.progress(PHASE_NAMES[phase], f"{clock}{states.count(m.DroneState.FLYING)} of {n} flying, "
+                                                  f"{states.count(m.DroneState.LANDED)} landed, "
                                                   f"{len(self._safety_seen)} safety event(s)")
 
     def stop(self) -> None:
