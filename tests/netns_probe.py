@@ -3,7 +3,9 @@ the host's namespace, where no address of the test's lab exists).
 
     python -m tests.netns_probe count CONFIG KEY SECONDS     print how many samples KEY brought, as JSON
     python -m tests.netns_probe put CONFIG KEY N             publish N valid setpoints (or poses, frames) on KEY
-    python -m tests.netns_probe states CONFIG SECONDS        print each drone's last status, as JSON
+    python -m tests.netns_probe states CONFIG SECONDS N STATE
+                                print each drone's last status, as JSON, once N drones were heard in STATE
+                                (or SECONDS passed)
 
 ``count`` prints ``listening`` once its subscriber is declared (a ready line), then its count.
 """
@@ -56,15 +58,18 @@ def main(argv: list[str]) -> int:
                 time.sleep(0.005)
             publisher.undeclare()
         elif command == "states":
-            seconds = float(argv[2])
+            seconds, wanted, until = float(argv[2]), int(argv[3]), argv[4]
             states: dict[str, str] = {}
+            heard_all = threading.Event()
 
             def status(sample: zenoh.Sample) -> None:
                 msg = m.decode(m.DroneStatus, sample.payload.to_bytes())
                 states[str(sample.key_expr).split("/")[2]] = f"{msg.state}: {msg.reason}"
+                if sum(s.startswith(until) for s in states.values()) >= wanted:
+                    heard_all.set()
 
             sub = session.declare_subscriber("swarm/drone/*/status", status)
-            time.sleep(seconds)
+            heard_all.wait(seconds)  # a reconnecting bridge, its drones coming down: waited on, up to SECONDS
             sub.undeclare()
             print(json.dumps(states), flush=True)
     return 0

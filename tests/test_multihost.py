@@ -189,7 +189,7 @@ def test_the_radio_host_s_router_dies_mid_flight_drones_land_and_everything_reco
     assert flight.returncode == 3 and "lost sight of radio" in err, err[-3000:]  # run says where it broke
     lab.procs.children.remove(router)
     lab.router("radio")  # the radio host's router is back: the bridges reconnect by themselves
-    states = lab.probe_result("ws", "operator", "states", "3")
+    states = lab.probe_result("ws", "operator", "states", "25", "4", "landed")
     assert set(states) == {"cf1", "cf2", "cf3", "cf4"}, states
     assert all(s.startswith("landed") for s in states.values()), states  # cut off, the bridge landed them
     assert all("landing" in s for s in states.values()), states  # ... by its own safety rules
