@@ -1,7 +1,13 @@
 """Child processes of ``swarmpath run``: started, watched, and always stopped.
 
 Children get ``PR_SET_PDEATHSIG`` (SIGTERM) so that even a SIGKILLed ``run`` leaves none
-behind; ``stop_all`` sends SIGTERM, waits, then SIGKILLs stragglers.
+behind; ``stop`` sends SIGTERM, waits, then SIGKILLs stragglers.
+
+Each child runs in a session of its own, as systemd gives each service a group of its own: with the kernel's
+autogroups, a session is a scheduling group, so a service's share of the CPU does not shrink with whatever
+else runs in the session that started ``run`` (the dashboard beside a busy terminal; docs/speed.md). A
+Ctrl-C at the terminal thus reaches ``run`` alone, which stops its children in order (the radio bridge first,
+landing what is up; the recorder after it) instead of every child at once.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ log = logging.getLogger("swarmpath.run")
 _PR_SET_PDEATHSIG = 1
 try:
     _libc: ctypes.CDLL | None = ctypes.CDLL("libc.so.6", use_errno=True)
-except OSError:  # not Linux: rely on stop_all alone
+except OSError:  # not Linux: rely on ProcessGroup.stop alone
     _libc = None
 
 
@@ -76,7 +82,7 @@ class ProcessGroup:
         ``on_line``. If ``ready_prefix`` is given, ``child.ready`` is set when the child prints a line starting
         with it."""
         proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True, errors="replace", preexec_fn=_die_with_parent,
+                                text=True, errors="replace", preexec_fn=_die_with_parent, start_new_session=True,
                                 env={**os.environ, **env} if env else None)
         child = Child(name, proc, ready_prefix)
         child.reader = threading.Thread(target=self._forward, args=(child,), name=f"lines-{name}", daemon=True)

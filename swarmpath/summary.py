@@ -160,9 +160,9 @@ def summarize(traj: Trajectories, scenario: Scenario, method: str = "swarmpath",
         drones[drone_id] = {"path_length_m": round(float(steps.sum()), 4),
                             "min_obstacle_clearance_m": None if clearance is None else round(clearance, 4)}
     pairs: dict[str, dict[str, float]] = {}
-    for i in range(n):
+    for i in range(n if t else 0):  # no sample (a run stopped as it started): no distance, no collision
         for j in range(i + 1, n):
-            dist = np.linalg.norm(pos[i] - pos[j], axis=1) if t else np.zeros(1)
+            dist = np.linalg.norm(pos[i] - pos[j], axis=1)
             pairs[f"{traj.ids[i]}-{traj.ids[j]}"] = {"min_distance_m": round(float(dist.min()), 4),
                                                      "max_distance_m": round(float(dist.max()), 4)}
             collisions += int(np.any(dist < 2 * DRONE_RADIUS_M))

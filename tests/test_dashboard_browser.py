@@ -160,26 +160,22 @@ def test_the_page_survives_hostile_drone_ids(router: str, tmp_path: Path) -> Non
 
 PAGES = 3
 BIG_SWARM = 50
-BROWSER_NICE = 10
 API_AGE_P99_LIMIT_S = 0.100
-"""Issue 12: with 50 drones and three pages open (the browser niced), pose ages in the API stay under this
-(p99). Unniced, 46-328 ms p99 in seven runs here, one of which failed for a cause not yet found
-(docs/speed.md; issue 24 open for it)."""
+"""Issue 12: with 50 drones and three pages open, pose ages in the API stay under this (p99). Issue 24: with
+the browser at normal priority, as a lab's is (docs/speed.md, "The dashboard beside an unniced browser")."""
 PAGE_AGE_MEDIAN_LIMIT_S = 0.5
 PAGE_AGE_P99_LIMIT_S = 1.0
-"""What the pages show, held here (the issue saw 6 s, growing): with the browser really at low priority
-(its session's group niced), medians 29-254 ms and p99 111-436 ms measured in 27 runs (ninth session);
-since each canvas is drawn at its displayed size (tenth), p99 49-280 ms in a quiet hour, 101-329 in a slow
-one; with the browser on either core and each page given the first snapshot built after it asked
-(eleventh), the worst page's p99 60-139 ms, all three under 100 ms in 6 runs of 14. docs/speed.md
-says why not 100 ms p99 reliably on this machine (three pages' own rendering wants 0.6 of its 2 cores and
-gets what the flight stack leaves)."""
+"""What the pages show, held here (issue 12 saw 6 s, growing); docs/speed.md has what was measured."""
 API_POLL_PERIOD_S = 0.1
 """The API's pose ages are sampled this often through the flight, on a thread of their own: a percentile over
 time (90-110 polls of a ~10 s flight here), not over the ~50 polls the pages' slower loop made, where one
 stall of the machine was 2 % of them."""
-API_MIN_POLLS = 50
-"""Fewer polls of every drone than this and the percentile would say little (CI's machine made 95)."""
+API_MIN_POLLS = 30
+"""Fewer polls of every drone than this and the percentile would say little. Alone the test makes 90-110; the
+poller shares the test's own session with whatever else the suite runs beside it (two busy loops there: 53-68
+polls), which makes it poll less often, not see fresher poses."""
+PAGE_MIN_READS = 10
+"""Fewest reads of each page's table for its percentiles (alone: 40-60; beside two busy loops: 20-30)."""
 PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')].map(td => td.textContent)"
                 ".filter(t => t.endsWith(' ms') || t.endsWith(' s'))"
                 ".map(t => t.endsWith(' ms') ? parseFloat(t) / 1000 : parseFloat(t))")  # '136 ms', '1.2 s'
@@ -190,8 +186,8 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     the pose ages the API gives stay under 100 ms at the 99th percentile, and what the pages show never
     backs up (the issue saw poses 6 s old on one page, and growing: a backlog in ingestion and in the feed).
 
-    The browser runs niced (see below); the 4-drone gate beside three unniced pages is make load's. Starved,
-    the pages draw later, never older snapshots."""
+    The browser runs at normal priority, as a lab's does. Starved, the pages draw later, never older
+    snapshots."""
     import subprocess
     import threading
     import time
@@ -204,13 +200,6 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
 
     scenario = tmp_path / "fifty.yaml"
     scenario.write_text(yaml.safe_dump(bench_scenario(BIG_SWARM, 2.0)))
-    # niced again (nice 10 for it and its session's autogroup): unniced, one run in seven failed here at 50
-    # drones and its cause is not found yet (issue 24 stays open for it); the 4-drone gate beside three
-    # unniced pages is make load's, which held in every flight
-    browser_at_low_priority = tmp_path / "chromium"
-    browser_at_low_priority.write_text(f'#!/bin/sh\necho {BROWSER_NICE} > /proc/self/autogroup 2>/dev/null\n'
-                                       f'exec nice -n {BROWSER_NICE} {CHROMIUM} "$@"\n')
-    browser_at_low_priority.chmod(0o755)
     port = free_port()
     run_log = tmp_path / "run.log"
     run_log_file = run_log.open("w")
@@ -239,7 +228,7 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     try:
         assert wait_until(lambda: _answers(port), 60), "the dashboard never answered"
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(browser_at_low_priority), args=[
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[  # at normal priority
                 "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                 "--disable-component-update", "--disable-sync", "--no-first-run"])
             pages = [browser.new_page(viewport={"width": 1500, "height": 950}) for _ in range(PAGES)]
@@ -264,7 +253,8 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
             run.wait(timeout=30)
         run_log_file.close()
     # enough to speak of: a flight of ~10 s gives ~90 polls of every drone (a poll waits 0.1 s after the last)
-    assert len(api_ages) > API_MIN_POLLS * BIG_SWARM and all(len(ages) > 20 * BIG_SWARM for ages in page_ages)
+    assert len(api_ages) > API_MIN_POLLS * BIG_SWARM and all(len(a) > PAGE_MIN_READS * BIG_SWARM for a in page_ages), \
+        f"too few samples: API {len(api_ages)}, pages {[len(ages) for ages in page_ages]}"
     api_p99 = float(np.percentile(api_ages, 99))
     page_p50 = [float(np.percentile(ages, 50)) for ages in page_ages]
     page_p99 = [float(np.percentile(ages, 99)) for ages in page_ages]

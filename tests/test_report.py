@@ -41,3 +41,16 @@ def test_bad_inputs_get_one_line_and_exit_2(tmp_path: Path) -> None:
     McapRecorder(bare, Keys()).close()
     no_scenario = run_cli("report", str(bare))
     assert no_scenario.returncode == 2 and "pass --scenario" in no_scenario.stderr
+
+
+def test_a_run_stopped_as_it_started_has_no_pair_distance_and_no_collision() -> None:
+    """No sample after the start (Ctrl-C at once): nothing measured, so nothing reported as 0 m apart."""
+    import numpy as np
+
+    from shared.scenario import load_scenario
+    from swarmpath.summary import Trajectories, format_summary, summarize
+
+    empty = Trajectories(ids=["cf1", "cf2", "cf3", "cf4"], times=np.zeros(0), positions=np.zeros((4, 0, 3)))
+    summary = summarize(empty, load_scenario(SCENARIOS / "gate.yaml"))
+    assert summary["collisions"] == 0 and summary["pairs"] == {} and summary["reached_goal"] is False
+    assert "0 collision(s)" in format_summary({**summary, "recording": "r.mcap"})

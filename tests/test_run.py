@@ -188,6 +188,38 @@ def test_a_follower_dying_mid_flight_lands_its_drone_and_the_others_finish(tmp_p
     assert processes_mentioning(str(scenario)) == [], "run must wait for every child it stopped"
 
 
+def test_ctrl_c_at_the_terminal_reaches_run_alone_which_lands_the_swarm_before_it_stops_the_rest(
+        tmp_path: Path) -> None:
+    """A terminal's Ctrl-C goes to its foreground process group: ``run``'s children sit in sessions of their
+    own (a scheduling group each), so only ``run`` gets it and stops them in order, the radio bridge first."""
+    scenario = tmp_path / "gate.yaml"
+    shutil.copy(SCENARIOS / "gate.yaml", scenario)
+    record = tmp_path / "r.mcap"
+    argv = [sys.executable, "-m", "swarmpath", "run", str(scenario), "--json", "--verbose", "--record", str(record)]
+    proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its own process group, as a shell's foreground job
+    try:
+        wait_for_line(proc, "sent start")
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and err.rstrip().endswith("swarmpath run: interrupted"), err[-3000:]
+    logged = record.with_suffix(".log").read_text().splitlines()
+    assert not [line for line in logged if "signal 2," in line], "a child got the terminal's SIGINT"
+    stopped = [line.split(" | ", 1)[0] for line in logged if "signal 15, stopping" in line]
+    assert stopped[0] == "radio" and set(stopped) == set(SERVICES_OF_THE_GATE), stopped
+    final = {}
+    for r in read_records(record):  # the recorder, stopped after the radio bridge, saw the drones down
+        if r.topic.endswith("/frame"):
+            final.update((d, pose.position) for d, pose in m.decode(m.MocapFrame, r.data).poses())
+    assert sorted(final) == ["cf1", "cf2", "cf3", "cf4"] and all(p[2] < 0.05 for p in final.values()), final
+    summary = json.loads(out)
+    assert summary["collisions"] == 0, json.dumps(summary)
+    assert processes_mentioning(str(scenario)) == [], "run must wait for every child it stopped"
+
+
 def test_run_aborts_naming_a_process_that_dies(tmp_path: Path) -> None:
     scenario = tmp_path / "gate.yaml"
     shutil.copy(SCENARIOS / "gate.yaml", scenario)
