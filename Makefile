@@ -33,6 +33,7 @@ browser:
 # (tests/conftest.py)
 test: $(STAMP) browser
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 # The inner loop: every test that does not fly the live stack (about a minute)
@@ -58,6 +59,7 @@ load: $(STAMP) browser
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports --no-cache
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
