@@ -5,7 +5,7 @@
 1. ``swarmpath experiment scenarios/gate.yaml`` as a whole process, start-up included:
    simulated time (take-off to landed) / wall time (best of 5), and the stepping alone (best of 5).
 2. Batches (a 4x4 impedance sweep; 100 and 400 random forests, in one process and over every core with
-   ``swarmpath.offline_pool.run_runs``): the sum over runs of each run's simulated time (take-off to landed)
+   ``swarmpath.offline.pool.run_runs``): the sum over runs of each run's simulated time (take-off to landed)
    / wall time (best of 3).
 """
 
@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from shared.scenario import load_scenario  # noqa: E402
-from swarmpath.forest import forest_scenario  # noqa: E402
-from swarmpath.offline import OfflineBatch  # noqa: E402
-from swarmpath.offline_pool import available_cores, run_runs  # noqa: E402
-from swarmpath.sweep import expand_grid  # noqa: E402
+from swarmpath.offline.pool import available_cores, run_runs  # noqa: E402
+from swarmpath.offline.runner import OfflineBatch  # noqa: E402
+from swarmpath.offline.sweep import expand_grid  # noqa: E402
+from swarmpath.scenes.forest import forest_scenario  # noqa: E402
 
 
 def whole_process(scenario: str) -> tuple[float, float, float]:

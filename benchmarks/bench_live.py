@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_live.py [--drones 4,16,50,200] [--seconds 10] [--both] [--json]
 
-The same as ``swarmpath bench`` (swarmpath/bench.py, which says what is measured and how).
+The same as ``swarmpath bench`` (swarmpath/bench/live.py, which says what is measured and how).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from swarmpath.bench import add_bench_args, bench
+from swarmpath.bench.live import add_bench_args, bench
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

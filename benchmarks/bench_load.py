@@ -1,4 +1,4 @@
-"""The gate flown beside a lab workstation's loads (prints figures): swarmpath/load_campaign.py says what.
+"""The gate flown beside a lab workstation's loads (prints figures): swarmpath/bench/load_campaign.py says what.
 
     .venv/bin/python benchmarks/bench_load.py [--flights 10] [--loads none,pages,busy,sweep,disk]
                                               [--realtime auto|off] [--docs docs/speed.md]
@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from swarmpath.load_campaign import LOADS, Flight, fly_beside, table
+from swarmpath.bench.load_campaign import LOADS, Flight, fly_beside, table
 
 HEADING = "## Beside a busy workstation"
 NEXT_HEADING = "\n## "

@@ -22,8 +22,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from shared.mcap_reader import read_records  # noqa: E402
-from swarmpath.processes import ProcessGroup, free_port  # noqa: E402
-from swarmpath.router import READY_LINE  # noqa: E402
+from swarmpath.live.processes import ProcessGroup, free_port  # noqa: E402
+from swarmpath.live.router import READY_LINE  # noqa: E402
 
 PUBLISHER = r"""
 import sys, time, zenoh

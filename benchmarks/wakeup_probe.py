@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from swarmpath.load_campaign import STEAL, cpu_times
+from swarmpath.bench.load_campaign import STEAL, cpu_times
 
 PROBE_PRIORITY = 40
 SLEEP_S = 0.005

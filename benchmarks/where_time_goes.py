@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/where_time_goes.py [--load pages|busy|sweep|disk|none] [--realtime auto|off]
 
-Flies the gate once (swarmpath/load_campaign.py) and, while it flies, reads every service's threads'
+Flies the gate once (swarmpath/bench/load_campaign.py) and, while it flies, reads every service's threads'
 ``/proc/PID/task/TID/schedstat`` (time on the CPU, time waiting on the run queue, time slices) and the major
 page faults in ``/proc/PID/stat``, and the machine's stolen time in ``/proc/stat``. Prints per service its CPU
 [cores], its threads' run-queue wait [ms per second of flight] and major faults (pages read back from disk),
@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from swarmpath.load_campaign import LOADS, Flight, fly_beside
+from swarmpath.bench.load_campaign import LOADS, Flight, fly_beside
 
 SAMPLE_PERIOD_S = 0.5
 SERVICES = {"services.radio_bridge": "radio", "services.mocap_bridge": "mocap", "services.follower": "follower",

@@ -4,7 +4,7 @@
 
 Tables I-III come from ``swarmpath sweep --json``, the per-scenario comparison and the pictures
 from ``swarmpath experiment --json --plot``, the 100-forest success rates from the same offline
-cores in batches over every core (``swarmpath.offline_pool.run_runs``, what ``sweep`` uses).
+cores in batches over every core (``swarmpath.offline.pool.run_runs``, what ``sweep`` uses).
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from swarmpath.forest import forest_scenario  # noqa: E402
-from swarmpath.offline_pool import run_runs  # noqa: E402
+from swarmpath.offline.pool import run_runs  # noqa: E402
 from swarmpath.progress import progress_bar  # noqa: E402
+from swarmpath.scenes.forest import forest_scenario  # noqa: E402
 
 FIGURES = ROOT / "docs" / "figures"
 PAPER_TABLES = {  # per-drone trajectory length [m], the paper's Tables I-III (4 drones, ranges as printed)

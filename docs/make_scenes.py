@@ -16,10 +16,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from shared.scenario import load_scenario  # noqa: E402
-from swarmpath.offline import OfflineBatch  # noqa: E402
-from swarmpath.offline_pool import run_runs  # noqa: E402
+from swarmpath.offline.pool import run_runs  # noqa: E402
+from swarmpath.offline.runner import OfflineBatch  # noqa: E402
 from swarmpath.progress import Advance, progress_bar  # noqa: E402
-from swarmpath.scenes import KINDS, scene  # noqa: E402
+from swarmpath.scenes.families import KINDS, scene  # noqa: E402
 
 SCENES = 100
 HEADING = "## Clutter that fights back"

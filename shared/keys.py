@@ -2,7 +2,7 @@
 
 Every topic is one row of :data:`TOPICS`: its pattern, message type, the roles that publish it, whether a
 subscriber keeps only the latest message per key or every one in order, and whether it commands drones.
-``Keys`` (the key expressions), the message-type lookup, the routers' access rules (swarmpath/acl.py),
+``Keys`` (the key expressions), the message-type lookup, the routers' access rules (swarmpath/secure/acl.py),
 replay's control set and every service's subscriptions come from it. Keep a strict hierarchy: one chunk per
 level; a ``*`` chunk is the name of a drone, an obstacle or a service instance.
 """
@@ -38,7 +38,7 @@ class Topic:
     """Chunks separated by ``/``; ``*`` where a name goes (at most one)."""
     message: type[m.Message]
     publishers: tuple[str, ...]
-    """Roles (certificate common names, swarmpath/acl.py) that may publish it."""
+    """Roles (certificate common names, swarmpath/secure/acl.py) that may publish it."""
     latest: bool
     """A subscriber keeps only the newest message per key (a pose, a setpoint), else every one in order."""
     control: bool = False

@@ -32,20 +32,22 @@ SERVICES = {
 
 # subcommand: (module, function adding its arguments, function running it, help)
 COMMANDS = {
-    "run": ("swarmpath.run", "add_run_args", "run", "fly a scenario with every service as a process"),
-    "experiment": ("swarmpath.experiment", "add_experiment_args", "experiment", "one deterministic offline run"),
-    "sweep": ("swarmpath.sweep", "add_sweep_args", "sweep", "run a parameter grid offline"),
-    "report": ("swarmpath.report", "add_report_args", "report", "summarise a recording, compare two"),
-    "replay": ("swarmpath.replay", "add_replay_args", "replay", "publish a recording back onto Zenoh"),
-    "export-foxglove": ("swarmpath.foxglove_export", "add_export_args", "export_foxglove",
+    "run": ("swarmpath.live.run", "add_run_args", "run", "fly a scenario with every service as a process"),
+    "experiment": ("swarmpath.offline.experiment", "add_experiment_args", "experiment",
+                   "one deterministic offline run"),
+    "sweep": ("swarmpath.offline.sweep", "add_sweep_args", "sweep", "run a parameter grid offline"),
+    "report": ("swarmpath.analysis.report", "add_report_args", "report", "summarise a recording, compare two"),
+    "replay": ("swarmpath.analysis.replay", "add_replay_args", "replay", "publish a recording back onto Zenoh"),
+    "export-foxglove": ("swarmpath.analysis.foxglove_export", "add_export_args", "export_foxglove",
                         "write a copy Foxglove shows as a 3D scene"),
-    "forest": ("swarmpath.forest", "add_forest_args", "forest", "write a random pole-forest scenario"),
-    "cmd": ("swarmpath.commands", "add_cmd_args", "send_command", "send a mission command"),
-    "status": ("swarmpath.commands", "add_status_args", "show_status", "show every service's counters"),
-    "bench": ("swarmpath.bench", "add_bench_args", "bench",
+    "forest": ("swarmpath.scenes.cli", "add_forest_args", "forest", "write a random pole-forest scenario"),
+    "cmd": ("swarmpath.live.commands", "add_cmd_args", "send_command", "send a mission command"),
+    "status": ("swarmpath.live.commands", "add_status_args", "show_status", "show every service's counters"),
+    "bench": ("swarmpath.bench.live", "add_bench_args", "bench",
               "measure the live stack: latency, losses and CPU at 4-200 drones, against the bus's floor"),
-    "check": ("swarmpath.check", "add_check_args", "check", "preflight: every Crazyflie and the mocap, not flying"),
-    "secure": ("swarmpath.secure", "add_secure_args", "secure",
+    "check": ("swarmpath.live.check", "add_check_args", "check",
+              "preflight: every Crazyflie and the mocap, not flying"),
+    "secure": ("swarmpath.secure.certificates", "add_secure_args", "secure",
                "write certificates and Zenoh configs for a bus with mutual TLS and access control"),
 }
 
@@ -62,7 +64,7 @@ def _dispatch(argv: list[str]) -> int:
     if argv and argv[0] in SERVICES:
         return importlib.import_module(SERVICES[argv[0]]).main(argv[1:])
     if argv and argv[0] == "router":
-        return importlib.import_module("swarmpath.router").main(argv[1:])
+        return importlib.import_module("swarmpath.live.router").main(argv[1:])
     if argv and argv[0] in COMMANDS:  # import only what the command needs: start-up time counts
         module_name, add_args, run, help_text = COMMANDS[argv[0]]
         module = importlib.import_module(module_name)

@@ -22,9 +22,9 @@ import numpy as np
 from shared import messages as m
 from shared.mcap_reader import read_records
 from shared.scenario import DRONE_RADIUS_M, Scenario
-from swarmpath.processes import ProcessGroup, free_port
-from swarmpath.router import READY_LINE
-from swarmpath.summary import acted_on
+from swarmpath.analysis.summary import acted_on
+from swarmpath.live.processes import ProcessGroup, free_port
+from swarmpath.live.router import READY_LINE
 from tests.conftest import ROOT
 
 FULL = os.environ.get("SWARMPATH_CAMPAIGN") == "full"

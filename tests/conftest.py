@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from shared.realtime import REALTIME_ENV
-from swarmpath.processes import ProcessGroup, free_port
-from swarmpath.router import READY_LINE
+from swarmpath.live.processes import ProcessGroup, free_port
+from swarmpath.live.router import READY_LINE
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"

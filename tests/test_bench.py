@@ -1,11 +1,11 @@
-"""``swarmpath bench`` (swarmpath/bench.py) on the real stack, briefly: it flies, measures its inputs' latency
+"""``swarmpath bench`` (swarmpath/bench/live.py) on the real stack, briefly: it flies, measures its inputs' latency
 and losses from the services' own status, the CPU of every process and the bus's floor, and cleans up."""
 
 from __future__ import annotations
 
 import json
 
-from swarmpath.bench import bench_scenario
+from swarmpath.bench.live import bench_scenario
 from tests.conftest import run_cli
 
 
@@ -18,7 +18,7 @@ def test_the_bench_scenario_spaces_the_ring_and_fits_the_arena() -> None:
 
 
 def test_bench_flies_four_drones_and_reports_latency_losses_cpu_and_a_page() -> None:
-    """With the dashboard and a stand-in page on its feed (swarmpath/page_client.py): the page is paced as a
+    """With the dashboard and a stand-in page on its feed (swarmpath/bench/page_client.py): the page is paced as a
     browser's (at most --update-hz, 10, snapshots a second) and sees every pose young."""
     out = run_cli("bench", "--drones", "4", "--seconds", "2", "--json", timeout=180)
     assert out.returncode == 0, out.stderr[-2000:]

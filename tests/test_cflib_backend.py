@@ -17,7 +17,7 @@ import yaml
 from shared import messages as m
 from shared.mcap_reader import read_records
 from shared.scenario import load_scenario
-from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.live.processes import ProcessGroup, free_port
 from tests.campaign import Flight, flight_facts
 from tests.conftest import ROOT, SCENARIOS, run_cli
 

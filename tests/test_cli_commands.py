@@ -7,7 +7,7 @@ import sys
 import threading
 
 from shared import messages as m
-from swarmpath.processes import ProcessGroup
+from swarmpath.live.processes import ProcessGroup
 from tests.conftest import run_cli
 from tests.zenoh_helpers import Liveliness, open_session, wait_until
 

@@ -13,7 +13,7 @@ import pytest
 import zenoh
 
 from shared.zenoh_config import zenoh_config
-from swarmpath.processes import ProcessGroup
+from swarmpath.live.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.zenoh_helpers import Liveliness
 

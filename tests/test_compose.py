@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from swarmpath import commands
-from swarmpath.secure import init
+from swarmpath.live import commands
+from swarmpath.secure.certificates import init
 from tests.conftest import ROOT
 
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())

@@ -18,7 +18,7 @@ from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import read_records
 from shared.mcap_writer import McapRecorder
-from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.live.processes import ProcessGroup, free_port
 from tests.zenoh_helpers import Liveliness, open_session
 
 KEYS = Keys("swarm")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.live.processes import ProcessGroup, free_port
 from tests.conftest import ROOT, SCENARIOS
 from tests.zenoh_helpers import Liveliness, open_session, wait_until
 
@@ -196,7 +196,7 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     import yaml
     from playwright.sync_api import sync_playwright
 
-    from swarmpath.bench import bench_scenario
+    from swarmpath.bench.live import bench_scenario
 
     scenario = tmp_path / "fifty.yaml"
     scenario.write_text(yaml.safe_dump(bench_scenario(BIG_SWARM, 2.0)))

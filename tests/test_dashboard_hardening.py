@@ -21,7 +21,7 @@ from services.dashboard.state import SwarmState
 from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import read_records
-from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.live.processes import ProcessGroup, free_port
 from tests.zenoh_helpers import Liveliness, open_session, wait_until
 
 KEYS = Keys("swarm")

@@ -12,11 +12,11 @@ from services.planner.core import REACHED, ApfBatch
 from shared.mcap_reader import read_metadata, read_records
 from shared.obstacles import ObstacleField
 from shared.scenario import Obstacle, PlannerParams, load_scenario
-from swarmpath.forest import MIN_SPACING_M, forest_dict, forest_scenario
-from swarmpath.offline import OfflineBatch
-from swarmpath.offline_pool import run_runs
-from swarmpath.summary import summarize_recording
-from swarmpath.sweep import run_grid
+from swarmpath.analysis.summary import summarize_recording
+from swarmpath.offline.pool import run_runs
+from swarmpath.offline.runner import OfflineBatch
+from swarmpath.offline.sweep import run_grid
+from swarmpath.scenes.forest import MIN_SPACING_M, forest_dict, forest_scenario
 from tests.conftest import SCENARIOS, run_cli
 
 PAPER_SCENARIOS = ("gate", "obstacles", "gate_and_obstacles", "cluttered")
@@ -108,7 +108,7 @@ def test_experiment_cli_takes_the_repulsion_law(tmp_path: Path) -> None:
     record = tmp_path / "gs.mcap"
     assert run_cli("experiment", str(SCENARIOS / "cluttered.yaml"), "--repulsion", "goal_scaled",
                    "--record", str(record)).returncode == 0
-    assert read_metadata(record)["swarmpath.offline"] == {"method": "swarmpath", "model": "point",
+    assert read_metadata(record)["swarmpath.offline.runner"] == {"method": "swarmpath", "model": "point",
                                                           "repulsion": "goal_scaled"}
     bad = run_cli("experiment", str(SCENARIOS / "cluttered.yaml"), "--repulsion", "strong")
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
@@ -230,7 +230,7 @@ def test_offline_runs_fly_through_the_radio_bridges_safety_rules(tmp_path: Path)
     import dataclasses
 
     from shared.scenario import Arena
-    from swarmpath.offline_record import FrameRecorder
+    from swarmpath.offline.record import FrameRecorder
 
     gate = load_scenario(SCENARIOS / "gate.yaml")
     tight = dataclasses.replace(gate, arena=Arena((-4.0, -3.0, 0.0), (2.3, 3.0, 2.0)))

@@ -208,8 +208,8 @@ def test_a_ring_whose_slots_run_through_a_pole_gets_past_it() -> None:
     import yaml
 
     from shared.scenario import scenario_from_text
-    from swarmpath.bench import bench_scenario
-    from swarmpath.offline import OfflineBatch
+    from swarmpath.bench.live import bench_scenario
+    from swarmpath.offline.runner import OfflineBatch
 
     for drones, seconds in ((16, 10.0), (50, 2.0)):
         scenario = scenario_from_text(yaml.safe_dump(bench_scenario(drones, seconds)), f"bench-{drones}")

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import subprocess
 
-from swarmpath.load_campaign import cpu_times, fly_beside, steal_share
+from swarmpath.bench.load_campaign import cpu_times, fly_beside, steal_share
 
 
 def load_processes() -> list[str]:
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout.splitlines()
-    return [p for p in ps if "swarmpath.load" in p or "swarmpath sweep" in p or "swarmpath-offline" in p]
+    return [p for p in ps if "swarmpath.bench.load" in p or "swarmpath sweep" in p or "swarmpath-offline" in p]
 
 
 def test_the_gate_holds_beside_a_sweep_on_every_core_and_the_load_is_gone_after() -> None:

@@ -12,7 +12,7 @@ import pytest
 from services.mocap_bridge.core import SimMocap
 from shared import messages as m
 from shared.scenario import MocapParams
-from swarmpath.processes import ProcessGroup
+from swarmpath.live.processes import ProcessGroup
 from tests.zenoh_helpers import Liveliness, open_session, wait_until
 
 MS = 1_000_000

@@ -21,7 +21,7 @@ from services.mocap_bridge.node import MocapNode
 from services.mocap_bridge.source import Body, Frame, SourceError
 from shared import messages as m
 from shared.scenario import load_scenario
-from swarmpath.processes import ProcessGroup, free_port
+from swarmpath.live.processes import ProcessGroup, free_port
 from tests.conftest import ROOT, SCENARIOS
 from tests.fake_context import fake_context
 from tests.zenoh_helpers import Liveliness, open_session, wait_until

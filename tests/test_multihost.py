@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from swarmpath.processes import ProcessGroup
-from swarmpath.router import READY_LINE
-from swarmpath.secure import init
+from swarmpath.live.processes import ProcessGroup
+from swarmpath.live.router import READY_LINE
+from swarmpath.secure.certificates import init
 from tests.conftest import ROOT, SCENARIOS
 
 GATE = SCENARIOS / "gate.yaml"

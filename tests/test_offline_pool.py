@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarmpath import offline_pool
-from swarmpath.forest import forest_scenario
-from swarmpath.offline import OfflineBatch
-from swarmpath.offline_pool import MIN_RUNS_PER_WORKER, WorkerFailed, run_runs, worker_count
+from swarmpath.offline import pool as offline_pool
+from swarmpath.offline.pool import MIN_RUNS_PER_WORKER, WorkerFailed, run_runs, worker_count
+from swarmpath.offline.runner import OfflineBatch
+from swarmpath.scenes.forest import forest_scenario
 from tests.conftest import ROOT
 
 
@@ -60,9 +60,9 @@ def test_runs_split_over_workers_give_the_same_results_to_the_bit_as_one_batch()
 
 FORKED_CHECK = """
 import json, numpy as np
-from swarmpath import offline_pool
-from swarmpath.forest import forest_scenario
-from swarmpath.offline import OfflineBatch
+from swarmpath.offline import pool as offline_pool
+from swarmpath.scenes.forest import forest_scenario
+from swarmpath.offline.runner import OfflineBatch
 scenarios = [forest_scenario(seed, 6 + seed % 5) for seed in range(6)]
 split, together = offline_pool.run_runs(scenarios, jobs=2), OfflineBatch(scenarios).run()
 print(json.dumps({"start": offline_pool._context().get_start_method(),
@@ -124,7 +124,7 @@ def test_a_bad_argument_fails_in_the_caller_before_any_worker_starts() -> None:
 REAP_PROBE = """
 import os, threading, time
 from shared.scenario import load_scenario
-from swarmpath.offline_pool import run_runs
+from swarmpath.offline.pool import run_runs
 threading.Thread(target=time.sleep, args=(30,), daemon=True).start()  # a thread: the pool takes a fork server
 scenario = load_scenario("scenarios/gate.yaml")
 run_runs([scenario, scenario], jobs=2)

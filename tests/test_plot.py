@@ -8,8 +8,8 @@ import numpy as np
 import yaml
 
 from shared.scenario import scenario_from_text
-from swarmpath.bench import bench_scenario
-from swarmpath.plot import plot_trajectories
+from swarmpath.analysis.plot import plot_trajectories
+from swarmpath.bench.live import bench_scenario
 
 
 def _inked_extent(path: Path) -> tuple[float, float]:

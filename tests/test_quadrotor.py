@@ -8,7 +8,7 @@ import pytest
 from services.radio_bridge.quadrotor import QuadrotorParams, so_rpy_derivatives
 from services.radio_bridge.sim_backend import FLYING, SimDrones
 from shared.scenario import load_scenario
-from swarmpath.offline import OfflineBatch
+from swarmpath.offline.runner import OfflineBatch
 from tests.conftest import SCENARIOS
 
 

@@ -15,9 +15,9 @@ import yaml
 
 from shared import messages as m
 from shared.realtime import PRIORITY, Realtime, raise_priority
-from swarmpath.processes import ProcessGroup, free_port
-from swarmpath.router import READY_LINE
-from swarmpath.timing_health import TimingHealth
+from swarmpath.live.processes import ProcessGroup, free_port
+from swarmpath.live.router import READY_LINE
+from swarmpath.live.timing_health import TimingHealth
 from tests.conftest import ROOT, SCENARIOS
 
 WITHOUT_PRIVILEGE = ["setpriv", "--bounding-set", "-sys_nice,-ipc_lock", "--inh-caps", "-sys_nice,-ipc_lock"]

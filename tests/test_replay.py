@@ -7,7 +7,7 @@ from pathlib import Path
 from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import Record
-from swarmpath.replay import ReplayPlan, Restamper, parse_remap
+from swarmpath.analysis.replay import ReplayPlan, Restamper, parse_remap
 from tests.conftest import SCENARIOS, run_cli
 
 RECORDS = [Record(topic, int(t * 1e9), bytes([i])) for i, (topic, t) in enumerate([

@@ -48,7 +48,7 @@ def test_a_run_stopped_as_it_started_has_no_pair_distance_and_no_collision() -> 
     import numpy as np
 
     from shared.scenario import load_scenario
-    from swarmpath.summary import Trajectories, format_summary, summarize
+    from swarmpath.analysis.summary import Trajectories, format_summary, summarize
 
     empty = Trajectories(ids=["cf1", "cf2", "cf3", "cf4"], times=np.zeros(0), positions=np.zeros((4, 0, 3)))
     summary = summarize(empty, load_scenario(SCENARIOS / "gate.yaml"))

@@ -15,7 +15,7 @@ import pytest
 
 from shared import messages as m
 from shared.mcap_reader import read_records
-from swarmpath.processes import ProcessGroup
+from swarmpath.live.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.zenoh_helpers import Liveliness, open_session
 
@@ -286,7 +286,7 @@ def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_f
 def test_a_mission_that_ends_badly_says_why_in_one_line() -> None:
     """A run that reached the goal late with two collisions exited 1 saying nothing on stderr (the summary went
     to stdout, which a script may not show): the outcome now names what failed."""
-    from swarmpath.run import EXIT_DEGRADED, EXIT_MISSION_FAILED, EXIT_OK, mission_outcome
+    from swarmpath.live.run import EXIT_DEGRADED, EXIT_MISSION_FAILED, EXIT_OK, mission_outcome
 
     clean = {"reached_goal": True, "collisions": 0, "safety_events": {"cf1": [], "cf2": []}}
     assert mission_outcome(clean, []) == (EXIT_OK, "")

@@ -9,7 +9,7 @@ import time
 import msgpack
 
 from shared import messages as m
-from swarmpath.processes import ProcessGroup
+from swarmpath.live.processes import ProcessGroup
 from tests.zenoh_helpers import Liveliness, open_session, query_status, wait_until
 
 

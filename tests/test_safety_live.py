@@ -9,7 +9,7 @@ import time
 
 from shared import messages as m
 from shared.scenario import load_scenario
-from swarmpath.processes import ProcessGroup
+from swarmpath.live.processes import ProcessGroup
 from tests.conftest import SCENARIOS
 from tests.zenoh_helpers import Liveliness, open_session, wait_until
 

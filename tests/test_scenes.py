@@ -15,8 +15,8 @@ import pytest
 
 from services.planner.core import scenario_guide
 from services.planner.guide import clusters
-from swarmpath.offline_pool import run_runs
-from swarmpath.scenes import KINDS, WALL_SPACING_M, scene, scene_dict
+from swarmpath.offline.pool import run_runs
+from swarmpath.scenes.families import KINDS, WALL_SPACING_M, scene, scene_dict
 from tests.conftest import ROOT, run_cli
 
 SHORT = 8 if os.environ.get("SWARMPATH_CAMPAIGN") != "full" else 100
@@ -52,7 +52,7 @@ def test_the_guide_goes_round_a_wall_and_through_a_door() -> None:
 
 def test_the_paper_s_scenarios_and_the_forests_have_no_walls() -> None:
     from shared.scenario import load_scenario
-    from swarmpath.forest import forest_scenario
+    from swarmpath.scenes.forest import forest_scenario
     from tests.conftest import SCENARIOS
 
     for sc in [load_scenario(SCENARIOS / f"{n}.yaml") for n in ("gate", "obstacles", "gate_and_obstacles",

@@ -18,10 +18,10 @@ from cryptography import x509
 
 from shared import messages as m
 from shared.zenoh_config import zenoh_config
-from swarmpath.acl import ROLES, SERVICE_ROLES
-from swarmpath.processes import ProcessGroup, free_port
-from swarmpath.router import READY_LINE
-from swarmpath.secure import check_certificates, init
+from swarmpath.live.processes import ProcessGroup, free_port
+from swarmpath.live.router import READY_LINE
+from swarmpath.secure.acl import ROLES, SERVICE_ROLES
+from swarmpath.secure.certificates import check_certificates, init
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.zenoh_helpers import Liveliness, query_status, wait_until
 

@@ -11,8 +11,8 @@ import pytest
 from shared import keys as topics
 from shared import messages as m
 from shared.keys import SETPOINT_READERS, TOPICS, Keys
-from swarmpath.acl import PUBLISHES, READABLE, SERVICE_ROLES, access_control
-from swarmpath.replay import CONTROL_TOPICS
+from swarmpath.analysis.replay import CONTROL_TOPICS
+from swarmpath.secure.acl import PUBLISHES, READABLE, SERVICE_ROLES, access_control
 from tests.conftest import ROOT
 
 KEYS = Keys("lab/a")

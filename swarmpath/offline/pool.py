@@ -2,7 +2,7 @@
 
 A run's result does not depend on the batch it is stepped in (each run's arithmetic is its own, row by
 row), so the split changes nothing but the wall time: same trajectories and summaries to the bit as one
-:class:`~swarmpath.offline.OfflineBatch` of every run (tests/test_offline_pool.py). Small batches stay in
+:class:`~swarmpath.offline.runner.OfflineBatch` of every run (tests/test_offline_pool.py). Small batches stay in
 this process: below ``MIN_RUNS_PER_WORKER`` runs a worker, a smaller batch saves less than it costs.
 
 Workers are forked from this process when it has no thread of its own (``swarmpath sweep``), else from a fork
@@ -24,7 +24,7 @@ from collections.abc import Callable, MutableSequence
 from multiprocessing.connection import Connection, wait
 
 from shared.scenario import Scenario
-from swarmpath.offline import DEFAULT_TIME_LIMIT_S, OfflineBatch, RunResult
+from swarmpath.offline.runner import DEFAULT_TIME_LIMIT_S, OfflineBatch, RunResult
 
 MIN_RUNS_PER_WORKER = 24
 """Fewer runs than this a worker and splitting does not pay: a tick costs ~0.6 ms whatever the batch's size,
@@ -57,7 +57,7 @@ def _context() -> multiprocessing.context.BaseContext:
     if threading.active_count() == 1 and "zenoh" not in sys.modules:
         return multiprocessing.get_context("fork")
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["swarmpath.offline"])
+    context.set_forkserver_preload(["swarmpath.offline.runner"])
     atexit.register(_reap_helpers)
     return context
 

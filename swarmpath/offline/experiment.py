@@ -9,8 +9,8 @@ from pathlib import Path
 
 from services.radio_bridge.sim_backend import MODELS
 from shared.scenario import REPULSION_LAWS, load_scenario_or_report
-from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
-from swarmpath.summary import format_summary
+from swarmpath.analysis.summary import format_summary
+from swarmpath.offline.runner import DEFAULT_TIME_LIMIT_S, METHODS, OfflineBatch
 
 EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -46,7 +46,7 @@ def experiment(args: argparse.Namespace) -> int:
     batch = OfflineBatch([scenario], args.method, args.time_limit, args.model)
     recorder = None
     if args.record:
-        from swarmpath.offline_record import FrameRecorder  # here: MCAP's writer costs start-up time otherwise
+        from swarmpath.offline.record import FrameRecorder  # here: MCAP's writer costs start-up time otherwise
 
         recorder = FrameRecorder(Path(args.record), batch)
     try:
@@ -57,7 +57,7 @@ def experiment(args: argparse.Namespace) -> int:
     summary = result.summary
     summary["recording"] = args.record
     if args.plot:
-        from swarmpath.plot import plot_trajectories
+        from swarmpath.analysis.plot import plot_trajectories
 
         plot_trajectories(args.plot, scenario, result.trajectories.positions,
                           result.leader_path if args.method == "swarmpath" else None,

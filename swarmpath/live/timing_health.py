@@ -15,7 +15,7 @@ import zenoh
 
 from shared import messages as m
 from shared.keys import Keys
-from swarmpath.commands import query_status
+from swarmpath.live.commands import query_status
 
 POLL_PERIOD_S = 1.0
 """Shorter than the bridge's 2 s window, so that every moment of the flight is in some answer."""

@@ -2,7 +2,7 @@
 Zenoh configuration per role, for a bus with mutual TLS and access control.
 
 Every process proves its role with a certificate the lab's own authority signed (common name
-``swarmpath-ROLE``); the routers check it (mutual TLS) and apply the access rules of :mod:`swarmpath.acl`
+``swarmpath-ROLE``); the routers check it (mutual TLS) and apply the access rules of :mod:`swarmpath.secure.acl`
 to whatever each role sends and receives. Services are Zenoh clients of the router on their own host
 and listen nowhere, so nothing reaches them but through a router.
 
@@ -26,7 +26,7 @@ from pathlib import Path
 
 from shared.keys import DEFAULT_NAMESPACE, Keys
 from shared.zenoh_config import MAX_MESSAGE_BYTES
-from swarmpath.acl import ROLES, SERVICE_ROLES, access_control
+from swarmpath.secure.acl import ROLES, SERVICE_ROLES, access_control
 
 CN_PREFIX = "swarmpath-"
 ROUTER_PORT = 7447

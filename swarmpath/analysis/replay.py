@@ -38,7 +38,7 @@ from shared.runtime import setup_logging, stop_on_signals
 from shared.units import NS_PER_S
 from shared.zenoh_config import ZenohConfigError, add_zenoh_args, config_from_args
 
-log = logging.getLogger("swarmpath.replay")
+log = logging.getLogger("swarmpath.analysis.replay")
 DISCOVERY_TIMEOUT_S = 5.0
 
 

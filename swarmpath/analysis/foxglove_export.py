@@ -20,7 +20,7 @@ from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import RecordingError, read_records
 from shared.scenario import ScenarioError
-from swarmpath.report import scenario_of
+from swarmpath.analysis.report import scenario_of
 
 SCENE_PERIOD_NS = 100_000_000
 TRAIL_POINTS = 30

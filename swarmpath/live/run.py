@@ -5,7 +5,7 @@ radio bridges and the dashboard (which records); waits for every liveliness toke
 starts, waits for the goal, lands; stops every process; prints a summary computed from the
 recording. A process that dies or never becomes ready aborts the run, naming it (once airborne,
 those in ``SURVIVABLE`` leave their drones to the radio bridge's safety rules instead). What the
-terminal shows and the log file beside the recording: :mod:`swarmpath.run_console`.
+terminal shows and the log file beside the recording: :mod:`swarmpath.live.console`.
 """
 
 from __future__ import annotations
@@ -35,17 +35,17 @@ from shared.realtime import SAID_ENV, realtime_problem
 from shared.runtime import Mailbox, add_realtime_arg
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
-from swarmpath.acl import SERVICE_ROLES
-from swarmpath.commands import query_status
+from swarmpath.analysis.summary import format_summary, summarize_recording
+from swarmpath.live.commands import query_status
+from swarmpath.live.console import RunConsole
+from swarmpath.live.processes import ProcessGroup, free_port
+from swarmpath.live.router import READY_LINE
+from swarmpath.live.timing_health import TimingHealth, TimingWatch
 from swarmpath.mission import PHASE_NAMES, UNKNOWN, MissionSequence, MissionTimes, MissionView
-from swarmpath.processes import ProcessGroup, free_port
-from swarmpath.router import READY_LINE
-from swarmpath.run_console import RunConsole
-from swarmpath.secure import role_files_problem
-from swarmpath.summary import format_summary, summarize_recording
-from swarmpath.timing_health import TimingHealth, TimingWatch
+from swarmpath.secure.acl import SERVICE_ROLES
+from swarmpath.secure.certificates import role_files_problem
 
-log = logging.getLogger("swarmpath.run")
+log = logging.getLogger("swarmpath.live.run")
 
 EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED, EXIT_DEGRADED = 0, 1, 2, 3, 4
 SURVIVABLE = ("follower", "mocap")  # once airborne, the radio bridge's safety rules cover these

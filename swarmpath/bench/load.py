@@ -1,4 +1,4 @@
-"""What a lab's workstation does beside a flight, as separate processes: ``python -m swarmpath.load KIND``.
+"""What a lab's workstation does beside a flight, as separate processes: ``python -m swarmpath.bench.load KIND``.
 
 Kinds: ``pages`` (Chromium pages on the dashboard, through Playwright), ``busy`` (a busy loop per core),
 ``sweep`` (16-run ``swarmpath sweep`` over every core, one after another), ``disk`` (1 GB written with
@@ -35,7 +35,7 @@ def start_load(kind: str, dashboard_url: str = "") -> subprocess.Popen[bytes]:
     """Start load ``kind`` in a new session; its output goes to /dev/null. Stop it with :func:`stop_load`."""
     if kind not in KINDS:
         raise ValueError(f"unknown load {kind!r} (known: {', '.join(KINDS)})")
-    return subprocess.Popen([sys.executable, "-m", "swarmpath.load", kind, "--url", dashboard_url], cwd=ROOT,
+    return subprocess.Popen([sys.executable, "-m", "swarmpath.bench.load", kind, "--url", dashboard_url], cwd=ROOT,
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
 
@@ -113,7 +113,7 @@ def _pages(stop: threading.Event, url: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m swarmpath.load", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m swarmpath.bench.load", description=__doc__.splitlines()[0])
     parser.add_argument("kind", choices=KINDS)
     parser.add_argument("--url", default="", help="the dashboard (pages)")
     args = parser.parse_args(argv)
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     if args.kind == "pages":
         if not args.url:
-            print("python -m swarmpath.load pages: --url is required", file=sys.stderr)
+            print("python -m swarmpath.bench.load pages: --url is required", file=sys.stderr)
             return 2
         _pages(stop, args.url)
     else:

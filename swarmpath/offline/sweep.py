@@ -15,8 +15,8 @@ import sys
 from typing import Any
 
 from shared.scenario import Scenario, ScenarioError, load_scenario
-from swarmpath.offline import DEFAULT_TIME_LIMIT_S, METHODS
-from swarmpath.offline_pool import WorkerFailed, run_runs
+from swarmpath.offline.pool import WorkerFailed, run_runs
+from swarmpath.offline.runner import DEFAULT_TIME_LIMIT_S, METHODS
 from swarmpath.progress import progress_bar
 
 SECTIONS = ("planner", "impedance", "follower", "formation")
@@ -112,7 +112,7 @@ def add_sweep_args(parser: argparse.ArgumentParser) -> None:
 
 def run_grid(scenario: Scenario, sets: list[str], method: str = "swarmpath",
              time_limit_s: float = DEFAULT_TIME_LIMIT_S, jobs: int | None = None) -> list[dict[str, Any]]:
-    """Run the grid in batches over ``jobs`` worker processes (:func:`~swarmpath.offline_pool.run_runs`); one
+    """Run the grid in batches over ``jobs`` worker processes (:func:`~swarmpath.offline.pool.run_runs`); one
     summary (plus its ``set``) per grid point. A progress bar on a terminal."""
     grid = expand_grid(scenario, sets)
     with progress_bar(f"sweep: {len(grid)} runs") as advance:

@@ -21,7 +21,7 @@ import numpy as np
 
 from shared.mcap_reader import SCENARIO_METADATA, RecordingError, read_metadata
 from shared.scenario import Scenario, ScenarioError, load_scenario, scenario_from_text
-from swarmpath.summary import Trajectories, format_summary, load_mission, summarize
+from swarmpath.analysis.summary import Trajectories, format_summary, load_mission, summarize
 
 
 def scenario_of(path: Path, override: str | None) -> tuple[Scenario, str]:
@@ -85,7 +85,7 @@ def report(args: argparse.Namespace) -> int:
         print(f"swarmpath report: {exc}", file=sys.stderr)
         return 2
     if args.plot:
-        from swarmpath.plot import plot_trajectories
+        from swarmpath.analysis.plot import plot_trajectories
 
         plot_trajectories(args.plot, scenario, traj.positions, None, f"{scenario.name}: {path.name}")
     if args.json:

@@ -1,5 +1,6 @@
-"""The load campaign: the gate flown by ``swarmpath run`` beside what a lab's workstation does (swarmpath/load.py),
-each flight's exit code, safety events and timing at the radio bridge (swarmpath/timing_health.py).
+"""The load campaign: the gate flown by ``swarmpath run`` beside what a lab's workstation does
+(swarmpath/bench/load.py), each flight's exit code, safety events and timing at the radio bridge
+(swarmpath/live/timing_health.py).
 
     .venv/bin/python benchmarks/bench_load.py [--flights 10] [--loads none,pages,busy,sweep,disk] [--markdown]
 
@@ -17,8 +18,8 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from swarmpath.load import KINDS, start_load, stop_load
-from swarmpath.processes import free_port
+from swarmpath.bench.load import KINDS, start_load, stop_load
+from swarmpath.live.processes import free_port
 
 ROOT = Path(__file__).resolve().parent.parent
 GATE = ROOT / "scenarios" / "gate.yaml"

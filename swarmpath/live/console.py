@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import IO, TextIO
 
-from swarmpath.router import READY_LINE
+from swarmpath.live.router import READY_LINE
 
 LOG_LINE = re.compile(r"^\d{4}-\d\d-\d\d (\d\d:\d\d:\d\d),\d{3} (\S+) (DEBUG|INFO|WARNING|ERROR|CRITICAL) (.*)$")
 """A line in the format of ``shared.runtime.setup_logging``: time, logger, level, message."""

@@ -12,12 +12,12 @@ from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import scenario_metadata
 from shared.mcap_writer import McapRecorder
-from swarmpath.offline import OfflineBatch, TickFrame
+from swarmpath.offline.runner import OfflineBatch, TickFrame
 
 PATH_EVERY_TICKS = 100      # 1 Hz, as the planner node
 STATUS_EVERY_TICKS = 100    # 1 Hz and on change, as the radio bridge
 LINK_EVERY_TICKS = 100      # 1 Hz and on change, as the follower node
-OFFLINE_METADATA = "swarmpath.offline"
+OFFLINE_METADATA = "swarmpath.offline.runner"
 
 
 class FrameRecorder:

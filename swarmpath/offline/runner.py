@@ -31,8 +31,8 @@ from services.radio_bridge.sim_backend import SimBackend, SimDrones
 from shared.messages import SAFETY_REASON_PREFIX
 from shared.obstacles import ObstacleField
 from shared.scenario import Scenario
+from swarmpath.analysis.summary import SafetyEvents, Trajectories, summarize
 from swarmpath.mission import DONE, MissionSequence, MissionTimes, MissionView
-from swarmpath.summary import SafetyEvents, Trajectories, summarize
 
 METHODS = ("swarmpath", "apf")
 TICK_NS = 10_000_000

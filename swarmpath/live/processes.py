@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-log = logging.getLogger("swarmpath.run")
+log = logging.getLogger("swarmpath.live.run")
 
 _PR_SET_PDEATHSIG = 1
 try:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from shared.scenario import Scenario, parse_scenario
-from swarmpath.forest import FORMATION_RADIUS_M, GOAL, POLE, START, course_dict
+from swarmpath.scenes.course import FORMATION_RADIUS_M, GOAL, POLE, START, course_dict
 
 KINDS = ("wall", "door", "pocket", "u", "corridor", "dense")
 WALL_SPACING_M = 0.3

@@ -2,7 +2,7 @@
 
 For each swarm size it starts the real services as ``swarmpath run`` does (router, planner, sim radio bridge,
 sim mocap, follower processes, and the dashboard unless ``--no-dashboard``, with one stand-in page on its
-feed: swarmpath/page_client.py), takes off, starts the leader on
+feed: swarmpath/bench/page_client.py), takes off, starts the leader on
 a long straight course past one pole, and for ``--seconds`` of flight reads, once a second, what the radio
 bridge and the followers report of their own inputs (shared/latency.py: stamp to arrival, late, lost) and
 what every process cost (/proc: CPU time and resident memory). The floor is a bare Zenoh ping-pong between
@@ -35,8 +35,8 @@ from shared.clock import wall_ns
 from shared.keys import Keys
 from shared.scenario import MAX_DRONES, Scenario, load_scenario
 from shared.zenoh_config import zenoh_config
-from swarmpath.page_client import PageClient, PageFigures
-from swarmpath.processes import free_port
+from swarmpath.bench.page_client import PageClient, PageFigures
+from swarmpath.live.processes import free_port
 
 DEFAULT_SIZES = (4, 16, 50, 200)
 WARM_UP_S = 2.0
@@ -107,7 +107,7 @@ class SizeResult:
     safety_events: int = 0
     problem: str = ""
     page_snapshots_per_s: float = 0.0
-    """Snapshots a page (swarmpath/page_client.py) received a second; 0 without the dashboard."""
+    """Snapshots a page (swarmpath/bench/page_client.py) received a second; 0 without the dashboard."""
     page_pose_age_p99_s: float = 0.0
     """p99 of every drone's pose age as the page received it [s]."""
 
@@ -148,8 +148,8 @@ def _fold(result: SizeResult, statuses: list[m.ServiceStatus]) -> None:
 
 def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0) -> SizeResult:
     """Fly ``drones`` for ``seconds`` on the live stack and measure it."""
-    from swarmpath.run import Mission, MissionWatch, add_run_args
-    from swarmpath.run_console import RunConsole
+    from swarmpath.live.console import RunConsole
+    from swarmpath.live.run import Mission, MissionWatch, add_run_args
 
     path = workdir / f"bench-{drones}.yaml"
     path.write_text(yaml.safe_dump(bench_scenario(drones, seconds)))
@@ -294,8 +294,8 @@ def floor(count: int = 2000) -> dict[str, float]:
     """A bare Zenoh round trip between two processes through a router: p50, p99, max of half of it [s]."""
     import queue
 
-    from swarmpath.processes import ProcessGroup
-    from swarmpath.router import READY_LINE
+    from swarmpath.live.processes import ProcessGroup
+    from swarmpath.live.router import READY_LINE
 
     procs = ProcessGroup()
     endpoint = f"tcp/127.0.0.1:{free_port()}"

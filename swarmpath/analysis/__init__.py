@@ -1,0 +1,1 @@
+"""Looking at recordings: the summary and its metrics, ``report``, ``replay``, the Foxglove export, plots."""

@@ -1,0 +1,1 @@
+"""A secured bus: certificates and per-role Zenoh configs (``swarmpath secure init``) and the access rules."""
