@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from services.mocap_bridge.core import SimMocap
+from services.mocap_bridge.sim_mocap import SimMocap
 from shared import messages as m
 from shared.scenario import MocapParams
 from swarmpath.live.processes import ProcessGroup
@@ -97,3 +97,28 @@ def test_a_drone_whose_mocap_stops_lands(router: str, gate_path) -> None:
             sub.undeclare()
     finally:
         procs.stop()
+
+
+def test_the_tracker_sorts_rows_refuses_what_no_message_may_carry_and_reports_each_vanishing_once() -> None:
+    from services.mocap_bridge.core import Tracker
+    from services.mocap_bridge.source import Frame
+
+    tracker = Tracker(["cf1", "cf2"], ["pole1"])
+    ns = 1_000_000_000
+    frame = Frame.of(ns, ("pole1", "stranger", "cf2", "cf1"), np.array([[1.0, 0, 0], [9, 9, 9], [0, 2, 1], [0, 1, 1]]))
+    first = tracker.sort(frame)
+    assert first.drone_ids == ("cf2", "cf1") and first.positions.tolist() == [[0, 2, 1], [0, 1, 1]]
+    assert [name for name, _ in first.poles] == ["pole1"] and first.refused == () and first.back == ()
+    assert not first.positions.flags.writeable  # goes into a message as it is
+    glitch = Frame.of(ns + 10_000_000, ("cf1", "cf2"), np.array([[np.nan, 0, 1], [0, 2, 1]]))
+    second = tracker.sort(glitch)
+    assert second.drone_ids == ("cf2",) and second.refused == ("cf1",)
+    assert tracker.newly_vanished(ns + 50_000_000) is None  # 40 ms unseen: not yet
+    gone = tracker.newly_vanished(ns + 200_000_000)
+    assert gone is not None and set(gone.names) == {"cf1", "cf2", "pole1"}
+    assert tracker.newly_vanished(ns + 300_000_000) is None  # said once
+    states, rates, ages = tracker.body_states(ns + 300_000_000)
+    assert states == ("vanished", "vanished", "vanished") and rates == (1.0, 2.0, 1.0)
+    assert ages == (0.3, 0.29, 0.3)
+    back = tracker.sort(Frame.of(ns + 400_000_000, ("cf1",), np.array([[0.0, 1, 1]])))
+    assert back.back == ("cf1",) and tracker.body_states(ns + 400_000_000)[0] == ("tracked", "vanished", "vanished")

@@ -142,8 +142,8 @@ def test_moving_poles_are_published_and_a_vanished_body_is_reported_not_held(cap
     assert "swarm/drone/unknown/pose" not in bus.published
     statuses = bus.messages("swarm/mocap/main/status", m.MocapStatus)
     assert len(statuses) == 1 and statuses[0].source == "scripted"  # the first at once, the next 0.5 s later
-    states, rates, ages = node.body_states(t0 + int(0.4e9))
-    by_body = dict(zip(node.expected, zip(states, rates, ages, strict=True), strict=True))
+    states, rates, ages = node.tracker.body_states(t0 + int(0.4e9))
+    by_body = dict(zip(node.tracker.expected, zip(states, rates, ages, strict=True), strict=True))
     assert by_body["cf1"] == ("tracked", 40.0, 0.01)  # 40 frames over the last second, the last 10 ms ago
     assert by_body["cf2"] == ("vanished", 10.0, 0.31)
     assert by_body["gate_left"][0] == "tracked" and by_body["gate_right"] == ("unseen", 0.0, -1.0)
@@ -195,8 +195,8 @@ def test_a_body_no_message_may_carry_is_dropped_and_counted_and_the_rest_of_its_
     assert "swarm/obstacle/gate_left/pose" not in bus.published
     assert ctx.counters.bad_inputs == 4, "the stray body is not ours to count"
     assert any("dropped bodies" in r.message and "cf2" in r.message for r in caplog.records)
-    states, _, _ = node.body_states(t0 + int(0.04e9))
-    assert dict(zip(node.expected, states, strict=True))["cf2"] == "tracked"  # seen whole in the last frame
+    states, _, _ = node.tracker.body_states(t0 + int(0.04e9))
+    assert dict(zip(node.tracker.expected, states, strict=True))["cf2"] == "tracked"  # seen whole in the last frame
 
 
 def test_a_name_twice_in_a_frame_goes_out_once() -> None:

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from services.mocap_bridge.core import SimMocap
+from services.mocap_bridge.sim_mocap import SimMocap
 from services.mocap_bridge.source import Frame
 from shared.scenario import MocapParams, Scenario
 from shared.units import NS_PER_S
