@@ -71,13 +71,26 @@ class Message:
     """Largest valid payload of this type [bytes]: anything longer is refused before unpacking."""
 
 
+class LeaderPhase(StrEnum):
+    """The virtual leader's mission phase, as the planner publishes it (its index in ``LEADER_PHASES`` is its
+    code in the planner's arrays)."""
+
+    IDLE = "idle"
+    RUNNING = "running"
+    PAUSED = "paused"
+    REACHED = "reached"
+
+
+LEADER_PHASES: tuple[LeaderPhase, ...] = tuple(LeaderPhase)
+
+
 @dataclass(frozen=True, slots=True)
 class LeaderState(Message):
     """The virtual leader, published by the planner at ``planner.rate_hz``."""
 
     position: Vec3 = _spec("vec3", "leader position [m, world]", POSITION_LIMIT_M)
     velocity: Vec3 = _spec("vec3", "leader velocity [m/s, world]", VELOCITY_LIMIT_MPS)
-    phase: str = _spec("enum", "mission phase of the leader", choices=("idle", "running", "paused", "reached"))
+    phase: str = _spec("enum", "mission phase of the leader", choices=LEADER_PHASES)
     progress: float = _spec("float", "fraction of the start-goal distance covered [0..1]", 1.0)
 
     TYPE: ClassVar[str] = "LeaderState"
@@ -239,6 +252,17 @@ class LinkKind(StrEnum):
 
     LEADER = "leader"
     OBSTACLE = "obstacle"
+
+
+class SafetyAction(StrEnum):
+    """What the radio bridge's safety rules do to a drone (its status's reason says why)."""
+
+    ADJUST = "adjust"
+    """The setpoint was clamped or refused; the drone flies on."""
+    HOLD = "hold"
+    HOLD_AT = "hold_at"
+    """Hold at a given point (back inside the arena)."""
+    LAND = "land"
 
 
 @dataclass(frozen=True, slots=True)

@@ -35,12 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.planner.guide import Guide
+from shared.messages import LEADER_PHASES, LeaderPhase
 from shared.numeric import row_norm
 from shared.obstacles import ObstacleField
 from shared.scenario import PlannerParams, Scenario
 
-PHASES = ("idle", "running", "paused", "reached")
-IDLE, RUNNING, PAUSED, REACHED = range(4)
+IDLE, RUNNING, PAUSED, REACHED = (LEADER_PHASES.index(p) for p in (LeaderPhase.IDLE, LeaderPhase.RUNNING,
+                                                                   LeaderPhase.PAUSED, LeaderPhase.REACHED))
 STALL_WINDOW_S = 1.0
 STALL_PROGRESS = 0.25
 ESCAPE_S = 3.0
@@ -271,7 +272,7 @@ class ApfLeader:
 
     @property
     def phase(self) -> str:
-        return PHASES[self.batch.phase[0]]
+        return LEADER_PHASES[self.batch.phase[0]]
 
     @property
     def position(self) -> np.ndarray:

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from services.radio_bridge.backend import DroneBackend
-from services.radio_bridge.safety import HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
+from services.radio_bridge.safety import ADJUST, HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
 from shared.messages import IDENTITY_QUATERNION, MissionCommand
 from shared.messages import SAFETY_REASON_PREFIX as REASON_PREFIX
 from shared.scenario import Arena
@@ -49,7 +49,7 @@ class RadioCore:
             wanted = [d for d in (drones or self.drones.ids) if d in self.drones.index]
             refused = {d: why for d in wanted if (why := self.ground_problem(self.drones.index[d])) is not None}
             for drone_id, why in refused.items():
-                self.report(SafetyEvent(self.drones.index[drone_id], "", why), self.now_s)
+                self.report(SafetyEvent(self.drones.index[drone_id], ADJUST, why), self.now_s)
             if refused:
                 drones = [d for d in wanted if d not in refused]
                 if not drones:

@@ -26,12 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.messages import SAFETY_REASON_PREFIX as REASON_PREFIX
+from shared.messages import SafetyAction
 from shared.numeric import clip, norm_along
 from shared.scenario import Arena
 
-HOLD, LAND = "hold", "land"
-HOLD_AT = "hold_at"
-"""Hold at the event's ``target`` (a point inside the arena), not where the drone is."""
+ADJUST, HOLD, HOLD_AT, LAND = SafetyAction.ADJUST, SafetyAction.HOLD, SafetyAction.HOLD_AT, SafetyAction.LAND
+"""The contract's actions, short (HOLD_AT holds at the event's ``target``, not where the drone is)."""
 VELOCITY_CAPPED = f"{REASON_PREFIX}setpoint velocity capped at {{:g}} m/s"
 VELOCITY_EDGE = f"{REASON_PREFIX}setpoint velocity toward the arena edge removed"
 
@@ -61,7 +61,7 @@ class SafetyEvent:
     """What the monitor decided for one drone, and why."""
 
     drone: int
-    action: str  # HOLD, HOLD_AT, LAND, or "" for a setpoint event (clamped or refused)
+    action: SafetyAction
     reason: str
     target: np.ndarray | None = None
     """Where to hold [m, world] for HOLD_AT."""
@@ -131,8 +131,8 @@ class SafetyMonitor:
         safe[outward] = 0.0
         edge = outward.any(axis=1)
         capped_reason = VELOCITY_CAPPED.format(lim.max_speed_mps)
-        events = [SafetyEvent(int(idx[k]), "", capped_reason) for k in _rows(capped)]
-        events += [SafetyEvent(int(idx[k]), "", VELOCITY_EDGE) for k in _rows(edge & ~capped)]
+        events = [SafetyEvent(int(idx[k]), ADJUST, capped_reason) for k in _rows(capped)]
+        events += [SafetyEvent(int(idx[k]), ADJUST, VELOCITY_EDGE) for k in _rows(edge & ~capped)]
         return safe, events
 
     def filter_setpoints(self, idx: np.ndarray, positions: np.ndarray,
@@ -152,11 +152,11 @@ class SafetyMonitor:
         self.last_setpoint_s[taken] = now_s
         resumed = accepted & self.holding[idx]
         self.holding[idx[resumed]] = False
-        events = [SafetyEvent(int(idx[k]), "", f"{REASON_PREFIX}setpoint jump of {jump[k]:.2f} m refused")
+        events = [SafetyEvent(int(idx[k]), ADJUST, f"{REASON_PREFIX}setpoint jump of {jump[k]:.2f} m refused")
                   for k in _rows(refused)]
-        events += [SafetyEvent(int(idx[k]), "", f"{REASON_PREFIX}setpoint outside the arena, clamped")
+        events += [SafetyEvent(int(idx[k]), ADJUST, f"{REASON_PREFIX}setpoint outside the arena, clamped")
                    for k in _rows(accepted & outside)]
-        events += [SafetyEvent(int(idx[k]), "", f"{REASON_PREFIX}setpoints back, tracking again")
+        events += [SafetyEvent(int(idx[k]), ADJUST, f"{REASON_PREFIX}setpoints back, tracking again")
                    for k in _rows(resumed & ~outside)]
         return accepted, clamped, events
 

@@ -181,7 +181,7 @@ class MissionWatch:
                            for d in ids]])
         reasons = [self.status[d].reason if d in self.status else "" for d in ids]
         position = np.array([[self.position.get(d, (np.nan,) * 3) for d in ids]], dtype=float)
-        reached = np.array([self.leader is not None and self.leader.phase == "reached"])
+        reached = np.array([self.leader is not None and self.leader.phase == m.LeaderPhase.REACHED])
         return MissionView(state, reasons, position, reached)
 
     def close(self) -> None:

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from services.planner.core import PHASES
 from services.radio_bridge.sim_backend import FULL_BATTERY_V
 from shared import messages as m
 from shared.keys import Keys
@@ -52,7 +51,7 @@ class FrameRecorder:
                 self._put(k.cmd, m.Command, stamp, command=command, drones=())
         if self.batch.method == "swarmpath":
             self._put(k.leader_state, m.LeaderState, stamp, position=tuple(frame.leader_position[r].tolist()),
-                      velocity=tuple(frame.leader_velocity[r].tolist()), phase=PHASES[frame.leader_phase[r]],
+                      velocity=tuple(frame.leader_velocity[r].tolist()), phase=m.LEADER_PHASES[frame.leader_phase[r]],
                       progress=float(frame.leader_progress[r]))
             if self._ticks % PATH_EVERY_TICKS == 0:
                 points = tuple(map(tuple, self.batch.planner.preview(r).tolist()))
