@@ -36,9 +36,9 @@ test: $(STAMP) browser
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
-# The inner loop: every test that does not fly the live stack (about a minute)
+# The inner loop: the unit tests, in pytest's own processes only (tests/conftest.py marks them)
 quick: $(STAMP)
-	$(BIN)/python -m pytest -q -n 2 -m "not flight and not solo"
+	$(BIN)/python -m pytest -q -n 2 -m unit
 
 # The safety campaigns in full (every fault, many hostile inputs; about 10 minutes) -> docs/safety.md
 safety: $(STAMP) browser

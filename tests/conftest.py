@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+import multiprocessing.process
 import os
 import subprocess
 import sys
@@ -11,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from shared.realtime import REALTIME_ENV
+from shared.scenario import Scenario, load_scenario
 from swarmpath.live.processes import ProcessGroup, free_port
 from swarmpath.live.router import READY_LINE
 
@@ -52,10 +55,60 @@ def flies(item: pytest.Item) -> bool:
     return prefix is None or item.name.startswith(prefix)
 
 
+BROWSER_FILES = {"test_dashboard_browser.py"}
+CAMPAIGN_FILES = {"test_campaign_faults.py", "test_campaign_hostile.py", "test_load.py", "test_scenes.py"}
+"""Files of campaigns: many flights or many offline runs, each a short version of a ``make`` target's."""
+PROCESS_FIXTURES = {"router", "lab", "gate_flight", "flight", "flight_over_cflib", "bus", "small_disk"}
+PROCESS_WORDS = ("run_cli(", "subprocess", "Popen", "ProcessGroup", "sync_playwright", "run_runs(", "Pool(",
+                 "MotionCaptureSource(", "mount")
+"""What in a test's source (or a helper of its module that it calls) says it starts a process: a router, a
+service, the CLI, the offline pool's workers, libmotioncapture's connect child."""
+_HELPER_WORDS: dict[str, tuple[str, ...]] = {}
+
+
+def _process_words(module: object) -> tuple[str, ...]:
+    """``PROCESS_WORDS`` and a call of each function of ``module`` that starts a process, directly or through
+    another such function of the module."""
+    name = getattr(module, "__name__", "")
+    if name not in _HELPER_WORDS:
+        words = PROCESS_WORDS
+        helpers = {n: inspect.getsource(f) for n, f in vars(module).items()
+                   if inspect.isfunction(f) and f.__module__ == name and not n.startswith("test_")}
+        grown = True
+        while grown:
+            found = tuple(f"{n}(" for n, src in helpers.items() if f"{n}(" not in words
+                          and any(w in src for w in words))
+            words, grown = words + found, bool(found)
+        _HELPER_WORDS[name] = words
+    return _HELPER_WORDS[name]
+
+
+def _starts_processes(item: pytest.Item) -> bool:
+    if flies(item) or PROCESS_FIXTURES & set(getattr(item, "fixturenames", ())):
+        return True
+    try:
+        source = inspect.getsource(item.obj)  # type: ignore[attr-defined]
+    except (AttributeError, OSError, TypeError):
+        return True
+    return any(word in source for word in _process_words(item.module))  # type: ignore[attr-defined]
+
+
+def _kind(item: pytest.Item) -> str:
+    """``browser``, ``campaign``, ``process`` (starts processes: a router, services, the CLI, a worker pool) or
+    ``unit`` (in this process only; the guard below holds it to that)."""
+    if item.path.name in BROWSER_FILES:
+        return "browser"
+    if item.path.name in CAMPAIGN_FILES:
+        return "campaign"
+    return "process" if _starts_processes(item) else "unit"
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark flights and the timing tests, keep them on one xdist worker, and put the timing tests last: by
-    then the other worker is done (its tests take a third of the flights' time), so they run alone."""
+    """Mark each test's kind, flights and the timing tests; keep flights on one xdist worker, and put the timing
+    tests last: by then the other worker is done (its tests take a third of the flights' time), so they run
+    alone."""
     for item in items:
+        item.add_marker(getattr(pytest.mark, _kind(item)))
         solo = getattr(item, "originalname", item.name) in SOLO
         if solo:
             item.add_marker(pytest.mark.solo)
@@ -65,9 +118,36 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     items.sort(key=lambda item: item.get_closest_marker("solo") is not None)  # stable: the rest keep their order
 
 
+class _UnitStartedAProcess(AssertionError):
+    pass
+
+
+@pytest.fixture(autouse=True)
+def _unit_tests_start_no_process(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A test marked ``unit`` that starts a process fails, naming it: the marks ``make quick`` picks by stay
+    true."""
+    if request.node.get_closest_marker("unit") is None:
+        return
+
+    def refuse(*_args: object, **_kwargs: object) -> None:
+        raise _UnitStartedAProcess(f"{request.node.nodeid} starts a process: add what says so to PROCESS_WORDS "
+                                   "or PROCESS_FIXTURES in tests/conftest.py")
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", refuse)
+    monkeypatch.setattr(multiprocessing.process.BaseProcess, "start", refuse)
+
+
+GATE = SCENARIOS / "gate.yaml"
+
+
+def gate_scenario() -> Scenario:
+    """The gate, loaded afresh (the scenario most tests fly)."""
+    return load_scenario(GATE)
+
+
 @pytest.fixture
 def gate_path() -> Path:
-    return SCENARIOS / "gate.yaml"
+    return GATE
 
 
 @pytest.fixture

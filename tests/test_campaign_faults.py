@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import pytest
 
 from shared.scenario import load_scenario
-from tests.campaign import ARENA_MARGIN_M, FULL, Flight, collided, flight_facts, record_result, service_pid
 from tests.conftest import SCENARIOS
+from tests.support.campaign import ARENA_MARGIN_M, FULL, Flight, collided, flight_facts, record_result, service_pid
 
 SCENARIO = SCENARIOS / "gate.yaml"
 FAULT_AFTER_START_S = 4.0

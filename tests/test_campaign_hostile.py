@@ -17,10 +17,10 @@ from hypothesis import HealthCheck, given, settings
 
 from shared.scenario import load_scenario
 from shared.zenoh_config import zenoh_config
-from tests.campaign import ARENA_MARGIN_M, FULL, Flight, collided, flight_facts, record_result
 from tests.conftest import SCENARIOS
-from tests.hostile import hostile_message
-from tests.zenoh_helpers import query_status
+from tests.support.campaign import ARENA_MARGIN_M, FULL, Flight, collided, flight_facts, record_result
+from tests.support.hostile import hostile_message
+from tests.support.zenoh_helpers import query_status
 
 SCENARIO = SCENARIOS / "gate.yaml"
 EXAMPLES = 1500 if FULL else 200

@@ -1,5 +1,5 @@
 """The cflib backend through unmodified cflib, over its UDP link, to fake Crazyflies of our own
-(tests/fake_crazyflie.py: our simulator behind a CRTP responder, publishing its truth for the sim mocap)."""
+(tests/support/fake_crazyflie.py: our simulator behind a CRTP responder, publishing its truth for the sim mocap)."""
 
 from __future__ import annotations
 
@@ -18,8 +18,8 @@ from shared import messages as m
 from shared.mcap_reader import read_records
 from shared.scenario import load_scenario
 from swarmpath.live.processes import ProcessGroup, free_port
-from tests.campaign import Flight, flight_facts
 from tests.conftest import ROOT, SCENARIOS, run_cli
+from tests.support.campaign import Flight, flight_facts
 
 GATE = SCENARIOS / "gate.yaml"
 
@@ -51,7 +51,7 @@ class FakeFleet:
         self.file.write_text(yaml.safe_dump(fleet))
         self.report_path = tmp / "fake.json"
         self.procs = ProcessGroup()
-        argv = [sys.executable, "-m", "tests.fake_crazyflie", "--scenario", str(GATE), "--ports",
+        argv = [sys.executable, "-m", "tests.support.fake_crazyflie", "--scenario", str(GATE), "--ports",
                 ",".join(map(str, self.ports)), "--connect", router, "--report", str(self.report_path),
                 "--battery", battery, *(["--crash", crash] if crash else []), *extra]
         self.child = self.procs.start("fake", argv, ready_prefix="fake crazyflies ready")

@@ -9,7 +9,7 @@ import threading
 from shared import messages as m
 from swarmpath.live.processes import ProcessGroup
 from tests.conftest import run_cli
-from tests.zenoh_helpers import Liveliness, open_session, wait_until
+from tests.support.zenoh_helpers import Liveliness, open_session, wait_until
 
 
 def test_cmd_reaches_the_radio_and_status_lists_services(router: str, gate_path) -> None:

@@ -15,7 +15,7 @@ import zenoh
 from shared.zenoh_config import zenoh_config
 from swarmpath.live.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
-from tests.zenoh_helpers import Liveliness
+from tests.support.zenoh_helpers import Liveliness
 
 GATE = SCENARIOS / "gate.yaml"
 MODULES = {"mocap": ("services.mocap_bridge", ["--source", "sim"]), "planner": ("services.planner", [])}

@@ -8,10 +8,9 @@ import pytest
 import yaml
 
 from services.radio_bridge.crazyflies import FleetError, format_budget, load_fleet, radio_budget
-from shared.scenario import load_scenario
-from tests.conftest import SCENARIOS, run_cli
+from tests.conftest import SCENARIOS, gate_scenario, run_cli
 
-GATE = load_scenario(SCENARIOS / "gate.yaml")
+GATE = gate_scenario()
 SHIPPED = yaml.safe_load((SCENARIOS / "crazyflies.yaml").read_text())
 
 

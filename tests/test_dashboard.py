@@ -19,7 +19,7 @@ from shared.keys import Keys
 from shared.mcap_reader import read_records
 from shared.mcap_writer import McapRecorder
 from swarmpath.live.processes import ProcessGroup, free_port
-from tests.zenoh_helpers import Liveliness, open_session
+from tests.support.zenoh_helpers import Liveliness, open_session
 
 KEYS = Keys("swarm")
 

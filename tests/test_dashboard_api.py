@@ -15,8 +15,7 @@ from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
 from shared import messages as m
 from shared.keys import Keys
-from shared.scenario import load_scenario
-from tests.conftest import SCENARIOS
+from tests.conftest import gate_scenario
 
 KEYS = Keys("swarm")
 TOKEN = "test-token"
@@ -29,7 +28,7 @@ def setup(tmp_path: Path):
     recordings = Recordings(tmp_path, KEYS, 0.5, 10_000_000)
     sent: list[tuple[str, tuple[str, ...]]] = []
     app = create_app(state, DashboardSettings(token=TOKEN, record_dir=tmp_path), recordings,
-                     lambda c, d: sent.append((c, d)), scenario_view(load_scenario(SCENARIOS / "gate.yaml")))
+                     lambda c, d: sent.append((c, d)), scenario_view(gate_scenario()))
     return TestClient(app, base_url="http://127.0.0.1"), state, recordings, sent
 
 

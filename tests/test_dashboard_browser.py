@@ -15,7 +15,7 @@ import pytest
 
 from swarmpath.live.processes import ProcessGroup, free_port
 from tests.conftest import ROOT, SCENARIOS
-from tests.zenoh_helpers import Liveliness, open_session, wait_until
+from tests.support.zenoh_helpers import Liveliness, open_session, wait_until
 
 CHROMIUM = Path("/usr/bin/chromium")
 UPDATE_FIGURES = "SWARMPATH_UPDATE_FIGURES"

@@ -18,8 +18,7 @@ from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
 from shared import messages as m
 from shared.keys import Keys
-from shared.scenario import load_scenario
-from tests.conftest import SCENARIOS
+from tests.conftest import gate_scenario
 
 TOKEN = "fuzzing-token-0123456789"
 RECORD_DIR = Path(tempfile.mkdtemp(prefix="swarmpath-fuzz-"))
@@ -36,7 +35,7 @@ def _app():
     (RECORD_DIR / "flight.mcap").write_bytes(b"\x89MCAP0\r\n")
     return create_app(state, DashboardSettings(token=TOKEN, record_dir=RECORD_DIR,
                                                         allowed_hosts=("testserver",)), recordings,
-                      lambda c, d: SENT.append((c, d)), scenario_view(load_scenario(SCENARIOS / "gate.yaml")))
+                      lambda c, d: SENT.append((c, d)), scenario_view(gate_scenario()))
 
 
 schema = schemathesis.openapi.from_asgi("/openapi.json", _app())

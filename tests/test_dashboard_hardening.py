@@ -22,7 +22,7 @@ from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import read_records
 from swarmpath.live.processes import ProcessGroup, free_port
-from tests.zenoh_helpers import Liveliness, open_session, wait_until
+from tests.support.zenoh_helpers import Liveliness, open_session, wait_until
 
 KEYS = Keys("swarm")
 TOKEN = "hardening-test-token"

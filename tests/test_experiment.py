@@ -17,7 +17,7 @@ from swarmpath.offline.pool import run_runs
 from swarmpath.offline.runner import OfflineBatch
 from swarmpath.offline.sweep import run_grid
 from swarmpath.scenes.forest import MIN_SPACING_M, forest_dict, forest_scenario
-from tests.conftest import SCENARIOS, run_cli
+from tests.conftest import SCENARIOS, gate_scenario, run_cli
 
 PAPER_SCENARIOS = ("gate", "obstacles", "gate_and_obstacles", "cluttered")
 
@@ -201,7 +201,7 @@ def test_local_minimum_escape() -> None:
 
 
 def test_moving_an_obstacle_moves_the_fields() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     from services.planner.core import ApfLeader
 
     leader = ApfLeader(sc)
@@ -232,7 +232,7 @@ def test_offline_runs_fly_through_the_radio_bridges_safety_rules(tmp_path: Path)
     from shared.scenario import Arena
     from swarmpath.offline.record import FrameRecorder
 
-    gate = load_scenario(SCENARIOS / "gate.yaml")
+    gate = gate_scenario()
     tight = dataclasses.replace(gate, arena=Arena((-4.0, -3.0, 0.0), (2.3, 3.0, 2.0)))
     assert tight.goal_slots()[:, 0].max() > 2.3  # a goal slot the arena does not hold
     batch = OfflineBatch([tight], time_limit_s=25.0)

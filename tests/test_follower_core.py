@@ -7,7 +7,7 @@ import numpy as np
 from services.follower.core import FollowerGroup
 from services.planner.core import ApfLeader
 from shared.scenario import DRONE_RADIUS_M, load_scenario
-from tests.conftest import SCENARIOS
+from tests.conftest import SCENARIOS, gate_scenario
 
 TICK_NS = 10_000_000
 
@@ -31,7 +31,7 @@ def fly(name: str, jitter: bool = False) -> tuple[np.ndarray, list[np.ndarray], 
 
 
 def test_first_tick_puts_drones_on_their_slots() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     group = FollowerGroup(sc, ["cf2", "cf1"])
     leader = np.array([*sc.start, sc.altitude])
     out = group.update(1, 1, leader, np.zeros(3))
@@ -69,7 +69,7 @@ def test_a_drone_links_to_the_obstacle_it_passes_then_reconnects() -> None:
 
 
 def test_stale_or_repeated_stamps_are_ignored() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     group = FollowerGroup(sc, ["cf1"])
     p = np.array([*sc.start, 1.0])
     assert group.update(100, 100, p, np.zeros(3)) is not None
@@ -79,7 +79,7 @@ def test_stale_or_repeated_stamps_are_ignored() -> None:
 
 def test_a_forged_far_future_tick_is_dropped_and_never_stalls_later_ticks() -> None:
     """Finding 2: one LeaderState stamped 2^63-1 used to make dt <= 0 for every later tick, for good."""
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     group = FollowerGroup(sc, ["cf1"])
     p, v = np.array([*sc.start, 1.0]), np.array([0.4, 0.0, 0.0])
     now = 1_000 * TICK_NS
@@ -93,7 +93,7 @@ def test_a_forged_far_future_tick_is_dropped_and_never_stalls_later_ticks() -> N
 
 def test_a_tick_100_s_ahead_cannot_lift_the_step_cap() -> None:
     """Finding 2: a stamp 100 s ahead made dt = 100 s, so the setpoint could move max_speed x 100 s at once."""
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     group = FollowerGroup(sc, ["cf1"])
     p = np.array([*sc.start, 1.0])
     now = 1_000 * TICK_NS
@@ -106,7 +106,7 @@ def test_a_tick_100_s_ahead_cannot_lift_the_step_cap() -> None:
 
 
 def test_stale_ticks_are_dropped() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     group = FollowerGroup(sc, ["cf1"])
     p = np.array([*sc.start, 1.0])
     assert group.update(0, 10**9, p, np.zeros(3)) is None and "old" in group.last_drop
@@ -174,7 +174,7 @@ def test_live_steps_are_rounded_to_10_us_and_their_discretisation_reused(monkeyp
     assert rounded_step_s(0.01) == 0.01 and rounded_step_s(0.0100042) == 0.01
     assert rounded_step_s(0.0100051) == 0.01001 and rounded_step_s(3e-6) == 3e-6  # never a zero step
 
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     rng = np.random.default_rng(1)
     stamps = np.cumsum(TICK_NS + rng.integers(-300_000, 300_000, 1500))  # +-0.3 ms, to the nanosecond
 

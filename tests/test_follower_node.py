@@ -10,9 +10,8 @@ import numpy as np
 from services.follower.core import FollowerGroup
 from services.follower.node import CATCH_UP_AFTER_S, FollowerNode
 from shared import messages as m
-from shared.scenario import load_scenario
-from tests.conftest import SCENARIOS
-from tests.fake_context import fake_context
+from tests.conftest import gate_scenario
+from tests.support.fake_context import fake_context
 
 MS = 1_000_000
 TICK_NS = 10 * MS
@@ -33,7 +32,7 @@ def test_a_backlog_of_leader_ticks_is_answered_once_with_the_newest_and_counted(
     """Measured in a starved run: the follower answered each waiting tick in turn, its setpoints stayed 0.5 s
     behind the leader for 6 s (until ticks went stale) and every drone held position. Behind by more than
     CATCH_UP_AFTER_S, it steps once to the newest tick, a step spanning the ones it skipped."""
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ctx, bus = fake_context("follower", scenario)
     ids = list(scenario.drone_ids)
     node = FollowerNode(ctx, ids)
@@ -61,7 +60,7 @@ def test_a_backlog_of_leader_ticks_is_answered_once_with_the_newest_and_counted(
 def test_a_few_waiting_ticks_are_each_answered_as_one_at_a_time_would_be() -> None:
     """Jitter (ticks arriving two or three at once) must not change the flight: a replay recomputes a
     recording's setpoints to the bit, which skipping a tick would break."""
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ids = list(scenario.drone_ids)
     ticks = _ticks(4, time.time_ns() - 10 * TICK_NS)
     one_by_one, bus_one = fake_context("follower", scenario)
@@ -85,7 +84,7 @@ def test_a_few_waiting_ticks_are_each_answered_as_one_at_a_time_would_be() -> No
 def test_a_refused_newest_tick_leaves_the_one_before_it_to_act_on() -> None:
     """Behind, a forged tick (stamped a second ago) arriving last in the backlog is dropped and counted; the
     newest good tick is still answered."""
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ctx, bus = fake_context("follower", scenario)
     node = FollowerNode(ctx, list(scenario.drone_ids))
     waiting = int(CATCH_UP_AFTER_S * 1e9 / TICK_NS) + 5

@@ -10,10 +10,9 @@ from services.follower.node import FollowerNode
 from services.planner.node import PlannerNode
 from shared import messages as m
 from shared.freshness import FreshnessRule, OrderedStream, PoleReports, SenderClocks, bounded_step_s
-from shared.scenario import load_scenario
 from shared.units import NS_PER_S
-from tests.conftest import SCENARIOS
-from tests.fake_context import fake_context
+from tests.conftest import gate_scenario
+from tests.support.fake_context import fake_context
 
 NOW = 1_800_000_000 * NS_PER_S
 
@@ -94,7 +93,7 @@ def test_a_pole_may_not_move_faster_than_its_stated_speed() -> None:
 
 
 def test_the_planner_ignores_a_teleported_pole_and_stale_commands() -> None:
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ctx, bus = fake_context("planner", scenario)
     node = PlannerNode(ctx)
     pole = scenario.obstacles[0]
@@ -111,7 +110,7 @@ def test_the_planner_ignores_a_teleported_pole_and_stale_commands() -> None:
 
 def test_a_forged_leader_tick_does_not_stop_a_live_follower_s_setpoints() -> None:
     """Finding 2 through the node: after one tick stamped 2^63-1, setpoints went from 100/s to 0/s, for good."""
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ctx, bus = fake_context("follower", scenario)
     node = FollowerNode(ctx, ["cf1"])
 

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from shared import messages as m
 from shared.freshness import FreshnessRule
 from shared.keys import Keys
-from tests.hostile import hostile_message
+from tests.support.hostile import hostile_message
 
 KEYS = Keys("swarm")
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import ROOT
-from tests.hostile_files import zip_bomb
+from tests.support.hostile_files import zip_bomb
 
 PEAK_RSS_PROBE = """
 import resource, subprocess, sys

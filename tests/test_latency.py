@@ -12,9 +12,8 @@ from services.radio_bridge.sim_backend import SimBackend, SimDrones
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.latency import LATE_AFTER_S, WINDOW_S, InputMeter
-from shared.scenario import load_scenario
-from tests.conftest import SCENARIOS
-from tests.fake_context import fake_context
+from tests.conftest import gate_scenario
+from tests.support.fake_context import fake_context
 
 MS = 1_000_000
 
@@ -49,7 +48,7 @@ def test_the_longest_gap_is_per_key_over_the_window() -> None:
 
 
 def test_a_status_carries_one_figure_per_measured_topic_and_refuses_mismatched_lists() -> None:
-    ctx, _ = fake_context("radio", load_scenario(SCENARIOS / "gate.yaml"))
+    ctx, _ = fake_context("radio", gate_scenario())
     ctx.measure("setpoint", "pose")
     status = ctx.status(0)
     assert status.input_topics == ("setpoint", "pose") and status.lost_inputs == (0, 0)
@@ -59,7 +58,7 @@ def test_a_status_carries_one_figure_per_measured_topic_and_refuses_mismatched_l
 
 
 def test_the_radio_bridge_reports_setpoint_latency_and_losses_not_what_its_inbox_replaced() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     ctx, bus = fake_context("radio", sc)
     sim = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude)
     node = RadioNode(ctx, SimBackend(sim))

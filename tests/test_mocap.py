@@ -13,7 +13,7 @@ from services.mocap_bridge.sim_mocap import SimMocap
 from shared import messages as m
 from shared.scenario import MocapParams
 from swarmpath.live.processes import ProcessGroup
-from tests.zenoh_helpers import Liveliness, open_session, wait_until
+from tests.support.zenoh_helpers import Liveliness, open_session, wait_until
 
 MS = 1_000_000
 

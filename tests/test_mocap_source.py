@@ -20,11 +20,10 @@ from services.mocap_bridge.motioncapture_source import MotionCaptureSource
 from services.mocap_bridge.node import MocapNode
 from services.mocap_bridge.source import Body, Frame, SourceError
 from shared import messages as m
-from shared.scenario import load_scenario
 from swarmpath.live.processes import ProcessGroup, free_port
-from tests.conftest import ROOT, SCENARIOS
-from tests.fake_context import fake_context
-from tests.zenoh_helpers import Liveliness, open_session, wait_until
+from tests.conftest import ROOT, SCENARIOS, gate_scenario
+from tests.support.fake_context import fake_context
+from tests.support.zenoh_helpers import Liveliness, open_session, wait_until
 
 MOCK_BODIES = "cf1(-3.6,1.5,0.0,1,0,0,0);gate_left(-0.12,0.65,0.0,0.7071068,0,0,0.7071068);stray(9,9,9,1,0,0,0)"
 
@@ -120,7 +119,7 @@ class ScriptedSource:
 
 
 def test_moving_poles_are_published_and_a_vanished_body_is_reported_not_held(caplog) -> None:
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ctx, bus = fake_context("mocap", scenario)
     t0 = time.time_ns()
     script = [(k * 0.01, [Body("cf1", (-3.6 + 0.001 * k, 1.5, 0.0)), Body("gate_left", (-0.12 + 0.001 * k, 0.65, 0.0)),
@@ -176,7 +175,7 @@ def test_the_bridge_streams_the_mock_system_onto_the_bus(router: str) -> None:
 def test_a_body_no_message_may_carry_is_dropped_and_counted_and_the_rest_of_its_frame_goes_out(caplog) -> None:
     """A system's glitch (a NaN, a position 5 km off, a quaternion component above 1) must not make every
     reader refuse the whole frame: that body is left out (a bad input), the others are published."""
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ctx, bus = fake_context("mocap", scenario)
     t0 = time.time_ns()
     nan = float("nan")
@@ -200,7 +199,7 @@ def test_a_body_no_message_may_carry_is_dropped_and_counted_and_the_rest_of_its_
 
 
 def test_a_name_twice_in_a_frame_goes_out_once() -> None:
-    scenario = load_scenario(SCENARIOS / "gate.yaml")
+    scenario = gate_scenario()
     ctx, bus = fake_context("mocap", scenario)
     t0 = time.time_ns()
     script = [(0.0, [Body("cf1", (-3.6, 1.5, 0.0)), Body("cf1", (9.0, 9.0, 0.0)), Body("cf2", (-3.0, 2.1, 0.0))])]

@@ -103,7 +103,7 @@ class Lab:
                                          str(self.keys / f"{role}.json5"), "--scenario", str(GATE), *extra))
 
     def probe(self, host: str, role: str, *args: str) -> subprocess.Popen[str]:
-        return subprocess.Popen(self.argv(host, sys.executable, "-m", "tests.netns_probe", args[0],
+        return subprocess.Popen(self.argv(host, sys.executable, "-m", "tests.support.netns_probe", args[0],
                                           str(self.keys / f"{role}.json5"), *args[1:]),
                                 cwd=ROOT, stdout=subprocess.PIPE, text=True)
 

@@ -7,7 +7,7 @@ import numpy as np
 from services.planner.core import ApfBatch, ApfLeader
 from shared.obstacles import ObstacleField
 from shared.scenario import Obstacle, PlannerParams, load_scenario
-from tests.conftest import SCENARIOS
+from tests.conftest import SCENARIOS, gate_scenario
 
 
 def batch(start, goal, obstacles, k_att=1.0, k_rep=0.8, repulsion="paper") -> ApfBatch:
@@ -27,7 +27,7 @@ def test_repulsion_inside_r_apf_matches_the_paper() -> None:
 
 
 def test_runs_in_a_batch_are_independent() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     other = load_scenario(SCENARIOS / "cluttered.yaml")
     field = ObstacleField.from_runs([sc.obstacles, other.obstacles])
     b = ApfBatch(np.array([sc.start, other.start]), np.array([sc.goal, other.goal]), field,
@@ -43,7 +43,7 @@ def test_runs_in_a_batch_are_independent() -> None:
 
 
 def test_leader_waits_for_start_then_moves_at_speed_and_reaches_goal() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     leader = ApfLeader(sc)
     assert leader.step(0.01).phase == "idle"
     np.testing.assert_allclose(leader.position, sc.start)
@@ -133,7 +133,7 @@ def test_a_path_preview_reuses_what_is_still_ahead_and_stays_the_fields_path() -
 
 
 def test_a_leader_off_its_previewed_path_or_a_moved_pole_gets_a_fresh_plan() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     leader = ApfLeader(sc)
     leader.preview()
     leader.preview()

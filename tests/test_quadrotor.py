@@ -7,9 +7,8 @@ import pytest
 
 from services.radio_bridge.quadrotor import QuadrotorParams, so_rpy_derivatives
 from services.radio_bridge.sim_backend import FLYING, SimDrones
-from shared.scenario import load_scenario
 from swarmpath.offline.runner import OfflineBatch
-from tests.conftest import SCENARIOS
+from tests.conftest import gate_scenario
 
 
 def test_derivatives_agree_with_drone_models() -> None:
@@ -109,5 +108,5 @@ def test_tilt_and_thrust_stay_within_limits_and_estop_drops() -> None:
 
 
 def test_the_paper_scenario_flies_on_the_quadrotor_model() -> None:
-    summary = OfflineBatch([load_scenario(SCENARIOS / "gate.yaml")], model="quadrotor").run()[0].summary
+    summary = OfflineBatch([gate_scenario()], model="quadrotor").run()[0].summary
     assert summary["reached_goal"] and summary["collisions"] == 0

@@ -9,9 +9,8 @@ import numpy as np
 from services.radio_bridge.node import STOP_REASON, RadioNode
 from services.radio_bridge.sim_backend import SimBackend, SimDrones
 from shared import messages as m
-from shared.scenario import load_scenario
-from tests.conftest import SCENARIOS
-from tests.fake_context import fake_context
+from tests.conftest import gate_scenario
+from tests.support.fake_context import fake_context
 
 DT = 0.01
 
@@ -20,7 +19,7 @@ class Flight:
     """A radio node on a fake bus with a clock of our own; the test plays the mocap and the followers."""
 
     def __init__(self, backend: type[SimBackend] = SimBackend) -> None:
-        self.scenario = load_scenario(SCENARIOS / "gate.yaml")
+        self.scenario = gate_scenario()
         self.ctx, self.bus = fake_context("radio", self.scenario)
         sc = self.scenario
         self.sim = SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude)

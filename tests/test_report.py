@@ -7,7 +7,7 @@ from pathlib import Path
 
 from shared.keys import Keys
 from shared.mcap_writer import McapRecorder
-from tests.conftest import SCENARIOS, run_cli
+from tests.conftest import SCENARIOS, gate_scenario, run_cli
 
 
 def test_report_matches_the_experiment_and_a_flight_has_no_error_against_itself(tmp_path: Path) -> None:
@@ -47,10 +47,9 @@ def test_a_run_stopped_as_it_started_has_no_pair_distance_and_no_collision() -> 
     """No sample after the start (Ctrl-C at once): nothing measured, so nothing reported as 0 m apart."""
     import numpy as np
 
-    from shared.scenario import load_scenario
     from swarmpath.analysis.summary import Trajectories, format_summary, summarize
 
     empty = Trajectories(ids=["cf1", "cf2", "cf3", "cf4"], times=np.zeros(0), positions=np.zeros((4, 0, 3)))
-    summary = summarize(empty, load_scenario(SCENARIOS / "gate.yaml"))
+    summary = summarize(empty, gate_scenario())
     assert summary["collisions"] == 0 and summary["pairs"] == {} and summary["reached_goal"] is False
     assert "0 collision(s)" in format_summary({**summary, "recording": "r.mcap"})

@@ -17,7 +17,7 @@ from shared import messages as m
 from shared.mcap_reader import read_records
 from swarmpath.live.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
-from tests.zenoh_helpers import Liveliness, open_session
+from tests.support.zenoh_helpers import Liveliness, open_session
 
 
 def processes_mentioning(text: str) -> list[int]:

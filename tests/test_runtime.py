@@ -10,7 +10,7 @@ import msgpack
 
 from shared import messages as m
 from swarmpath.live.processes import ProcessGroup
-from tests.zenoh_helpers import Liveliness, open_session, query_status, wait_until
+from tests.support.zenoh_helpers import Liveliness, open_session, query_status, wait_until
 
 
 def test_planner_ready_status_bad_input_and_clean_shutdown(router: str, gate_path) -> None:

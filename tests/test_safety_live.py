@@ -11,7 +11,7 @@ from shared import messages as m
 from shared.scenario import load_scenario
 from swarmpath.live.processes import ProcessGroup
 from tests.conftest import SCENARIOS
-from tests.zenoh_helpers import Liveliness, open_session, wait_until
+from tests.support.zenoh_helpers import Liveliness, open_session, wait_until
 
 
 def test_a_50_m_per_s_feed_forward_does_not_fly_a_live_drone_out_of_the_arena(router: str) -> None:

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from shared.scenario import ScenarioError, load_scenario
-from tests.conftest import SCENARIOS, run_cli
+from tests.conftest import SCENARIOS, gate_scenario, run_cli
 
 GOOD = {
     "name": "t", "drones": 4, "altitude": 1.0, "start": [-3.0, 1.5], "goal": [2.0, -1.5],
@@ -32,14 +32,14 @@ def test_shipped_scenarios_load(name: str) -> None:
 
 
 def test_gate_matches_the_paper() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     assert [o.center for o in sc.obstacles] == [(-0.12, 0.65), (-0.88, -0.65)]
     assert sc.start == (-3.0, 1.5) and sc.goal == (2.0, -1.5)
     assert (sc.impedance.mass, sc.impedance.damping, sc.impedance.stiffness) == (1.9, 12.6, 20.88)
 
 
 def test_formation_slots_follow_the_documented_formula() -> None:
-    sc = load_scenario(SCENARIOS / "gate.yaml")
+    sc = gate_scenario()
     slots = sc.slot_offsets()
     np.testing.assert_allclose(slots[0], [-0.6, 0.0, 0.0], atol=1e-12)   # a = 0
     np.testing.assert_allclose(slots[1], [0.0, 0.6, 0.0], atol=1e-12)    # a = pi/2: (-R cos a, R sin a)

@@ -23,7 +23,7 @@ from swarmpath.live.router import READY_LINE
 from swarmpath.secure.acl import ROLES, SERVICE_ROLES
 from swarmpath.secure.certificates import check_certificates, init
 from tests.conftest import ROOT, SCENARIOS, run_cli
-from tests.zenoh_helpers import Liveliness, query_status, wait_until
+from tests.support.zenoh_helpers import Liveliness, query_status, wait_until
 
 GATE = SCENARIOS / "gate.yaml"
 

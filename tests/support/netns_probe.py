@@ -1,9 +1,9 @@
 """A Zenoh session run inside a network namespace for the multi-host test (the test process itself stays in
 the host's namespace, where no address of the test's lab exists).
 
-    python -m tests.netns_probe count CONFIG KEY SECONDS     print how many samples KEY brought, as JSON
-    python -m tests.netns_probe put CONFIG KEY N             publish N valid setpoints (or poses, frames) on KEY
-    python -m tests.netns_probe states CONFIG SECONDS N STATE
+    python -m tests.support.netns_probe count CONFIG KEY SECONDS     print how many samples KEY brought, as JSON
+    python -m tests.support.netns_probe put CONFIG KEY N             publish N valid setpoints (or poses, frames) on KEY
+    python -m tests.support.netns_probe states CONFIG SECONDS N STATE
                                 print each drone's last status, as JSON, once N drones were heard in STATE
                                 (or SECONDS passed)
 

@@ -3,7 +3,7 @@
 and sends commander, high-level, external-pose and supervisor packets. The drones are our simulator
 (``SimDrones``, point model); their ground truth goes out on ``{ns}/sim/truth`` for the sim mocap source.
 
-    python -m tests.fake_crazyflie --scenario S.yaml --ports 19850,19851,... --connect ROUTER --report OUT.json
+    python -m tests.support.fake_crazyflie --scenario S.yaml --ports 19850,19851,... --connect ROUTER --report OUT.json
 
 On SIGTERM it writes ``--report``: per drone what it received (take-offs, landings, full-state setpoints,
 external poses, parameters, notify-stops before high-level commands, emergency stops, arming). SIGUSR1
