@@ -36,6 +36,7 @@ from typing import Protocol, TypeVar
 import zenoh
 
 from shared import messages as m
+from shared.argparsing import OneLineParser
 from shared.clock import wall_ns
 from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys, Topic
@@ -341,9 +342,10 @@ class Node(Protocol):
     def run(self) -> None: ...
 
 
-def service_parser(description: str, scenario_required: bool = True) -> argparse.ArgumentParser:
-    """An argument parser with the flags every service shares."""
-    parser = argparse.ArgumentParser(description=description)
+def service_parser(description: str, scenario_required: bool = True,
+                   prog: str | None = None) -> argparse.ArgumentParser:
+    """An argument parser with the flags every service shares; ``prog``: its command (``swarmpath-radio``)."""
+    parser = OneLineParser(prog=prog, description=description)
     parser.add_argument("--scenario", required=scenario_required, metavar="FILE.yaml",
                         help="scenario file (arena, obstacles, drones, parameters)")
     parser.add_argument("--instance", default="main", help="instance name for liveliness and status")

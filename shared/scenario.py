@@ -124,12 +124,13 @@ class MocapParams:
               "dropout_burst": (1, 10_000), "seed": (0, 2**32 - 1)}
 
     def __post_init__(self) -> None:
-        if not 0 < self.rate_hz <= 1000:
-            raise ValueError("rate_hz must be in (0, 1000]")
-        if self.noise_m < 0 or self.latency_s < 0:
-            raise ValueError("noise_m and latency_s must not be negative")
-        if not 0 <= self.dropout_prob <= 1 or self.dropout_burst < 1:
-            raise ValueError("dropout_prob must be in [0, 1] and dropout_burst at least 1")
+        """The scenario's bounds hold however the parameters were made (a file, a flag, ``replace``)."""
+        for name, (lo, hi) in self.bounds.items():
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                raise ValueError(f"mocap {name} must be in [{_number(lo)}, {_number(hi)}], got {_number(value)}")
+        if self.dropout_burst != int(self.dropout_burst) or self.seed != int(self.seed):
+            raise ValueError("mocap dropout_burst and seed must be whole numbers")
 
 
 @dataclass(frozen=True)
@@ -266,6 +267,11 @@ class _Reader:
             return self.number(f"{path}.{k}", v, positive=positive, minimum=lo, maximum=hi)
 
         return cls(**{k: read(k, v) for k, v in raw.items()})
+
+
+def _number(value: float) -> str:
+    """A bound or a value as a person writes it: ``1000``, ``0.5``, ``4294967295``."""
+    return str(value) if isinstance(value, int) else f"{value:g}"
 
 
 def _short(value: Any, limit: int = 60) -> str:

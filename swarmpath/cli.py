@@ -17,10 +17,11 @@
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import os
 import sys
+
+from shared.argparsing import OneLineParser
 
 SERVICES = {
     "planner": "services.planner.__main__",
@@ -68,10 +69,10 @@ def _dispatch(argv: list[str]) -> int:
     if argv and argv[0] in COMMANDS:  # import only what the command needs: start-up time counts
         module_name, add_args, run, help_text = COMMANDS[argv[0]]
         module = importlib.import_module(module_name)
-        parser = argparse.ArgumentParser(prog=f"swarmpath {argv[0]}", description=help_text)
+        parser = OneLineParser(prog=f"swarmpath {argv[0]}", description=help_text)
         getattr(module, add_args)(parser)
         return getattr(module, run)(parser.parse_args(argv[1:]))
-    parser = argparse.ArgumentParser(prog="swarmpath", description="SwarmPath: APF leader + impedance swarm",
+    parser = OneLineParser(prog="swarmpath", description="SwarmPath: APF leader + impedance swarm",
                                      epilog="run 'swarmpath COMMAND -h' for a command's flags")
     sub = parser.add_subparsers(dest="subcommand", required=True, metavar="COMMAND")
     for name, (*_, help_text) in COMMANDS.items():

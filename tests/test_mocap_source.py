@@ -232,3 +232,14 @@ def test_a_frame_the_bridge_cannot_read_ends_the_source_with_one_line() -> None:
     assert len(source.frames(time.time_ns())) == 1  # the good frame still comes out ...
     with pytest.raises(SourceError, match="cannot read"):
         source.frames(time.time_ns())  # ... then the error
+
+
+@pytest.mark.parametrize(("flag", "said"), [("--noise=5", "mocap noise_m must be in [0, 1], got 5"),
+                                            ("--seed=-1", "mocap seed must be in [0, 4294967295], got -1"),
+                                            ("--rate=0.5", "mocap rate_hz must be in [1, 1000], got 0.5")])
+def test_a_flag_beyond_the_scenario_s_bounds_is_one_line_before_any_session(flag: str, said: str) -> None:
+    result = subprocess.run([sys.executable, "-m", "services.mocap_bridge", "--scenario", str(SCENARIOS / "gate.yaml"),
+                             flag, "--connect", "tcp/127.0.0.1:9"], cwd=ROOT, capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 2 and result.stderr == f"swarmpath-mocap: {said} (see swarmpath-mocap -h)\n", \
+        result.stderr

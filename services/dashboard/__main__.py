@@ -15,7 +15,7 @@ MB = 1024 * 1024
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = service_parser("SwarmPath dashboard and recorder", scenario_required=False)
+    parser = service_parser("SwarmPath dashboard and recorder", prog="swarmpath-dashboard", scenario_required=False)
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default %(default)s)")
     parser.add_argument("--port", type=int, default=8080, help="HTTP port (default %(default)s)")
     parser.add_argument("--allowed-host", action="append", default=[], metavar="NAME",

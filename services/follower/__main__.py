@@ -10,7 +10,7 @@ from shared.runtime import run_service, service_parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = service_parser("SwarmPath impedance follower")
+    parser = service_parser("SwarmPath impedance follower", prog="swarmpath-follower")
     parser.add_argument("--drones", metavar="ID[,ID...]", help="drones this process serves (default: all)")
     args = parser.parse_args(argv)
     drone_ids: list[str] | None = None

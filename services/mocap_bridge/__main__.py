@@ -12,10 +12,12 @@ from services.mocap_bridge.registry import SOURCES
 from services.mocap_bridge.source import SourceError
 from shared.keys import check_name, group_instance
 from shared.runtime import run_service, service_parser
+from shared.scenario import MocapParams
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = service_parser("SwarmPath motion-capture bridge (effects default to the scenario's mocap options)")
+    parser = service_parser("SwarmPath motion-capture bridge (effects default to the scenario's mocap options)",
+                            prog="swarmpath-mocap")
     parser.add_argument("--source", choices=sorted(SOURCES), default="sim", help="pose source (default %(default)s)")
     parser.add_argument("--type", choices=TYPES, help="motion-capture system (with --source motioncapture)")
     parser.add_argument("--hostname", help="motion-capture server address (with --source motioncapture)")
@@ -40,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
     flags = {k: getattr(args, k) for k in ("rate_hz", "noise_m", "latency_s", "dropout_prob", "dropout_burst", "seed")
              if getattr(args, k) is not None}
+    try:  # the scenario's own bounds, before any session: each field is bounded on its own
+        dataclasses.replace(MocapParams(), **flags)
+    except ValueError as exc:
+        parser.error(str(exc))
 
     def make(ctx):
         effects = dataclasses.replace(ctx.scenario.mocap, **flags)  # raises ValueError on bad values

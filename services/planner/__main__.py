@@ -9,7 +9,7 @@ from shared.runtime import run_service, service_parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = service_parser("SwarmPath APF virtual leader").parse_args(argv)
+    args = service_parser("SwarmPath APF virtual leader", prog="swarmpath-planner").parse_args(argv)
     return run_service("planner", args, PlannerNode)
 
 

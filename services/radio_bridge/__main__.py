@@ -12,7 +12,7 @@ from shared.runtime import run_service, service_parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = service_parser("SwarmPath radio bridge")
+    parser = service_parser("SwarmPath radio bridge", prog="swarmpath-radio")
     parser.add_argument("--backend", choices=sorted(BACKENDS), default="sim",
                         help="drone backend (default %(default)s)")
     parser.add_argument("--model", choices=MODELS, default="point",

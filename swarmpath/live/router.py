@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 
+from shared.argparsing import OneLineParser
 from shared.runtime import add_realtime_arg, enter_realtime, setup_logging, stop_on_signals
 from shared.zenoh_config import DEFAULT_ROUTER, ZenohConfigError, listen_endpoints, open_session, zenoh_config
 
@@ -12,7 +12,7 @@ READY_LINE = "swarmpath-router: ready"
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="swarmpath router", description="Run a Zenoh router.")
+    parser = OneLineParser(prog="swarmpath router", description="Run a Zenoh router.")
     parser.add_argument("--listen", action="append", metavar="ENDPOINT",
                         help=f"endpoint to listen on, repeatable (default: the config file's, else {DEFAULT_ROUTER})")
     parser.add_argument("--connect", action="append", metavar="ENDPOINT", help="other routers to connect to")
