@@ -17,6 +17,7 @@ def load_processes() -> list[str]:
 def test_the_gate_holds_beside_a_sweep_on_every_core_and_the_load_is_gone_after() -> None:
     flight = fly_beside("sweep")
     t = flight.timing
+    assert t, f"the flight gave no timing: {flight}"
     print(f"beside a sweep: exit {flight.code}, setpoint p99 {1e3 * t['setpoint_latency_p99_s']:.1f} ms, pose p99 "
           f"{1e3 * t['pose_latency_p99_s']:.1f} ms, longest gaps {1e3 * t['setpoint_gap_max_s']:.0f} / "
           f"{1e3 * t['pose_gap_max_s']:.0f} ms, {flight.steal:.0%} of the CPU stolen by the hypervisor")

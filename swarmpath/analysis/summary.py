@@ -58,71 +58,85 @@ def acted_on(msg: m.Message, log_time_ns: int, rule: FreshnessRule = MESSAGE_RUL
     return rule.problem(msg.stamp_ns + skew_ns, log_time_ns) is None
 
 
+class _MissionReader:
+    """Reads one recording's records in order: the mission window from the commands, the drones' safety
+    reasons from their statuses, their positions from frames and per-drone poses; each message judged as
+    its receivers judged it (on the recorder's clock, per sender)."""
+
+    def __init__(self, scenario: Scenario, keys: Keys) -> None:
+        self.keys = keys
+        self.ids = list(scenario.drone_ids)
+        self.frames: dict[int, dict[str, tuple[float, ...]]] = defaultdict(dict)
+        self.start_ns: int | None = None
+        self.land_ns: int | None = None
+        self.reasons: dict[str, list[tuple[int, str]]] = {d: [] for d in scenario.drone_ids}
+        self.clocks = SenderClocks()
+
+    def _skew(self, topic: str, msg: m.Message, log_time_ns: int) -> int:
+        return self.clocks.skew_ns(topic, msg.stamp_ns, log_time_ns)
+
+    def read(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        """Take one record (a payload no message decodes from is passed over)."""
+        try:
+            if topic == self.keys.cmd:
+                self._command(topic, m.decode(m.Command, data), log_time_ns)
+                return
+            parsed = self.keys.drone_topic(topic)
+            if parsed is not None and parsed[1] == "status" and parsed[0] in self.reasons:
+                self._status(parsed[0], topic, m.decode(m.DroneStatus, data), log_time_ns)
+            elif parsed is None and topic.endswith("/frame"):
+                self._poses(topic, m.decode(m.MocapFrame, data).poses(), log_time_ns)
+            elif parsed is not None and parsed[1] == "pose":  # per-drone poses (mocap --per-drone-poses)
+                self._poses(topic, [(parsed[0], m.decode(m.Pose, data))], log_time_ns)
+        except m.DecodeError:
+            return
+
+    def _command(self, topic: str, cmd: m.Command, log_time_ns: int) -> None:
+        if not acted_on(cmd, log_time_ns, COMMAND_RULE, self._skew(topic, cmd, log_time_ns)):
+            return
+        if cmd.command == m.MissionCommand.START and self.start_ns is None:
+            self.start_ns = cmd.stamp_ns
+        elif cmd.command in (m.MissionCommand.LAND, m.MissionCommand.ESTOP) and self.start_ns is not None \
+                and self.land_ns is None:
+            self.land_ns = cmd.stamp_ns
+
+    def _status(self, drone_id: str, topic: str, status: m.DroneStatus, log_time_ns: int) -> None:
+        if not acted_on(status, log_time_ns, skew_ns=self._skew(topic, status, log_time_ns)):
+            return
+        seen = self.reasons[drone_id]
+        if status.reason.startswith(m.SAFETY_REASON_PREFIX) and (not seen or seen[-1][1] != status.reason):
+            seen.append((status.stamp_ns, status.reason))
+
+    def _poses(self, topic: str, poses: list[tuple[str, m.Pose]], log_time_ns: int) -> None:
+        for drone_id, pose in poses:
+            if acted_on(pose, log_time_ns, skew_ns=self._skew(topic, pose, log_time_ns)):
+                self.frames[pose.stamp_ns][drone_id] = pose.position
+
+    def result(self) -> tuple[Trajectories, int | None, SafetyEvents]:
+        """The positions of the stamps at which every drone was seen, in the mission window; the events."""
+        ids, frames, start_ns, land_ns = self.ids, self.frames, self.start_ns, self.land_ns
+        stamps = sorted(s for s, frame in frames.items() if all(d in frame for d in ids))
+        if start_ns is not None:
+            stamps = [s for s in stamps if s >= start_ns and (land_ns is None or s <= land_ns)]
+        positions = np.array([[frames[s][d] for s in stamps] for d in ids], dtype=float).reshape(
+            len(ids), len(stamps), 3)
+        origin = start_ns if start_ns is not None else (stamps[0] if stamps else 0)
+        times = (np.array(stamps, dtype=np.int64) - origin) / NS_PER_S
+        events = {d: [{"time_s": round((t - origin) / NS_PER_S, 3), "reason": r[len(m.SAFETY_REASON_PREFIX):]}
+                      for t, r in seen] for d, seen in self.reasons.items()}
+        return Trajectories(ids, times, positions), start_ns, events
+
+
 def load_mission(path: str | Path, scenario: Scenario,
                  namespace: str = "swarm") -> tuple[Trajectories, int | None, SafetyEvents]:
     """Trajectories in the mission window, the start command's stamp [ns] (None if never started),
     and each drone's safety events (status reasons from the radio bridge's safety rules)."""
-    keys = Keys(namespace)
-    frames: dict[int, dict[str, tuple[float, ...]]] = defaultdict(dict)
-    start_ns: int | None = None
-    land_ns: int | None = None
-    reasons: dict[str, list[tuple[int, str]]] = {d: [] for d in scenario.drone_ids}
     from shared.mcap_reader import read_records  # here: an offline experiment never reads a recording
 
-    clocks = SenderClocks()  # judged as the receivers judged them: on the recorder's clock, per sender
+    reader = _MissionReader(scenario, Keys(namespace))
     for rec in read_records(path):
-        if rec.topic == keys.cmd:
-            try:
-                cmd = m.decode(m.Command, rec.data)
-            except m.DecodeError:
-                continue
-            skew = clocks.skew_ns(rec.topic, cmd.stamp_ns, rec.log_time_ns)
-            if not acted_on(cmd, rec.log_time_ns, COMMAND_RULE, skew):
-                continue
-            if cmd.command == "start" and start_ns is None:
-                start_ns = cmd.stamp_ns
-            elif cmd.command in ("land", "estop") and start_ns is not None and land_ns is None:
-                land_ns = cmd.stamp_ns
-            continue
-        parsed = keys.drone_topic(rec.topic)
-        if parsed is not None and parsed[1] == "status" and parsed[0] in reasons:
-            try:
-                status = m.decode(m.DroneStatus, rec.data)
-            except m.DecodeError:
-                continue
-            if not acted_on(status, rec.log_time_ns, skew_ns=clocks.skew_ns(rec.topic, status.stamp_ns,
-                                                                              rec.log_time_ns)):
-                continue
-            seen = reasons[parsed[0]]
-            if status.reason.startswith(m.SAFETY_REASON_PREFIX) and (not seen or seen[-1][1] != status.reason):
-                seen.append((status.stamp_ns, status.reason))
-            continue
-        if parsed is None and rec.topic.endswith("/frame"):
-            try:
-                frame = m.decode(m.MocapFrame, rec.data)
-            except m.DecodeError:
-                continue
-            poses = frame.poses()
-        elif parsed is not None and parsed[1] == "pose":  # per-drone poses (mocap --per-drone-poses)
-            try:
-                poses = [(parsed[0], m.decode(m.Pose, rec.data))]
-            except m.DecodeError:
-                continue
-        else:
-            continue
-        for drone_id, pose in poses:
-            if acted_on(pose, rec.log_time_ns, skew_ns=clocks.skew_ns(rec.topic, pose.stamp_ns, rec.log_time_ns)):
-                frames[pose.stamp_ns][drone_id] = pose.position
-    ids = list(scenario.drone_ids)
-    stamps = sorted(s for s, frame in frames.items() if all(d in frame for d in ids))
-    if start_ns is not None:
-        stamps = [s for s in stamps if s >= start_ns and (land_ns is None or s <= land_ns)]
-    positions = np.array([[frames[s][d] for s in stamps] for d in ids], dtype=float).reshape(len(ids), len(stamps), 3)
-    origin = start_ns if start_ns is not None else (stamps[0] if stamps else 0)
-    times = (np.array(stamps, dtype=np.int64) - origin) / NS_PER_S
-    events = {d: [{"time_s": round((t - origin) / NS_PER_S, 3), "reason": r[len(m.SAFETY_REASON_PREFIX):]}
-                  for t, r in seen] for d, seen in reasons.items()}
-    return Trajectories(ids, times, positions), start_ns, events
+        reader.read(rec.topic, rec.data, rec.log_time_ns)
+    return reader.result()
 
 
 def _path_samples(times: np.ndarray) -> np.ndarray:

@@ -299,7 +299,7 @@ def floor(count: int = 2000) -> dict[str, float]:
 
     procs = ProcessGroup()
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    root = str(Path(__file__).resolve().parent.parent)
+    root = str(Path(__file__).resolve().parents[2])
     try:
         router = procs.start("router", [sys.executable, "-m", "swarmpath", "router", "--listen", endpoint],
                              ready_prefix=READY_LINE)

@@ -18,7 +18,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 KINDS = ("pages", "busy", "sweep", "disk")
 CHROMIUM = Path("/usr/bin/chromium")
 PAGES = 3

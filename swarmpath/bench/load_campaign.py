@@ -21,7 +21,7 @@ from pathlib import Path
 from swarmpath.bench.load import KINDS, start_load, stop_load
 from swarmpath.live.processes import free_port
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 GATE = ROOT / "scenarios" / "gate.yaml"
 LOADS = ("none", *KINDS)
 FLIGHT_TIMEOUT_S = 180.0

@@ -431,40 +431,38 @@ def recording_path(args: argparse.Namespace, scenario: Scenario) -> Path:
     return Path(args.record or f"runs/{scenario.name}-{time.strftime('%Y%m%dT%H%M%S')}.mcap")
 
 
+def refusal(args: argparse.Namespace) -> str | None:
+    """Why ``args`` cannot fly, in one line (said before anything starts), or None."""
+    if args.timeout <= 0 or args.ready_timeout <= 0:
+        return f"--{'timeout' if args.timeout <= 0 else 'ready-timeout'} must be positive"
+    if args.backend == "cflib" and not args.crazyflies:
+        return "--backend cflib needs --crazyflies FILE.yaml"
+    if args.backend == "cflib" and args.mocap is None:
+        return ("real drones need a motion-capture system: --mocap TYPE --mocap-host HOST "
+                "(--mocap sim feeds the simulator's truth, for fakes only)")
+    if args.external:
+        unknown = set(args.external.split(",")) - set(EXTERNAL_SERVICES)
+        if unknown or not args.connect:
+            why = f"unknown service {', '.join(sorted(unknown))}" if unknown else "needs --connect (the lab's router)"
+            return f"--external {args.external}: {why} (services: {', '.join(EXTERNAL_SERVICES)})"
+    if args.secure:
+        if args.zenoh_config:
+            return "--secure and --zenoh-config exclude each other (--secure picks each role's config)"
+        problem = role_files_problem(Path(args.secure), SERVICE_ROLES if args.connect else ("router", *SERVICE_ROLES))
+        if problem:
+            return f"--secure: {problem}"
+    if args.record and Path(args.record).exists():
+        return f"--record {args.record} exists; recordings are never overwritten"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``swarmpath run``; returns the exit code."""
     scenario = load_scenario_or_report(args.scenario, "swarmpath run")
     if scenario is None:
         return EXIT_USAGE
-    if args.timeout <= 0 or args.ready_timeout <= 0:
-        print(f"swarmpath run: --{'timeout' if args.timeout <= 0 else 'ready-timeout'} must be positive",
-              file=sys.stderr)
-        return EXIT_USAGE
-    if args.backend == "cflib" and not args.crazyflies:
-        print("swarmpath run: --backend cflib needs --crazyflies FILE.yaml", file=sys.stderr)
-        return EXIT_USAGE
-    if args.backend == "cflib" and args.mocap is None:
-        print("swarmpath run: real drones need a motion-capture system: --mocap TYPE --mocap-host HOST "
-              "(--mocap sim feeds the simulator's truth, for fakes only)", file=sys.stderr)
-        return EXIT_USAGE
-    if args.external:
-        unknown = set(args.external.split(",")) - set(EXTERNAL_SERVICES)
-        if unknown or not args.connect:
-            why = f"unknown service {', '.join(sorted(unknown))}" if unknown else "needs --connect (the lab's router)"
-            print(f"swarmpath run: --external {args.external}: {why} (services: {', '.join(EXTERNAL_SERVICES)})",
-                  file=sys.stderr)
-            return EXIT_USAGE
-    if args.secure:
-        if args.zenoh_config:
-            print("swarmpath run: --secure and --zenoh-config exclude each other (--secure picks each role's config)",
-                  file=sys.stderr)
-            return EXIT_USAGE
-        problem = role_files_problem(Path(args.secure), SERVICE_ROLES if args.connect else ("router", *SERVICE_ROLES))
-        if problem:
-            print(f"swarmpath run: --secure: {problem}", file=sys.stderr)
-            return EXIT_USAGE
-    if args.record and Path(args.record).exists():
-        print(f"swarmpath run: --record {args.record} exists; recordings are never overwritten", file=sys.stderr)
+    if (why := refusal(args)) is not None:
+        print(f"swarmpath run: {why}", file=sys.stderr)
         return EXIT_USAGE
 
     def interrupted(signum: int, _frame: object) -> None:
