@@ -20,21 +20,9 @@ from shared.scenario import load_scenario
 from swarmpath.live.processes import ProcessGroup, free_port
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.support.campaign import Flight, flight_facts
+from tests.support.courses import short_course
 
 GATE = SCENARIOS / "gate.yaml"
-
-
-SHORT_GOAL = [-1.5, 0.6]
-"""A third of the way from the gate's start to its goal, on the same heading (so the same start slots), before
-the gate: a mission of about 4 s instead of 15."""
-
-
-def short_course(tmp: Path) -> Path:
-    course = yaml.safe_load(GATE.read_text())
-    course["goal"] = SHORT_GOAL
-    path = tmp / "short-gate.yaml"
-    path.write_text(yaml.safe_dump(course))
-    return path
 
 
 class FakeFleet:

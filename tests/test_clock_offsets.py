@@ -15,25 +15,28 @@ import zenoh
 from shared.zenoh_config import zenoh_config
 from swarmpath.live.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
+from tests.support.courses import short_course
 from tests.support.zenoh_helpers import Liveliness
 
 GATE = SCENARIOS / "gate.yaml"
 MODULES = {"mocap": ("services.mocap_bridge", ["--source", "sim"]), "planner": ("services.planner", [])}
 
 
-def _start_offset(procs: ProcessGroup, service: str, router: str, offset_s: float) -> None:
+def _start_offset(procs: ProcessGroup, service: str, router: str, offset_s: float, scenario: Path = GATE) -> None:
     module, extra = MODULES[service]
-    procs.start(service, [sys.executable, "-m", module, "--connect", router, "--scenario", str(GATE), *extra],
+    procs.start(service, [sys.executable, "-m", module, "--connect", router, "--scenario", str(scenario), *extra],
                 env={"SWARMPATH_CLOCK_OFFSET_S": str(offset_s)})
 
 
 @pytest.mark.parametrize(("service", "offset_s"), [("mocap", -0.5), ("planner", +0.5)])
 def test_a_service_half_a_second_off_does_not_trip_the_safety_rules(router: str, tmp_path: Path, service: str,
                                                                    offset_s: float) -> None:
+    """A whole mission (take-off, the course before the gate, landing) with one service's clock off."""
     procs = ProcessGroup()
+    course = short_course(tmp_path)
     try:
-        _start_offset(procs, service, router, offset_s)
-        result = subprocess.run([sys.executable, "-m", "swarmpath", "run", str(GATE), "--connect", router,
+        _start_offset(procs, service, router, offset_s, course)
+        result = subprocess.run([sys.executable, "-m", "swarmpath", "run", str(course), "--connect", router,
                                  "--external", service, "--json", "--record", str(tmp_path / "offset.mcap")],
                                 cwd=ROOT, capture_output=True, text=True, timeout=120)
     finally:
