@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 
-from services.follower.core import FollowerGroup
-from services.follower.node import CATCH_UP_AFTER_S, FollowerNode
+from services.follower.core import CATCH_UP_AFTER_S, FollowerGroup
+from services.follower.node import FollowerNode
 from shared import messages as m
 from tests.conftest import gate_scenario
 from tests.support.fake_context import fake_context

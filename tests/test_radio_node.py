@@ -6,7 +6,8 @@ import time
 
 import numpy as np
 
-from services.radio_bridge.node import STOP_REASON, RadioNode
+from services.radio_bridge.core import STOP_REASON
+from services.radio_bridge.node import RadioNode
 from services.radio_bridge.sim_backend import SimBackend, SimDrones
 from shared import messages as m
 from tests.conftest import gate_scenario

@@ -90,3 +90,35 @@ def test_landed_drones_are_not_watched() -> None:
     assert mon.check(100.0) == []
     mon.set_airborne(100.0, np.array([True]))
     assert [e.action for e in mon.check(100.3)] == [LAND]  # took off without mocap: land at once
+
+
+def test_told_to_stop_the_core_lands_what_is_up_takes_only_an_estop_and_is_over_once_all_are_down() -> None:
+    from services.radio_bridge.core import STOP_LANDING_TIMEOUT_S, STOP_REASON, RadioCore
+    from services.radio_bridge.sim_backend import SimBackend, SimDrones
+    from shared.messages import DroneState, MissionCommand
+    from tests.conftest import gate_scenario
+
+    sc = gate_scenario()
+    backend = SimBackend(SimDrones(list(sc.drone_ids), sc.start_slots(), sc.altitude))
+    core = RadioCore(backend, SafetyLimits(arena=sc.arena))
+    everyone = np.arange(len(sc.drone_ids))
+
+    def tick(now_s: float) -> None:  # the mocap sees every drone where it is
+        core.poses(everyone, backend.truth().positions, None, now_s)
+        core.step(now_s, 0.01)
+
+    t = 0.0
+    tick(t)
+    core.command(MissionCommand.TAKEOFF, ["cf1", "cf2"])
+    while t < 1.0:
+        t += 0.01
+        tick(t)
+    assert core.accepts(MissionCommand.START) and not core.stopping
+    assert core.begin_stop(t) == ["cf1", "cf2"]  # the two in the air, not the two on the floor
+    assert [backend.snapshot(i).reason for i in (0, 1)] == [STOP_REASON, STOP_REASON]
+    assert not core.accepts(MissionCommand.TAKEOFF) and core.accepts(MissionCommand.ESTOP)
+    assert not core.stop_over(t)
+    while not core.stop_over(t) and t < 30.0:
+        t += 0.01
+        tick(t)
+    assert t < STOP_LANDING_TIMEOUT_S and all(s == DroneState.LANDED for s, _ in backend.states())

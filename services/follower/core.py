@@ -76,6 +76,18 @@ is 0.05% of a 100 Hz tick and moves a flight by under 0.1 mm (0.03 mm over the g
 0.3 ms: tests/test_follower_core.py). Offline steps (whole ticks) are multiples of it and unchanged."""
 
 
+CATCH_UP_AFTER_S = 0.1
+"""Waiting leader ticks spanning more than this [s] mean the follower fell behind: it answers the newest only.
+Within it (a tick or two of scheduling jitter) every tick is answered in turn, deterministically."""
+
+
+def fell_behind(stamps_ns: list[int]) -> bool:
+    """Whether leader ticks waiting together, stamped ``stamps_ns`` [ns], span more than ``CATCH_UP_AFTER_S``:
+    the process was starved or stopped, and answering each in turn would keep every setpoint that far behind
+    the leader until the backlog is stale."""
+    return len(stamps_ns) >= 2 and max(stamps_ns) - min(stamps_ns) > CATCH_UP_AFTER_S * NS_PER_S
+
+
 def rounded_step_s(dt: float) -> float:
     """``dt`` [s] to the nearest ``STEP_RESOLUTION_NS``, or ``dt`` itself if that would be no step at all."""
     steps = round(dt * NS_PER_S / STEP_RESOLUTION_NS)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.follower.core import FollowerGroup
+from services.follower.core import FollowerGroup, fell_behind
 from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
@@ -17,9 +17,6 @@ LINK_PERIOD_S = 1.0
 """A drone's link goes out when it changes (leader or which pole), else at least this often [s] (its offset);
 the drones' turns are spread over the period."""
 WAIT_S = 0.05
-CATCH_UP_AFTER_S = 0.1
-"""Waiting leader ticks spanning more than this [s] mean the follower fell behind: it answers the newest only.
-Within it (a tick or two of scheduling jitter) every tick is answered in turn, deterministically."""
 
 
 class FollowerNode:
@@ -137,8 +134,7 @@ class FollowerNode:
         stale. Then only the newest tick the group accepts is answered, one step spanning the skipped ones (at
         most ``MAX_STEP_S``), and they count as loop overruns; a newest tick refused (forged, out of order)
         leaves the one before it to act on."""
-        stamps = [leader.stamp_ns for leader, _ in ticks]
-        if len(ticks) < 2 or max(stamps) - min(stamps) <= CATCH_UP_AFTER_S * NS_PER_S:
+        if not fell_behind([leader.stamp_ns for leader, _ in ticks]):
             for tick in ticks:
                 self._on_leader(*tick)
             return

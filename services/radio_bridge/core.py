@@ -17,12 +17,16 @@ import numpy as np
 
 from services.radio_bridge.backend import DroneBackend
 from services.radio_bridge.safety import ADJUST, HOLD, HOLD_AT, LAND, SafetyEvent, SafetyLimits, SafetyMonitor
-from shared.messages import IDENTITY_QUATERNION, MissionCommand
+from shared.messages import IDENTITY_QUATERNION, DroneState, MissionCommand
 from shared.messages import SAFETY_REASON_PREFIX as REASON_PREFIX
 from shared.scenario import Arena
 
 GROUND_Z_TOLERANCE_M = 0.15
 MAX_GROUND_TILT_DEG = 30.0
+STOP_LANDING_TIMEOUT_S = 20.0
+"""Longest the bridge keeps landing its drones after it is told to stop [s] (docs/safety.md: a landing from
+2 m takes about 8 s)."""
+STOP_REASON = f"{REASON_PREFIX}radio bridge stopping, landing"
 EventSink = Callable[[str, str, float], None]
 """Called with (drone id, reason, time [s]) when a safety rule changes what a drone does or why."""
 
@@ -41,6 +45,31 @@ class RadioCore:
         self.last_position = np.full((count, 3), np.nan)
         """Each drone's last fresh mocap position [m, world] (NaN: none yet)."""
         self.last_orientation = np.tile(np.array(IDENTITY_QUATERNION), (count, 1))
+        self.stop_deadline_s: float | None = None
+        """Set once the bridge is told to stop: it lands what is up and exits once all are down, or then [s]."""
+
+    @property
+    def stopping(self) -> bool:
+        return self.stop_deadline_s is not None
+
+    def accepts(self, name: str) -> bool:
+        """Whether command ``name`` is carried out: while stopping (landing before exit) only an emergency stop."""
+        return not self.stopping or name == MissionCommand.ESTOP
+
+    def begin_stop(self, now_s: float) -> list[str]:
+        """Told to stop at ``now_s`` [s]: land every drone in the air and not landing yet; those drones' ids."""
+        self.stop_deadline_s = now_s + STOP_LANDING_TIMEOUT_S
+        airborne = self.drones.airborne()
+        up = [d for i, d in enumerate(self.drones.ids) if airborne[i]
+              and self.drones.snapshot(i).state != DroneState.LANDING]
+        if up:
+            self.command(MissionCommand.LAND, up, STOP_REASON)
+        return up
+
+    def stop_over(self, now_s: float) -> bool:
+        """Once stopping: True when every drone is down or the landing time is up."""
+        return not self.drones.airborne().any() or (self.stop_deadline_s is not None
+                                                    and now_s > self.stop_deadline_s)
 
     def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
         """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty); a take-off only for drones
@@ -112,6 +141,6 @@ class RadioCore:
         elif event.action == HOLD_AT:
             self.drones.hold(drone_id, event.reason, at=event.target)
         elif event.action == LAND:
-            self.drones.command("land", [drone_id], event.reason)
+            self.drones.command(MissionCommand.LAND, [drone_id], event.reason)
         else:
             self.drones.set_reason(event.drone, event.reason)

@@ -25,9 +25,6 @@ from shared.turns import Turns
 STATUS_PERIOD_S = 1.0
 """A drone's status goes out when its state or reason changes, else at least this often [s] (its battery and
 link readings); the drones' turns are spread over the period, not sent in one burst."""
-STOP_LANDING_TIMEOUT_S = 20.0
-"""Longest the bridge keeps landing its drones after a stop signal [s] (a landing from 2 m takes ~8 s)."""
-STOP_REASON = f"{m.SAFETY_REASON_PREFIX}radio bridge stopping, landing"
 
 
 NOT_READY_LOG_PERIOD_S = 5.0
@@ -104,7 +101,6 @@ class RadioNode:
         ctx.measure("setpoint", "pose")
         self.truth_out = ctx.outlet(ctx.keys.sim_truth) if backend.truth() is not None else None
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
-        self.stopping = False
         self._not_ready_logged_s = -1e9
         self._status_turns = Turns(len(backend.ids), STATUS_PERIOD_S)
         self._previous: list[tuple[str, str] | None] = [None] * len(backend.ids)  # the first tick tells all
@@ -132,7 +128,7 @@ class RadioNode:
             cmd = self.ctx.decode_fresh(m.Command, payload, key, self.command_rule, now_ns)
             if cmd is None:
                 continue
-            if self.stopping and cmd.command != m.MissionCommand.ESTOP:
+            if not self.core.accepts(cmd.command):
                 continue  # landing before exit: only an emergency stop may still change that
             self.ctx.log.info("command %s %s", cmd.command, ",".join(cmd.drones)[:200] or "all")
             self.core.command(cmd.command, cmd.drones)
@@ -188,14 +184,11 @@ class RadioNode:
             self.ctx.log.info("not ready yet: %s", self.ctx.waiting_for)
 
     def _land_all_before_stopping(self) -> bool:
-        """Called once stopping: land every drone still up; True if there are any."""
-        self.stopping = True
-        up = [d for i, d in enumerate(self.drones.ids) if self.drones.airborne()[i]
-              and self.drones.snapshot(i).state != m.DroneState.LANDING]
+        """Called once stopping: land every drone still up; True if any is in the air."""
+        up = self.core.begin_stop(time.monotonic())
         if up:
             self.ctx.log.warning("stopping with %d drone(s) in the air: landing them first "
                                  "(signal again to stop at once)", len(up))
-            self.core.command("land", up, STOP_REASON)
         return bool(self.drones.airborne().any())
 
     def tick(self, now_s: float, now_ns: int, dt: float) -> None:
@@ -214,21 +207,16 @@ class RadioNode:
     def run(self) -> None:
         loop = RateLoop(self.rate_hz, self.ctx)
         last = time.monotonic()
-        stop_deadline: float | None = None
         while True:
-            if stop_deadline is None:
-                if not loop.sleep():
-                    if not self._land_all_before_stopping():
-                        break
-                    stop_deadline = time.monotonic() + STOP_LANDING_TIMEOUT_S
-            else:
-                airborne = bool(self.drones.airborne().any())
-                if not airborne or not loop.sleep(self.ctx.stop.forced) or time.monotonic() > stop_deadline:
-                    if airborne:
-                        self.ctx.log.error("exiting with drones still in the air")
-                    else:
-                        self.ctx.log.info("every drone is down")
+            if not self.core.stopping:
+                if not loop.sleep() and not self._land_all_before_stopping():
                     break
+            elif self.core.stop_over(time.monotonic()) or not loop.sleep(self.ctx.stop.forced):
+                if self.drones.airborne().any():
+                    self.ctx.log.error("exiting with drones still in the air")
+                else:
+                    self.ctx.log.info("every drone is down")
+                break
             now = time.monotonic()
             self.tick(now, wall_ns(), now - last)
             last = now

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from services.radio_bridge.node import STOP_LANDING_TIMEOUT_S
+from services.radio_bridge.core import STOP_LANDING_TIMEOUT_S
 from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
