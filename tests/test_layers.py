@@ -66,5 +66,22 @@ def test_the_architecture_doc_lists_the_contracts_make_test_checks() -> None:
     assert shown == contracts_text(), "regenerate it: .venv/bin/python -m tests.test_layers"
 
 
+def test_every_backend_and_source_the_registries_name_is_there_and_run_offers_them_all() -> None:
+    import argparse
+
+    from services.mocap_bridge.motioncapture_source import TYPES
+    from services.mocap_bridge.registry import SOURCES
+    from services.radio_bridge.registry import BACKENDS, backend_factory
+    from services.radio_bridge.sim_backend import MODELS
+    from swarmpath.live.run import add_run_args
+
+    assert all(callable(backend_factory(name)) for name in BACKENDS) and all(map(callable, SOURCES.values()))
+    parser = argparse.ArgumentParser()
+    add_run_args(parser)
+    choices = {a.dest: tuple(a.choices) for a in parser._actions if a.choices}
+    assert set(choices["backend"]) == set(BACKENDS) and choices["model"] == MODELS
+    assert choices["mocap"] == ("sim", *TYPES)
+
+
 if __name__ == "__main__":
     print(contracts_text())

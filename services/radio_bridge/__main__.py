@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 
 from services.radio_bridge.node import RadioNode
-from services.radio_bridge.registry import BACKENDS
+from services.radio_bridge.registry import BACKENDS, backend_factory
 from services.radio_bridge.sim_backend import MODELS
 from shared.runtime import run_service, service_parser
 
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--rate must be within 1..1000 Hz")
 
     def make(ctx):
-        return RadioNode(ctx, BACKENDS[args.backend](ctx.scenario, args), args.rate)
+        return RadioNode(ctx, backend_factory(args.backend)(ctx.scenario, args), args.rate)
 
     return run_service("radio", args, make)
 

@@ -24,7 +24,10 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from services.mocap_bridge.motioncapture_source import TYPES
 from services.radio_bridge.core import STOP_LANDING_TIMEOUT_S
+from services.radio_bridge.registry import BACKENDS
+from services.radio_bridge.sim_backend import MODELS
 from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
@@ -86,12 +89,12 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones-per-follower", type=int, default=0,
                         help=f"drones per follower process (default: 1 up to {AUTO_GROUPING_ABOVE} drones, "
                              f"else {AUTO_GROUP_SIZE})")
-    parser.add_argument("--model", choices=("point", "quadrotor"), default="point",
+    parser.add_argument("--model", choices=MODELS, default="point",
                         help="simulated drone model of the radio bridge (default %(default)s)")
-    parser.add_argument("--backend", choices=("sim", "cflib"), default="sim",
+    parser.add_argument("--backend", choices=sorted(BACKENDS), default="sim",
                         help="drones: simulated, or real Crazyflies through cflib (default %(default)s)")
     parser.add_argument("--crazyflies", metavar="FILE.yaml", help="the fleet file, with --backend cflib")
-    parser.add_argument("--mocap", choices=("sim", "vicon", "optitrack", "qualisys", "vrpn", "mock"),
+    parser.add_argument("--mocap", choices=("sim", *TYPES),
                         help="pose source: the simulator's truth, or a motion-capture system (default: sim with "
                              "--backend sim; real drones need a system named)")
     parser.add_argument("--mocap-host", metavar="HOST", help="the motion-capture server, with --mocap TYPE")
