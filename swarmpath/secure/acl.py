@@ -26,8 +26,9 @@ SERVICE_ROLES = tuple(r for r in ROLES if r != "router")
 PUBLISHES: dict[str, tuple[str, ...]] = {role: tuple(t.pattern for t in TOPICS if role in t.publishers)
                                          for role in SERVICE_ROLES}
 """What each role may publish: the topic table's publishers."""
-READABLE = (*(t.pattern for t in TOPICS if t.readers is None), "alive/**", "svc/**")
-"""What every role may receive: every topic but those only some roles read (setpoints), presence, statuses."""
+READABLE = tuple(t.pattern for t in TOPICS if t.readers is None)
+"""What every role may receive: every topic but those only some roles read (setpoints); and presence and
+statuses (liveliness tokens, status queryables)."""
 RESTRICTED = {t.pattern: t.readers for t in TOPICS if t.readers is not None}
 assert set(RESTRICTED.values()) == {SETPOINT_READERS}, "one restricted set of readers: one 'receive setpoints' rule"
 CONTROL = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query")
@@ -35,7 +36,6 @@ CONTROL = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_qu
 
 def access_control(keys: Keys, common_name: Callable[[str], str]) -> dict:
     """The routers' ``access_control`` section for namespace ``keys.ns``."""
-    ns = keys.ns
     rules = [
         {"id": "routers", "permission": "allow", "flows": ["ingress", "egress"],
          "messages": ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
@@ -44,11 +44,11 @@ def access_control(keys: Keys, common_name: Callable[[str], str]) -> dict:
         {"id": "observe", "permission": "allow", "flows": ["ingress"], "messages": list(CONTROL),
          "key_exprs": [keys.all]},
         {"id": "receive", "permission": "allow", "flows": ["egress"], "messages": ["put", "reply", "liveliness_token"],
-         "key_exprs": [f"{ns}/{k}" for k in READABLE]},
+         "key_exprs": [keys.every(t) for t in TOPICS if t.readers is None] + [keys.alive_all, keys.svc_all]},
         {"id": "learn interest", "permission": "allow", "flows": ["egress"],  # who listens (a publisher needs
          "messages": [*CONTROL, "declare_queryable"], "key_exprs": [keys.all]},  # it to send), never what
         {"id": "receive setpoints", "permission": "allow", "flows": ["egress"], "messages": ["put"],
-         "key_exprs": [f"{ns}/{pattern}" for pattern in RESTRICTED]},
+         "key_exprs": [keys.every(t) for t in TOPICS if t.readers is not None]},
     ]
     subjects = [{"id": role, "cert_common_names": [common_name(role)]} for role in ROLES]
     policies = [{"rules": ["routers"], "subjects": ["router"]}]
@@ -56,7 +56,7 @@ def access_control(keys: Keys, common_name: Callable[[str], str]) -> dict:
         own = f"own {role}"  # a role's processes are the service of that name: {ns}/alive/{role}/{instance}
         rules.append({"id": own, "permission": "allow", "flows": ["ingress"],
                       "messages": ["put", "declare_queryable", "reply", "liveliness_token"],
-                      "key_exprs": [f"{ns}/{k}" for k in PUBLISHES[role]]
+                      "key_exprs": [keys.every(t) for t in TOPICS if role in t.publishers]
                       + [keys.alive(role, "*"), keys.svc_status(role, "*")]})
         allowed = ["observe", "receive", "learn interest", own] + (["receive setpoints"] if role in SETPOINT_READERS
                                                                    else [])
