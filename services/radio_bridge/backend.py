@@ -31,6 +31,21 @@ class DroneSnapshot:
 
 
 @dataclass(frozen=True)
+class Preflight:
+    """One real drone before a flight, as its link says (``swarmpath check``): battery [V] (None: not heard),
+    link quality [0..1] and round trip [s], the supervisor states set, and what is wrong (empty: ready)."""
+
+    drone_id: str
+    uri: str
+    connected: bool
+    battery_v: float | None
+    link_quality: float
+    link_latency_s: float
+    supervisor: tuple[str, ...]
+    problems: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Truth:
     """Ground truth of simulated drones (only a simulator has it): positions [m, world], velocities [m/s, world]."""
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import threading
 import time
 from collections.abc import Sequence
@@ -31,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.radio_bridge.backend import DroneSnapshot, Truth
+from services.radio_bridge.backend import DroneSnapshot, Preflight, Truth
 from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, merge_params, radio_budget
 from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX, DroneState, MissionCommand
 from shared.scenario import Scenario
@@ -49,6 +50,10 @@ ARM_TIMEOUT_S = 2.0
 """How long a take-off waits for the supervisor to report the drone armed [s]."""
 ARMED_BIT = 1
 """``supervisor.info`` bit: the drone is armed (bit 0: can be armed; bit 3: can fly)."""
+SUPERVISOR_BITS = {0: "can be armed", 1: "armed", 2: "auto-arm", 3: "can fly", 4: "flying", 5: "tumbled",
+                   6: "locked", 7: "crashed"}
+BAD_SUPERVISOR_BITS = (5, 6, 7)
+"""Supervisor states a drone must not take off in."""
 SETPOINT_HZ = POSE_HZ = 100.0
 BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
                "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
@@ -324,6 +329,26 @@ class CflibBackend:
     def not_ready(self) -> list[str]:
         """A connected drone whose mocap is not live yet (no pose forwarded, estimator not reset)."""
         return [f"{k.drone.id}: no mocap pose yet" for k in self.links if not k.lost and not k.estimator_reset]
+
+    def preflight(self) -> list[Preflight]:
+        """Per drone, what its link says before a flight (``swarmpath check``): connected, battery against its
+        warning voltage, link, supervisor state, and what is wrong with them."""
+        self.step(0.0)  # notices links silent since they connected
+        report = []
+        for i, link in enumerate(self.links):
+            d, snap = link.drone, self.snapshot(i)
+            bits = link.supervisor
+            problems = [f"not connected ({link.failed or 'link silent'})"] if link.lost else []
+            if not link.lost and not link.battery_v >= d.voltage_warning:
+                problems.append(f"battery {link.battery_v:.2f} V below {d.voltage_warning:.2f} V")
+            problems += [f"supervisor: {SUPERVISOR_BITS[b]}" for b in BAD_SUPERVISOR_BITS
+                         if bits is not None and bits >> b & 1]
+            report.append(Preflight(
+                d.id, d.uri, not link.lost, round(link.battery_v, 3) if math.isfinite(link.battery_v) else None,
+                snap.link_quality, round(snap.link_latency_s, 4),
+                tuple(name for bit, name in SUPERVISOR_BITS.items() if bits is not None and bits >> bit & 1),
+                tuple(problems)))
+        return report
 
     def close(self) -> None:
         for link in self.links:

@@ -15,11 +15,13 @@ import argparse
 import sys
 from collections import deque
 from pathlib import Path
+from typing import Any
 
 from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import RecordingError, read_records
-from shared.scenario import ScenarioError
+from shared.scenario import Scenario, ScenarioError
+from shared.units import NS_PER_S
 from swarmpath.analysis.report import scenario_of
 
 SCENE_PERIOD_NS = 100_000_000
@@ -27,6 +29,93 @@ TRAIL_POINTS = 30
 OBSTACLE_LINK_RGB = (0.23, 0.65, 0.34)
 LEADER_LINK_RGB = (0.6, 0.6, 0.6)
 COLORS = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74)]
+
+
+def _timestamp(fm: Any, ns: int) -> Any:
+    return fm.Timestamp(sec=ns // NS_PER_S, nsec=ns % NS_PER_S)
+
+
+class _Scene:
+    """What the ``/scene`` channel shows at a moment: the scenario's poles and rings, each drone with its trail
+    and its current link, the leader and its planned path; fed the recording's messages in order."""
+
+    def __init__(self, fm: Any, scenario: Scenario) -> None:
+        self.fm = fm
+        height = scenario.arena.max[2]
+        self.poles = [fm.CylinderPrimitive(pose=self.at((*o.center, height / 2)),
+                                           size=fm.Vector3(x=2 * o.radius, y=2 * o.radius, z=height),
+                                           bottom_scale=1.0, top_scale=1.0, color=self.color((0.2, 0.2, 0.2)))
+                      for o in scenario.obstacles]
+        self.rings = [fm.CylinderPrimitive(pose=self.at((*o.center, scenario.altitude)),
+                                           size=fm.Vector3(x=2 * o.r_imp, y=2 * o.r_imp, z=0.01), bottom_scale=1.0,
+                                           top_scale=1.0, color=self.color(OBSTACLE_LINK_RGB, 0.25))
+                      for o in scenario.obstacles]
+        self.centers = {o.name: o.center for o in scenario.obstacles}
+        self.drones = list(scenario.drone_ids)
+        self.trails: dict[str, deque] = {d: deque(maxlen=TRAIL_POINTS) for d in self.drones}
+        self.latest: dict[str, tuple[float, float, float]] = {}
+        self.links: dict[str, m.Link] = {}
+        self.leader: tuple[float, float, float] | None = None
+        self.path: list[tuple[float, float, float]] = []
+
+    def color(self, rgb: tuple[float, float, float], alpha: float = 1.0) -> Any:
+        return self.fm.Color(r=rgb[0], g=rgb[1], b=rgb[2], a=alpha)
+
+    def point(self, p: tuple[float, ...]) -> Any:
+        return self.fm.Point3(x=p[0], y=p[1], z=p[2])
+
+    def at(self, p: tuple[float, ...]) -> Any:
+        fm = self.fm
+        return fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2]), orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0,
+                                                                                             w=1.0))
+
+    def take(self, msg: m.Message, drone_id: str | None) -> list[tuple[str, m.Pose]]:
+        """Note ``msg`` (``drone_id``: the drone of a per-drone key); the drone poses it carries."""
+        poses = msg.poses() if isinstance(msg, m.MocapFrame) else \
+            [(drone_id, msg)] if isinstance(msg, m.Pose) and drone_id else []
+        poses = [(d, pose) for d, pose in poses if d in self.trails]
+        for d, pose in poses:
+            self.latest[d] = pose.position
+            self.trails[d].append(pose.position)
+        if isinstance(msg, m.Link) and drone_id:
+            self.links[drone_id] = msg
+        elif isinstance(msg, m.LeaderState):
+            self.leader = msg.position
+        elif isinstance(msg, m.LeaderPath):
+            self.path = list(msg.points)
+        return poses
+
+    def _drone(self, ts: Any, k: int, d: str) -> Any:
+        fm, rgb = self.fm, COLORS[k % len(COLORS)]
+        lines = [fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.02,
+                                  points=[self.point(p) for p in self.trails[d]], color=self.color(rgb))]
+        link = self.links.get(d)
+        to_pole = link is not None and link.kind == m.LinkKind.OBSTACLE and link.target in self.centers
+        target = (*self.centers[link.target], self.latest[d][2]) if to_pole and link else self.leader
+        if target is not None:
+            lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
+                                          points=[self.point(self.latest[d]), self.point(target)],
+                                          color=self.color(OBSTACLE_LINK_RGB if link and link.kind
+                                                           == m.LinkKind.OBSTACLE else LEADER_LINK_RGB)))
+        return fm.SceneEntity(timestamp=ts, frame_id="world", id=f"drone-{d}", lines=lines,
+                              spheres=[fm.SpherePrimitive(pose=self.at(self.latest[d]),
+                                                          size=fm.Vector3(x=0.12, y=0.12, z=0.05),
+                                                          color=self.color(rgb))])
+
+    def update(self, log_time_ns: int) -> Any:
+        """The scene as it stands, stamped ``log_time_ns``."""
+        fm, ts = self.fm, _timestamp(self.fm, log_time_ns)
+        entities = [fm.SceneEntity(timestamp=ts, frame_id="world", id="obstacles", cylinders=self.poles + self.rings)]
+        entities += [self._drone(ts, k, d) for k, d in enumerate(self.drones) if d in self.latest]
+        if self.leader is not None:
+            entities.append(fm.SceneEntity(
+                timestamp=ts, frame_id="world", id="leader",
+                spheres=[fm.SpherePrimitive(pose=self.at(self.leader), size=fm.Vector3(x=0.08, y=0.08, z=0.08),
+                                            color=self.color((0.0, 0.0, 0.0)))],
+                lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.01,
+                                        points=[self.point(p) for p in self.path],
+                                        color=self.color((0.3, 0.3, 0.3), 0.6))] if len(self.path) > 1 else []))
+        return fm.SceneUpdate(entities=entities)
 
 
 def export(src: Path, dst: Path, scenario_file: str | None = None) -> int:
@@ -37,29 +126,11 @@ def export(src: Path, dst: Path, scenario_file: str | None = None) -> int:
 
     scenario, namespace = scenario_of(src, scenario_file)
     keys = Keys(namespace)
-    color = lambda rgb, a=1.0: fm.Color(r=rgb[0], g=rgb[1], b=rgb[2], a=a)  # noqa: E731
-    point = lambda p: fm.Point3(x=p[0], y=p[1], z=p[2])  # noqa: E731
-    at = lambda p: fm.Pose(position=fm.Vector3(x=p[0], y=p[1], z=p[2]),  # noqa: E731
-                           orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
-    height = scenario.arena.max[2]
-    poles = [fm.CylinderPrimitive(pose=at((*o.center, height / 2)), size=fm.Vector3(x=2 * o.radius, y=2 * o.radius,
-                                                                                   z=height),
-                                  bottom_scale=1.0, top_scale=1.0, color=color((0.2, 0.2, 0.2)))
-             for o in scenario.obstacles]
-    rings = [fm.CylinderPrimitive(pose=at((*o.center, scenario.altitude)),
-                                  size=fm.Vector3(x=2 * o.r_imp, y=2 * o.r_imp, z=0.01), bottom_scale=1.0,
-                                  top_scale=1.0, color=color((0.23, 0.65, 0.34), 0.25)) for o in scenario.obstacles]
-    centers = {o.name: o.center for o in scenario.obstacles}
-    drones = list(scenario.drone_ids)
-    trails = {d: deque(maxlen=TRAIL_POINTS) for d in drones}
-    latest: dict[str, tuple[float, float, float]] = {}
-    links: dict[str, m.Link] = {}
-    leader: tuple[float, float, float] | None = None
-    path: list[tuple[float, float, float]] = []
+    view = _Scene(fm, scenario)
     updates, last_scene = 0, None
     with foxglove.open_mcap(str(dst), allow_overwrite=True):
         scene = ch.SceneUpdateChannel("/scene")
-        pose_channels = {d: ch.PoseInFrameChannel(f"/drone/{d}/pose") for d in drones}
+        pose_channels = {d: ch.PoseInFrameChannel(f"/drone/{d}/pose") for d in view.drones}
         for rec in read_records(src):
             cls = keys.message_type(rec.topic)
             if cls is None:
@@ -69,57 +140,13 @@ def export(src: Path, dst: Path, scenario_file: str | None = None) -> int:
             except m.DecodeError:
                 continue
             parsed = keys.drone_topic(rec.topic)
-            poses = msg.poses() if isinstance(msg, m.MocapFrame) else \
-                [(parsed[0], msg)] if isinstance(msg, m.Pose) and parsed else []
-            for drone_id, pose in poses:
-                if drone_id not in pose_channels:
-                    continue
-                latest[drone_id] = pose.position
-                trails[drone_id].append(pose.position)
-                ts = fm.Timestamp(sec=pose.stamp_ns // 1_000_000_000, nsec=pose.stamp_ns % 1_000_000_000)
-                pose_channels[drone_id].log(fm.PoseInFrame(timestamp=ts, frame_id="world", pose=at(pose.position)),
-                                            log_time=rec.log_time_ns)
-            if isinstance(msg, m.Link) and parsed:
-                links[parsed[0]] = msg
-            elif isinstance(msg, m.LeaderState):
-                leader = msg.position
-            elif isinstance(msg, m.LeaderPath):
-                path = list(msg.points)
+            for drone_id, pose in view.take(msg, parsed[0] if parsed else None):
+                pose_channels[drone_id].log(fm.PoseInFrame(timestamp=_timestamp(fm, pose.stamp_ns), frame_id="world",
+                                                           pose=view.at(pose.position)), log_time=rec.log_time_ns)
             if last_scene is not None and rec.log_time_ns - last_scene < SCENE_PERIOD_NS:
                 continue
             last_scene = rec.log_time_ns
-            ts = fm.Timestamp(sec=rec.log_time_ns // 1_000_000_000, nsec=rec.log_time_ns % 1_000_000_000)
-            entities = [fm.SceneEntity(timestamp=ts, frame_id="world", id="obstacles", cylinders=poles + rings)]
-            for k, d in enumerate(drones):
-                if d not in latest:
-                    continue
-                rgb = COLORS[k % len(COLORS)]
-                lines = [fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.02,
-                                          points=[point(p) for p in trails[d]], color=color(rgb))]
-                link = links.get(d)
-                target = None
-                if link is not None and link.kind == m.LinkKind.OBSTACLE and link.target in centers:
-                    target = (*centers[link.target], latest[d][2])
-                elif leader is not None:
-                    target = leader
-                if target is not None:
-                    lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, thickness=0.01,
-                                                  points=[point(latest[d]), point(target)],
-                                                  color=color(OBSTACLE_LINK_RGB if link and link.kind
-                                                              == m.LinkKind.OBSTACLE else LEADER_LINK_RGB)))
-                entities.append(fm.SceneEntity(timestamp=ts, frame_id="world", id=f"drone-{d}", lines=lines,
-                                               spheres=[fm.SpherePrimitive(pose=at(latest[d]),
-                                                                           size=fm.Vector3(x=0.12, y=0.12, z=0.05),
-                                                                           color=color(rgb))]))
-            if leader is not None:
-                entities.append(fm.SceneEntity(
-                    timestamp=ts, frame_id="world", id="leader",
-                    spheres=[fm.SpherePrimitive(pose=at(leader), size=fm.Vector3(x=0.08, y=0.08, z=0.08),
-                                                color=color((0.0, 0.0, 0.0)))],
-                    lines=[fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.01,
-                                            points=[point(p) for p in path], color=color((0.3, 0.3, 0.3), 0.6))]
-                    if len(path) > 1 else []))
-            scene.log(fm.SceneUpdate(entities=entities), log_time=rec.log_time_ns)
+            scene.log(view.update(rec.log_time_ns), log_time=rec.log_time_ns)
             updates += 1
     return updates
 

@@ -15,6 +15,8 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
+
 from services.mocap_bridge.motioncapture_source import TYPES, MotionCaptureSource, parse_options
 from services.mocap_bridge.source import SourceError
 from services.radio_bridge.cflib_backend import CflibBackend
@@ -26,9 +28,6 @@ from shared.scenario import load_scenario_or_report
 LISTEN_S = 2.0
 """How long the check listens to the drones' logs and the mocap system [s]."""
 MIN_MOCAP_HZ = 50.0
-SUPERVISOR_BITS = {0: "can be armed", 1: "armed", 2: "auto-arm", 3: "can fly", 4: "flying", 5: "tumbled",
-                   6: "locked", 7: "crashed"}
-BAD_BITS = (5, 6, 7)
 
 
 def add_check_args(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +60,34 @@ def _mocap_bodies(args: argparse.Namespace) -> tuple[dict[str, tuple[int, tuple[
     return seen, None
 
 
+def _mocap_problems(drone_id: str, entry: dict[str, Any], seen: tuple[int, tuple[float, ...]],
+                    slot: np.ndarray) -> list[str]:
+    """What the mocap says is wrong with one drone before take-off; its rate and offset go into ``entry``."""
+    count, position = seen
+    entry["mocap_rate_hz"] = round(count / LISTEN_S, 1)
+    if not count:
+        return [f"mocap body {drone_id} not seen"]
+    problems = []
+    off = math.dist(position[:2], slot[:2])
+    entry["from_start_slot_m"] = round(off, 3)
+    if off > MAX_START_OFFSET_M:
+        problems.append(f"{off:.2f} m from its start slot (at most {MAX_START_OFFSET_M} m)")
+    if abs(position[2]) > GROUND_Z_TOLERANCE_M:  # what the radio bridge refuses to take off from
+        problems.append(f"mocap says z = {position[2]:.2f} m on the ground: is the system Z-up?")
+    if count / LISTEN_S < MIN_MOCAP_HZ:
+        problems.append(f"mocap rate {count / LISTEN_S:.0f} Hz, below {MIN_MOCAP_HZ:.0f} Hz")
+    return problems
+
+
+def _print_table(result: dict[str, Any]) -> None:
+    for drone_id, e in result["drones"].items():
+        battery = f"{e['battery_v']:.2f} V" if e["battery_v"] is not None else "-"
+        print(f"{drone_id:<8}{'connected' if e['connected'] else 'NOT CONNECTED':<15}{battery:<9}"
+              f"link {e['link_quality']:.0%} {e['link_latency_s'] * 1000:4.0f} ms  "
+              + ("ok" if not e["problems"] else "; ".join(e["problems"])))
+    print("ready" if result["ready"] else "NOT READY")
+
+
 def check(args: argparse.Namespace) -> int:
     scenario = load_scenario_or_report(args.scenario, "swarmpath check")
     if scenario is None:
@@ -81,54 +108,25 @@ def check(args: argparse.Namespace) -> int:
         bodies, mocap_problem = _mocap_bodies(args) if args.mocap else ({}, None)
         if not args.mocap:
             time.sleep(LISTEN_S)  # let the log blocks bring battery and supervisor state
-        backend.step(0.0)  # notices links silent since they connected
-        slots = dict(zip(scenario.drone_ids, scenario.start_slots(), strict=True))
-        result: dict[str, Any] = {"ready": True, "drones": {}, "mocap": args.mocap, "mocap_problem": mocap_problem}
-        for i, link in enumerate(backend.links):
-            d = link.drone
-            snap = backend.snapshot(i)
-            problems = []
-            if link.lost:
-                problems.append(f"not connected ({link.failed or 'link silent'})")
-            if not link.lost and not link.battery_v >= d.voltage_warning:
-                problems.append(f"battery {link.battery_v:.2f} V below {d.voltage_warning:.2f} V")
-            state = [name for bit, name in SUPERVISOR_BITS.items() if link.supervisor is not None
-                     and link.supervisor >> bit & 1]
-            problems += [f"supervisor: {SUPERVISOR_BITS[b]}" for b in BAD_BITS if link.supervisor is not None
-                         and link.supervisor >> b & 1]
-            entry: dict[str, Any] = {
-                "connected": not link.lost, "uri": d.uri,
-                "battery_v": round(link.battery_v, 3) if math.isfinite(link.battery_v) else None,
-                "link_quality": snap.link_quality, "link_latency_s": round(snap.link_latency_s, 4),
-                "supervisor": state}
-            if args.mocap:
-                count, position = bodies.get(d.id, (0, ()))
-                entry["mocap_rate_hz"] = round(count / LISTEN_S, 1)
-                if not count:
-                    problems.append(f"mocap body {d.id} not seen")
-                else:
-                    off = math.dist(position[:2], slots[d.id][:2])
-                    entry["from_start_slot_m"] = round(off, 3)
-                    if off > MAX_START_OFFSET_M:
-                        problems.append(f"{off:.2f} m from its start slot (at most {MAX_START_OFFSET_M} m)")
-                    if abs(position[2]) > GROUND_Z_TOLERANCE_M:  # what the radio bridge refuses to take off from
-                        problems.append(f"mocap says z = {position[2]:.2f} m on the ground: is the system Z-up?")
-                    if count / LISTEN_S < MIN_MOCAP_HZ:
-                        problems.append(f"mocap rate {count / LISTEN_S:.0f} Hz, below {MIN_MOCAP_HZ:.0f} Hz")
-            if mocap_problem:
-                problems.append(f"mocap: {mocap_problem}")
-            entry["problems"] = problems
-            result["drones"][d.id] = entry
-            result["ready"] = result["ready"] and not problems
+        drones = backend.preflight()
     finally:
         backend.close()
+    slots = dict(zip(scenario.drone_ids, scenario.start_slots(), strict=True))
+    result: dict[str, Any] = {"ready": True, "drones": {}, "mocap": args.mocap, "mocap_problem": mocap_problem}
+    for d in drones:
+        entry: dict[str, Any] = {"connected": d.connected, "uri": d.uri, "battery_v": d.battery_v,
+                                 "link_quality": d.link_quality, "link_latency_s": d.link_latency_s,
+                                 "supervisor": list(d.supervisor)}
+        problems = list(d.problems)
+        if args.mocap:
+            problems += _mocap_problems(d.drone_id, entry, bodies.get(d.drone_id, (0, ())), slots[d.drone_id])
+        if mocap_problem:
+            problems.append(f"mocap: {mocap_problem}")
+        entry["problems"] = problems
+        result["drones"][d.drone_id] = entry
+        result["ready"] = result["ready"] and not problems
     if args.json:
         print(json.dumps(result))
     else:
-        for drone_id, e in result["drones"].items():
-            battery = f"{e['battery_v']:.2f} V" if e["battery_v"] is not None else "-"
-            print(f"{drone_id:<8}{'connected' if e['connected'] else 'NOT CONNECTED':<15}{battery:<9}"
-                  f"link {e['link_quality']:.0%} {e['link_latency_s'] * 1000:4.0f} ms  "
-                  + ("ok" if not e["problems"] else "; ".join(e["problems"])))
-        print("ready" if result["ready"] else "NOT READY")
+        _print_table(result)
     return 0 if result["ready"] else 1
