@@ -109,6 +109,17 @@ class MissionSequence:
         for r in runs:
             self.failure[int(r)] = self.failure[int(r)] or why
 
+    def land_now(self, runs: np.ndarray, now_s: float) -> list[tuple[int, str]]:
+        """Cut the listed runs short at ``now_s`` [s]: those up (taking off, hovering, on the mission) land; the
+        commands (run, name) to send. A run cut short has not failed (a benchmark that has measured enough)."""
+        up = np.zeros(len(self.phase), bool)
+        up[np.asarray(runs, dtype=int)] = True
+        up &= ((self.phase == TAKEOFF) & ~np.isnan(self.takeoff_s)) | (self.phase == HOVER) | (self.phase == MISSION)
+        chosen = np.flatnonzero(up)
+        self.phase[chosen] = LANDING
+        self.land_s[chosen] = now_s
+        return [(int(r), "land") for r in chosen]
+
     def step(self, now_s: float, view: MissionView) -> list[tuple[int, str]]:
         """The commands (run, name) to send at ``now_s`` [s], given what each run looks like."""
         t, sent = self.times, []

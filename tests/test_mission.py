@@ -89,3 +89,16 @@ def test_take_off_waits_until_the_motion_capture_has_seen_every_drone() -> None:
     never.step(0.0, view([["landed", "landed"]], blind))
     assert never.step(5.1, view([["landed", "landed"]], blind)) == [] and never.done
     assert never.failure == ["no pose of every drone within 5 s: not taking off"]
+
+
+def test_a_run_cut_short_lands_if_it_is_up_and_has_not_failed() -> None:
+    seq = MissionSequence(2, GOALS, MissionTimes(hover_s=1.0))
+    assert seq.land_now(np.array([0, 1]), 0.0) == []  # nothing is up before the take-off
+    seq.step(0.0, view([["landed"] * 2] * 2))
+    seq.step(0.5, view([["flying"] * 2] * 2))
+    seq.step(1.5, view([["flying"] * 2] * 2))  # both on the mission
+    assert seq.land_now(np.array([1]), 2.0) == [(1, "land")]
+    assert list(seq.phase) == [mission.MISSION, mission.LANDING] and seq.land_s[1] == 2.0
+    assert seq.land_now(np.array([1]), 2.5) == []  # already landing: said once
+    seq.step(3.0, view([["flying"] * 2, ["landed"] * 2]))
+    assert seq.phase[1] == mission.DONE and seq.failure == [None, None]

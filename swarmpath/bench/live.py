@@ -31,19 +31,23 @@ import yaml
 import zenoh
 
 from shared import messages as m
-from shared.clock import wall_ns
 from shared.keys import Keys
 from shared.scenario import MAX_DRONES, Scenario, load_scenario
 from shared.zenoh_config import zenoh_config
 from swarmpath.bench.page_client import PageClient, PageFigures
+from swarmpath.live.commands import query_status
+from swarmpath.live.console import RunConsole
 from swarmpath.live.processes import free_port
+from swarmpath.live.run import Mission, MissionWatch, add_run_args
+from swarmpath.mission import MISSION, MissionSequence
 
 DEFAULT_SIZES = (4, 16, 50, 200)
 WARM_UP_S = 2.0
+STATUS_QUERY_S = 2.0
+"""Longest a service's status may take to answer a reading [s]."""
 """Flight after the start command before measuring [s]: every follower has its first ticks by then."""
 SLOT_SPACING_M = 0.28
 """Distance between neighbouring formation slots [m] (the issue's 50 drones on a 2.2 m circle)."""
-TAKEOFF_WAIT_S = 60.0
 CLOCK_TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -117,15 +121,9 @@ class SizeResult:
 
 
 def _statuses(session: zenoh.Session, keys: Keys, services: list[tuple[str, str]]) -> list[m.ServiceStatus]:
-    out = []
-    for service, instance in services:
-        for reply in session.get(keys.svc_status(service, instance), timeout=2.0):
-            if reply.ok is not None:
-                try:
-                    out.append(m.decode(m.ServiceStatus, reply.ok.payload.to_bytes()))
-                except m.DecodeError:
-                    pass
-    return out
+    """The statuses of ``services`` that answer (each asked as ``swarmpath status`` asks)."""
+    return [status for service, instance in services
+            if (status := query_status(session, keys, service, instance, STATUS_QUERY_S)) is not None]
 
 
 def _fold(result: SizeResult, statuses: list[m.ServiceStatus]) -> None:
@@ -146,89 +144,90 @@ def _fold(result: SizeResult, statuses: list[m.ServiceStatus]) -> None:
             t.late += s.late_inputs[i]
 
 
-def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0) -> SizeResult:
-    """Fly ``drones`` for ``seconds`` on the live stack and measure it."""
-    from swarmpath.live.console import RunConsole
-    from swarmpath.live.run import Mission, MissionWatch, add_run_args
+class _Measurement:
+    """Watches a mission flown by ``swarmpath run``'s own sequence: ``WARM_UP_S`` into the mission it starts
+    measuring, reads the services' statuses once a second, and after ``seconds`` has the swarm land."""
 
+    def __init__(self, result: SizeResult, mission: Mission, seconds: float, page_port: int | None) -> None:
+        self.result, self.mission, self.seconds, self.page_port = result, mission, seconds, page_port
+        self.page: PageClient | None = None
+        self.started_s: float | None = None
+        self.next_read_s = 0.0
+        self.cpu0: dict[str, float] = {}
+        self.pids: dict[str, int] = {}
+        self.measured: list[tuple[str, str]] = []
+        self.done = False
+
+    def __call__(self, now_s: float, sequence: MissionSequence, watch: MissionWatch, session: zenoh.Session) -> bool:
+        if self.page is None and self.page_port is not None:  # the page watches from take-off on
+            self.page = PageClient(self.page_port)
+        if self.done or sequence.phase[0] != MISSION:
+            return False
+        keys = self.mission.keys
+        if self.started_s is None:
+            if now_s - sequence.start_s[0] >= WARM_UP_S:
+                self._start(now_s)
+            return False
+        if now_s >= self.next_read_s:
+            _fold(self.result, _statuses(session, keys, self.measured))
+            self.next_read_s += 1.0
+        if now_s - self.started_s < self.seconds:
+            return False
+        self._finish(now_s, session, watch)
+        return True
+
+    def _start(self, now_s: float) -> None:
+        self.pids = {c.name: c.proc.pid for c in self.mission.procs.children}
+        self.cpu0, self.started_s, self.next_read_s = {n: cpu_seconds(p) for n, p in self.pids.items()}, now_s, \
+            now_s + 1.0
+        if self.page is not None:
+            self.page.measure()
+        services = sorted({tuple(k.split("/")[-2:]) for k in self.mission.expected})  # (service, instance)
+        self.measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard")]
+
+    def _finish(self, now_s: float, session: zenoh.Session, watch: MissionWatch) -> None:
+        assert self.started_s is not None
+        result, elapsed = self.result, now_s - self.started_s
+        result.cpu_cores = {n: (cpu_seconds(p) - self.cpu0[n]) / elapsed for n, p in self.pids.items()}
+        result.rss_mb = {n: rss_mb(p) for n, p in self.pids.items()}
+        if self.page is not None:
+            _fold_page(result, self.page.close(), elapsed)
+            self.page = None
+        _fold(result, _statuses(session, self.mission.keys, self.measured))
+        result.safety_events = sum(1 for s in watch.status.values() if s.reason.startswith(m.SAFETY_REASON_PREFIX))
+        self.done = True
+
+    def close(self) -> None:
+        if self.page is not None:
+            self.page.close()
+            self.page = None
+
+
+def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0) -> SizeResult:
+    """Fly ``drones`` for ``seconds`` on the live stack (``swarmpath run``'s mission sequence, cut short once
+    measured) and measure it."""
     path = workdir / f"bench-{drones}.yaml"
     path.write_text(yaml.safe_dump(bench_scenario(drones, seconds)))
     scenario: Scenario = load_scenario(path)
     parser = argparse.ArgumentParser()
     add_run_args(parser)
     port = free_port()
-    args = parser.parse_args([str(path), "--log-level", "WARNING", "--json", "--drones-per-follower", str(per_follower),
-                              "--record", str(workdir / f"bench-{drones}-{int(dashboard)}.mcap"),
-                              "--dashboard-port", str(port)])
     record = workdir / f"bench-{drones}-{int(dashboard)}.mcap"
+    args = parser.parse_args([str(path), "--log-level", "WARNING", "--json", "--drones-per-follower", str(per_follower),
+                              "--record", str(record), "--dashboard-port", str(port)])
     mission = Mission(args, scenario, RunConsole(record.with_suffix(".log")), record)
     if not dashboard:
         mission.without = {"dashboard"}
     result = SizeResult(drones, dashboard)
-    keys = mission.keys
-    page: PageClient | None = None
+    measurement = _Measurement(result, mission, seconds, port if dashboard else None)
     try:
-        connect = mission.start_processes()
-        with zenoh.open(zenoh_config(connect=connect, mode="client")) as session:
-            watch = MissionWatch(session, keys, scenario)
-            cmd = session.declare_publisher(keys.cmd)
-            seq = 0
-
-            def send(command: str) -> None:
-                nonlocal seq
-                cmd.put(m.encode(m.Command(stamp_ns=wall_ns(), seq=seq, command=command, drones=())))
-                seq += 1
-
-            try:
-                mission.wait_ready(watch, session)
-                mission.ready = True
-                page = PageClient(port) if dashboard else None
-                deadline = time.monotonic() + TAKEOFF_WAIT_S
-                while not all(d in watch.position for d in scenario.drone_ids):  # take off once mocap sees all
-                    mission.watch_once(watch)
-                    if time.monotonic() > deadline:
-                        raise RuntimeError("the motion capture did not see every drone")
-                send("takeoff")
-                mission.airborne = True
-                while not all(watch.status.get(d) is not None and watch.status[d].state == m.DroneState.FLYING
-                              for d in scenario.drone_ids):
-                    mission.watch_once(watch)
-                    if time.monotonic() > deadline:
-                        raise RuntimeError("not every drone took off")
-                send("start")
-                started = time.monotonic()
-                while time.monotonic() - started < WARM_UP_S:
-                    mission.watch_once(watch)
-                pids = {c.name: c.proc.pid for c in mission.procs.children}
-                cpu0, t0 = {n: cpu_seconds(p) for n, p in pids.items()}, time.monotonic()
-                if page is not None:
-                    page.measure()
-                services = sorted({tuple(k.split("/")[-2:]) for k in mission.expected})  # (service, instance)
-                measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard")]
-                next_read = t0 + 1.0
-                while time.monotonic() - t0 < seconds:
-                    mission.watch_once(watch)
-                    if time.monotonic() >= next_read:
-                        _fold(result, _statuses(session, keys, measured))
-                        next_read += 1.0
-                elapsed = time.monotonic() - t0
-                result.cpu_cores = {n: (cpu_seconds(p) - cpu0[n]) / elapsed for n, p in pids.items()}
-                result.rss_mb = {n: rss_mb(p) for n, p in pids.items()}
-                if page is not None:
-                    _fold_page(result, page.close(), elapsed)
-                    page = None
-                _fold(result, _statuses(session, keys, measured))
-                result.safety_events = sum(1 for s in watch.status.values()
-                                           if s.reason.startswith(m.SAFETY_REASON_PREFIX))
-                send("land")
-            finally:
-                cmd.undeclare()
-                watch.close()
+        mission.fly(mission.start_processes(), observer=measurement)
+        if not measurement.done:
+            result.problem = "the mission ended before the measurement did"
     except Exception as exc:  # a size that fails is reported as such; the next one still runs
         result.problem = str(exc)[:200]
     finally:
-        if page is not None:
-            page.close()
+        measurement.close()
         mission.stop()
         mission.console.close()
     return result

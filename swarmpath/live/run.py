@@ -19,6 +19,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -193,6 +194,11 @@ class MissionWatch:
         self.presence.close()
 
 
+MissionObserver = Callable[[float, MissionSequence, MissionWatch, zenoh.Session], bool]
+"""Called by :meth:`Mission.fly` each time round with (now [s, monotonic], the mission sequence, what the run
+sees, its session); returning True lands the swarm now (the mission ends as if it had reached the goal)."""
+
+
 class Mission:
     """One ``run``: the processes, the watch, the steps."""
 
@@ -343,8 +349,9 @@ class Mission:
         return ["--source", "motioncapture", "--type", self.args.mocap,
                 *(["--hostname", self.args.mocap_host] if self.args.mocap_host else [])]
 
-    def fly(self, connect: list[str]) -> None:
-        """Wait for readiness, take off, start, reach the goal, land."""
+    def fly(self, connect: list[str], observer: MissionObserver | None = None) -> None:
+        """Wait for readiness, take off, start, reach the goal, land; ``observer`` (the benchmark) is called
+        each time round and may cut the mission short."""
         config = zenoh_config(connect=connect, mode="client", config_file=self.config_file("operator"))
         with zenoh.open(config) as session:
             watch = MissionWatch(session, self.keys, self.scenario)
@@ -367,7 +374,11 @@ class Mission:
                 while not sequence.done:  # the mission steps of swarmpath experiment, on the wall clock
                     self.watch_once(watch)
                     self._show_progress(sequence, watch)
-                    for _, command in sequence.step(time.monotonic(), watch.view()):
+                    now = time.monotonic()
+                    commands = sequence.step(now, watch.view())
+                    if observer is not None and observer(now, sequence, watch, session):
+                        commands += sequence.land_now(np.array([0]), now)
+                    for _, command in commands:
                         if command == "land" and sequence.failure[0] is None:
                             log.info("goal reached after %.1f s", time.monotonic() - sequence.start_s[0])
                         send(command)
