@@ -422,7 +422,7 @@ def _row_fields(cls: type) -> tuple[tuple[str, int], ...]:
 
 def to_dict(msg: Message) -> dict[str, Any]:
     """Field name -> value (lists stay tuples): what ``dataclasses.asdict`` gives for these flat messages,
-    without its deep copy (a tenth of the cost)."""
+    without its deep copy (docs/speed.md, "Choices in the code")."""
     return {name: getattr(msg, name) for name in _field_order(type(msg))}
 
 

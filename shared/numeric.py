@@ -12,7 +12,7 @@ def row_norm(vectors: np.ndarray) -> np.ndarray:
 
 def pair_distances(points: np.ndarray, partners: np.ndarray) -> np.ndarray:
     """Distance (..., N, K) from each of ``points`` (..., N, D) to each of ``partners`` (..., K, D), an axis at a
-    time: contiguous (N, K) planes instead of (N, K, D) differences (650 -> 230 us for 200 x 200, measured)."""
+    time: contiguous (N, K) planes instead of (N, K, D) differences (faster: docs/speed.md, "Choices in the code")."""
     squared = None
     for axis in range(points.shape[-1]):
         along = points[..., :, None, axis] - partners[..., None, :, axis]

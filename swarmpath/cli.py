@@ -4,6 +4,7 @@
     swarmpath experiment SCENARIO [--method apf] ...    one deterministic offline run (virtual clock)
     swarmpath sweep SCENARIO --set impedance.damping=12.5,12.6 ...   a parameter grid, offline
     swarmpath report FILE.mcap [--compare OTHER.mcap]   summary of a recording; APE between two
+    swarmpath review FILE.mcap [--port P]              look back on a recording in the browser
     swarmpath replay FILE.mcap [--rate R] [--topics G ...]   publish a recording back onto Zenoh
     swarmpath export-foxglove IN.mcap OUT.mcap          a copy with Foxglove schemas (3D scene)
     swarmpath forest --seed N --obstacles K [--out F]   a random pole-forest scenario
@@ -38,6 +39,8 @@ COMMANDS = {
                    "one deterministic offline run"),
     "sweep": ("swarmpath.offline.sweep", "add_sweep_args", "sweep", "run a parameter grid offline"),
     "report": ("swarmpath.analysis.report", "add_report_args", "report", "summarise a recording, compare two"),
+    "review": ("swarmpath.analysis.review", "add_review_args", "review",
+               "look back on a recording in the browser: timeline, events, plots"),
     "replay": ("swarmpath.analysis.replay", "add_replay_args", "replay", "publish a recording back onto Zenoh"),
     "export-foxglove": ("swarmpath.analysis.foxglove_export", "add_export_args", "export_foxglove",
                         "write a copy Foxglove shows as a 3D scene"),

@@ -12,10 +12,9 @@ import schemathesis
 from hypothesis import HealthCheck, settings
 
 from services.dashboard.app import create_app
-from services.dashboard.node import scenario_view
 from services.dashboard.recordings import Recordings
 from services.dashboard.settings import DashboardSettings
-from services.dashboard.state import SwarmState
+from services.dashboard.state import SwarmState, scenario_view
 from shared import messages as m
 from shared.keys import Keys
 from tests.conftest import gate_scenario

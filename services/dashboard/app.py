@@ -7,11 +7,11 @@ from typing import Any
 
 from fastapi import FastAPI
 
-from services.dashboard.api import cmd, health, live, page, recordings, swarm
+from services.dashboard.api import cmd, health, live, page, recordings, review, swarm
 from services.dashboard.guard import DoorCounters, Guard, allowed_hosts
 from services.dashboard.recordings import Recordings
 from services.dashboard.settings import DashboardSettings
-from services.dashboard.state import SwarmState
+from services.dashboard.state import SwarmState, scenario_view
 
 
 def create_app(state: SwarmState, settings: DashboardSettings | None = None, recordings_: Recordings | None = None,
@@ -25,7 +25,9 @@ def create_app(state: SwarmState, settings: DashboardSettings | None = None, rec
     app.state.token = settings.token
     app.state.scenario = scenario
     app.state.send_command = send_command
-    for module in (health, swarm, cmd, recordings, live, page):
+    app.state.indexes = review.Indexes()
+    app.state.scenario_view = scenario_view
+    for module in (health, swarm, cmd, recordings, review, live, page):
         app.include_router(module.router)
     app.state.door = DoorCounters()
     app.add_middleware(Guard, token=settings.token, hosts=allowed_hosts(settings.host, settings.allowed_hosts),

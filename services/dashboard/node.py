@@ -4,10 +4,8 @@ HTTP commands out on ``{ns}/cmd``."""
 from __future__ import annotations
 
 import collections
-import dataclasses
 import threading
 import time
-from typing import Any
 
 import uvicorn
 import zenoh
@@ -15,12 +13,11 @@ import zenoh
 from services.dashboard.app import create_app
 from services.dashboard.recordings import RecordingError, Recordings
 from services.dashboard.settings import DashboardSettings
-from services.dashboard.state import SwarmState
+from services.dashboard.state import SwarmState, scenario_view
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.mcap_reader import scenario_metadata
 from shared.runtime import ServiceContext
-from shared.scenario import Scenario
 from shared.zenoh_config import MAX_MESSAGE_BYTES
 
 MAX_BACKLOG = 500_000
@@ -67,15 +64,6 @@ class SampleQueue:
             self._items.clear()
             self._bytes = 0
         return items
-
-
-def scenario_view(scenario: Scenario) -> dict[str, Any]:
-    """What the page draws: arena, obstacles with their radii, formation slots, start and goal."""
-    return {"name": scenario.name, "drones": list(scenario.drone_ids), "altitude": scenario.altitude,
-            "start": list(scenario.start), "goal": list(scenario.goal),
-            "arena": {"min": list(scenario.arena.min), "max": list(scenario.arena.max)},
-            "obstacles": [dataclasses.asdict(o) for o in scenario.obstacles],
-            "slots": scenario.slot_offsets().tolist()}
 
 
 class DashboardNode:

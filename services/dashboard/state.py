@@ -6,6 +6,7 @@ cannot grow the state or the page. One JSON snapshot is built per update period,
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import threading
 import time
@@ -15,7 +16,7 @@ from typing import Any
 from shared import messages as m
 from shared.clock import wall_ns
 from shared.keys import Keys
-from shared.scenario import MAX_DRONES
+from shared.scenario import MAX_DRONES, Scenario
 from shared.units import NS_PER_S
 
 """Most drones a dashboard without a scenario keeps (a scenario's own limit)."""
@@ -184,3 +185,11 @@ class SwarmState:
                 return self._snapshot[1]
             return self._snapshot[0] + self.snapshot_period_s - now_s
 
+
+def scenario_view(scenario: Scenario) -> dict[str, Any]:
+    """What the page draws: arena, obstacles with their radii, formation slots, start and goal."""
+    return {"name": scenario.name, "drones": list(scenario.drone_ids), "altitude": scenario.altitude,
+            "start": list(scenario.start), "goal": list(scenario.goal),
+            "arena": {"min": list(scenario.arena.min), "max": list(scenario.arena.max)},
+            "obstacles": [dataclasses.asdict(o) for o in scenario.obstacles],
+            "slots": scenario.slot_offsets().tolist()}

@@ -27,8 +27,8 @@ from shared.scenario import Scenario
 from swarmpath.offline.runner import DEFAULT_TIME_LIMIT_S, OfflineBatch, RunResult
 
 MIN_RUNS_PER_WORKER = 24
-"""Fewer runs than this a worker and splitting does not pay: a tick costs ~0.6 ms whatever the batch's size,
-plus ~12 us a run (measured, 4-drone forests), so 50 runs in one batch take 0.7 of the time of 100."""
+"""Fewer runs than this a worker and splitting does not pay: a tick's cost is mostly fixed, whatever the
+batch's size (docs/speed.md, "Choices in the code")."""
 PROGRESS_POLL_S = 0.5
 """How often the progress callback is told how far the workers are [s, wall clock]."""
 

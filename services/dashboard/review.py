@@ -1,0 +1,343 @@
+"""Looking back on one recording: an index built once from the file, asked for the swarm at a moment, the
+events, and time series. Pure: no Zenoh, no HTTP (``api/review.py`` serves it).
+
+Times are seconds since the recording's first message (``t``); every record is placed at its receipt time
+(the recorder's clock), so the swarm at ``t`` is what the dashboard would have shown then. Positions are kept
+as arrays (float32 rows per drone), statuses and links (about one a second each) as messages; reading the
+file once costs what ``swarmpath report`` costs, a question afterwards a binary search.
+
+It reads per-drone keys and swarm-wide frames and batches alike, and recordings of schema version 1.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import itertools
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shared import messages as m
+from shared.keys import Keys
+from shared.mcap_reader import SCENARIO_METADATA, RecordingError, read_metadata, read_records
+from shared.scenario import Scenario, ScenarioError, scenario_from_text
+from shared.units import NS_PER_S
+
+DEFAULT_POINTS = 2000
+"""Points a series is decimated to by default (each bucket keeps its minimum and its maximum)."""
+TRAIL_S = 2.0
+TRAIL_POINTS = 20
+"""A drone's trail at a moment: its positions over the last ``TRAIL_S`` [s], at most this many."""
+SPEED_SPAN_S = 0.05
+"""Speed is measured over poses at least this far apart [s]: mocap noise over 10 ms would swamp it."""
+EVENT_KINDS = ("safety", "command", "takeoff", "landing", "landed", "mocap")
+
+
+class ReviewError(ValueError):
+    """A recording that cannot be reviewed (not MCAP, no scenario stored, no drone seen), or a bad question."""
+
+
+@dataclass
+class _Stream:
+    """Samples of one quantity over time: receipt times [s] and rows (arrays) or messages (lists)."""
+
+    t: list[float] = field(default_factory=list)
+    rows: list[Any] = field(default_factory=list)
+
+    def at(self, t: float) -> Any | None:
+        """The last sample received at or before ``t``, or None."""
+        i = bisect.bisect_right(self.t, t) - 1
+        return self.rows[i] if i >= 0 else None
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+    drone: str
+    kind: str
+    text: str
+
+
+def _scenario(path: Path) -> tuple[Scenario, str]:
+    if not path.is_file():
+        raise ReviewError(f"{path.name}: no such recording")
+    meta = read_metadata(path).get(SCENARIO_METADATA, {})
+    if "yaml" not in meta:
+        raise ReviewError(f"{path.name}: no scenario stored in the recording")
+    try:
+        return scenario_from_text(meta["yaml"], f"{path.name} (stored scenario)"), meta.get("namespace", "swarm")
+    except ScenarioError as exc:
+        raise ReviewError(str(exc)) from None
+
+
+class FlightIndex:
+    """One recording, read once."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.scenario, namespace = _scenario(self.path)
+        self.keys = Keys(namespace)
+        self.drones = list(self.scenario.drone_ids)
+        self._index = {d: i for i, d in enumerate(self.drones)}
+        self.first_ns: int | None = None
+        self.last_ns = 0
+        self.pose = {d: _Stream() for d in self.drones}
+        self.setpoint = {d: _Stream() for d in self.drones}
+        self.status = {d: _Stream() for d in self.drones}
+        self.link = {d: _Stream() for d in self.drones}
+        self.leader, self.path_ = _Stream(), _Stream()
+        self.events: list[Event] = []
+        self.latency: dict[str, _Stream] = {"setpoint": _Stream(), "pose": _Stream()}
+        self._frames: dict[int, dict[str, tuple[float, np.ndarray]]] = defaultdict(dict)
+        """Per pose stamp [ns]: each drone's (receipt [s], position) (the common stamps give the pair series)."""
+        self._body_state: dict[str, str] = {}
+        self.mission: dict[str, float | None] = {"start_s": None, "land_s": None}
+        try:
+            for rec in read_records(self.path):
+                self._take(rec.topic, rec.data, rec.log_time_ns)
+        except RecordingError as exc:
+            raise ReviewError(str(exc)) from None
+        if self.first_ns is None:
+            raise ReviewError(f"{self.path.name}: no message in the recording")
+        self.events.sort(key=lambda e: e.t)
+        self._arrays = {d: (np.array(s.t), np.array(s.rows, dtype=np.float64).reshape(-1, 3))
+                        for d, s in self.pose.items()}
+
+    @property
+    def duration_s(self) -> float:
+        return (self.last_ns - (self.first_ns or 0)) / NS_PER_S
+
+    def _t(self, log_time_ns: int) -> float:
+        if self.first_ns is None:
+            self.first_ns = log_time_ns
+        self.last_ns = max(self.last_ns, log_time_ns)
+        return (log_time_ns - self.first_ns) / NS_PER_S
+
+    def _take(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        cls = self.keys.message_type(topic)
+        if cls is None:
+            return
+        try:
+            msg = m.decode(cls, data)
+        except m.DecodeError:
+            return
+        t = self._t(log_time_ns)
+        parsed = self.keys.drone_topic(topic)
+        drone = parsed[0] if parsed is not None and parsed[0] in self._index else None
+        if isinstance(msg, m.MocapFrame):
+            self._poses(t, msg.stamp_ns, zip(msg.ids, msg.positions.tolist(), strict=True))
+            self._latency("pose", t, log_time_ns, msg.stamp_ns)
+        elif isinstance(msg, m.Pose) and drone:
+            self._poses(t, msg.stamp_ns, [(drone, list(msg.position))])
+            self._latency("pose", t, log_time_ns, msg.stamp_ns)
+        elif isinstance(msg, m.SetpointBatch):
+            for drone_id, position, velocity in zip(msg.ids, msg.positions.tolist(), msg.velocities.tolist(),
+                                                    strict=True):
+                if drone_id in self._index:
+                    self.setpoint[drone_id].t.append(t)
+                    self.setpoint[drone_id].rows.append((position, velocity))
+            self._latency("setpoint", t, log_time_ns, msg.stamp_ns)
+        elif isinstance(msg, m.Setpoint) and drone:
+            self.setpoint[drone].t.append(t)
+            self.setpoint[drone].rows.append((list(msg.position), list(msg.velocity)))
+            self._latency("setpoint", t, log_time_ns, msg.stamp_ns)
+        elif isinstance(msg, m.DroneStatus) and drone:
+            self._status(t, drone, msg)
+        elif isinstance(msg, m.Link) and drone:
+            self.link[drone].t.append(t)
+            self.link[drone].rows.append(msg)
+        elif isinstance(msg, m.LeaderState):
+            self.leader.t.append(t)
+            self.leader.rows.append(msg)
+        elif isinstance(msg, m.LeaderPath):
+            self.path_.t.append(t)
+            self.path_.rows.append(msg)
+        elif isinstance(msg, m.Command):
+            self._command(t, msg)
+        elif isinstance(msg, m.MocapStatus):
+            self._mocap(t, msg)
+
+    def _latency(self, kind: str, t: float, log_time_ns: int, stamp_ns: int) -> None:
+        """Receipt at the recorder minus the message's stamp [s]: what the dashboard saw of the bus."""
+        self.latency[kind].t.append(t)
+        self.latency[kind].rows.append((log_time_ns - stamp_ns) / NS_PER_S)
+
+    def _poses(self, t: float, stamp_ns: int, poses: Any) -> None:
+        frame = self._frames[stamp_ns]
+        for drone_id, position in poses:
+            if drone_id in self._index:
+                self.pose[drone_id].t.append(t)
+                self.pose[drone_id].rows.append(position)
+                frame[drone_id] = (t, position)
+
+    def _status(self, t: float, drone: str, status: m.DroneStatus) -> None:
+        before = self.status[drone].rows[-1] if self.status[drone].rows else None
+        self.status[drone].t.append(t)
+        self.status[drone].rows.append(status)
+        if status.reason.startswith(m.SAFETY_REASON_PREFIX) and (before is None or before.reason != status.reason):
+            self.events.append(Event(t, drone, "safety", status.reason[len(m.SAFETY_REASON_PREFIX):]))
+        if before is None or before.state == status.state:
+            return
+        kind = {m.DroneState.TAKING_OFF: "takeoff", m.DroneState.LANDING: "landing",
+                m.DroneState.LANDED: "landed"}.get(m.DroneState(status.state))
+        if kind is not None:
+            self.events.append(Event(t, drone, kind, f"{drone}: {before.state} -> {status.state}"))
+
+    def _command(self, t: float, cmd: m.Command) -> None:
+        self.events.append(Event(t, "", "command", cmd.command + (f" {', '.join(cmd.drones)}" if cmd.drones else "")))
+        if cmd.command == m.MissionCommand.START and self.mission["start_s"] is None:
+            self.mission["start_s"] = t
+        elif cmd.command in (m.MissionCommand.LAND, m.MissionCommand.ESTOP) and self.mission["start_s"] is not None \
+                and self.mission["land_s"] is None:
+            self.mission["land_s"] = t
+
+    def _mocap(self, t: float, status: m.MocapStatus) -> None:
+        for body, state in zip(status.bodies, status.states, strict=True):
+            before = self._body_state.get(body)
+            self._body_state[body] = state
+            if before is not None and before != state and "vanished" in (before, state):
+                text = f"body {body} vanished" if state == "vanished" else f"body {body} is back"
+                self.events.append(Event(t, body if body in self._index else "", "mocap", text))
+
+    # what the page asks
+
+    def meta(self) -> dict[str, Any]:
+        return {"name": self.path.name, "duration_s": round(self.duration_s, 3), "drones": self.drones,
+                "scenario": self.scenario.name, "mission": self.mission,
+                "series": sorted(self.series_names())}
+
+    def state(self, t: float) -> dict[str, Any]:
+        """The swarm at ``t`` [s], in the shape of ``/api/swarm``: per drone its latest pose, setpoint, status
+        and link (each with its age [s]), the leader and its path."""
+        if not 0 <= t <= self.duration_s + 1e-9:
+            raise ReviewError(f"t must be within 0..{self.duration_s:.3f} s")
+        drones: dict[str, dict[str, Any]] = {}
+        for d in self.drones:
+            view: dict[str, Any] = {}
+            i = bisect.bisect_right(self.pose[d].t, t) - 1
+            if i >= 0:
+                view["pose"] = {"position": [round(float(v), 4) for v in self.pose[d].rows[i]]}
+                view["pose_age_s"] = round(t - self.pose[d].t[i], 4)
+                times, positions = self._arrays[d]
+                first = int(np.searchsorted(times, t - TRAIL_S, side="left"))
+                step = max(1, (i + 1 - first) // TRAIL_POINTS)
+                view["trail"] = np.round(positions[first:i + 1][::-1][::step][::-1], 3).tolist()
+            k = bisect.bisect_right(self.setpoint[d].t, t) - 1
+            if k >= 0:
+                position, velocity = self.setpoint[d].rows[k]
+                view["setpoint"] = {"position": position, "velocity": velocity}
+                view["setpoint_age_s"] = round(t - self.setpoint[d].t[k], 4)
+            for name, stream in (("status", self.status[d]), ("link", self.link[d])):
+                k = bisect.bisect_right(stream.t, t) - 1
+                if k >= 0:
+                    view[name] = _jsonable(m.to_dict(stream.rows[k]))
+                    view[f"{name}_age_s"] = round(t - stream.t[k], 4)
+            drones[d] = view
+        leader = self.leader.at(t)
+        path = self.path_.at(t)
+        return {"t": t, "drones": drones, "leader": _jsonable(m.to_dict(leader)) if leader else None,
+                "path": [list(p) for p in path.points] if path else []}
+
+    def event_list(self) -> list[dict[str, Any]]:
+        return [{"t": round(e.t, 3), **{k: v for k, v in dataclasses.asdict(e).items() if k != "t"}}
+                for e in self.events]
+
+    def series_names(self) -> list[str]:
+        per_drone = [f"{kind}:{d}" for kind in ("clearance_m", "speed_mps", "tracking_error_m") for d in self.drones]
+        return ["min_pair_distance_m", "setpoint_latency_s", "pose_latency_s", *per_drone]
+
+    def series(self, name: str) -> tuple[np.ndarray, np.ndarray, list[str] | None]:
+        """Series ``name``: times [s], values, and per point a label (the pair, for the pair distance)."""
+        if name == "min_pair_distance_m":
+            return self._pair_series()
+        if name in ("setpoint_latency_s", "pose_latency_s"):
+            stream = self.latency[name.split("_")[0]]
+            return np.array(stream.t), np.array(stream.rows, dtype=float), None
+        kind, _, drone = name.partition(":")
+        if drone not in self._index or kind not in ("clearance_m", "speed_mps", "tracking_error_m"):
+            raise ReviewError(f"no series {name[:80]!r} (known: min_pair_distance_m, setpoint_latency_s, "
+                              "pose_latency_s, clearance_m:<drone>, speed_mps:<drone>, tracking_error_m:<drone>)")
+        t, pos = self._arrays[drone]
+        if kind == "clearance_m":
+            centers, radii, _, _ = self.scenario.obstacle_array()
+            if not len(centers) or not len(t):
+                return t, np.full(len(t), np.nan), None
+            gaps = np.linalg.norm(pos[:, None, :2] - centers[None], axis=2) - radii[None]
+            return t, gaps.min(axis=1), None
+        if kind == "speed_mps":
+            return _speeds(t, pos)
+        return self._tracking(drone, t, pos)
+
+    def _pair_series(self) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        n = len(self.drones)
+        times, values, labels = [], [], []
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        if not pairs:
+            return np.zeros(0), np.zeros(0), []
+        first, second = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+        for stamp in sorted(self._frames):
+            frame = self._frames[stamp]
+            if len(frame) < n:
+                continue  # the drones seen together only, as the summary measures them
+            at = np.array([frame[d][1] for d in self.drones], dtype=float)
+            dist = np.linalg.norm(at[first] - at[second], axis=1)
+            k = int(dist.argmin())
+            times.append(max(frame[d][0] for d in self.drones))
+            values.append(float(dist[k]))
+            labels.append(f"{self.drones[first[k]]}-{self.drones[second[k]]}")
+        order = np.argsort(times, kind="stable")
+        return np.array(times)[order], np.array(values)[order], [labels[k] for k in order]
+
+    def _tracking(self, drone: str, t: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, None]:
+        """Distance from each setpoint to the pose received at or before it [m]."""
+        stream = self.setpoint[drone]
+        if not stream.t or not len(t):
+            return np.zeros(0), np.zeros(0), None
+        st = np.array(stream.t)
+        wanted = np.array([position for position, _ in stream.rows], dtype=float)
+        k = np.searchsorted(t, st, side="right") - 1
+        seen = k >= 0
+        return st[seen], np.linalg.norm(wanted[seen] - pos[k[seen]], axis=1), None
+
+
+def _speeds(t: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, None]:
+    """Speed [m/s] at each pose, over the span back to the first pose at least ``SPEED_SPAN_S`` earlier."""
+    if len(t) < 2:
+        return np.zeros(0), np.zeros(0), None
+    back = np.searchsorted(t, t - SPEED_SPAN_S, side="right") - 1
+    ok = (back >= 0) & (t - t[np.maximum(back, 0)] > 0)
+    speed = np.linalg.norm(pos[ok] - pos[back[ok]], axis=1) / (t[ok] - t[back[ok]])
+    return t[ok], speed, None
+
+
+def decimate(t: np.ndarray, values: np.ndarray, labels: list[str] | None, points: int
+             ) -> tuple[np.ndarray, np.ndarray, list[str] | None]:
+    """At most about ``points`` points (0: all): each bucket keeps its minimum and its maximum, in time order,
+    so a plot shows the true extremes (the closest approach in the plot is the recording's)."""
+    if points <= 0 or len(t) <= points:
+        return t, values, labels
+    buckets = max(1, points // 2)
+    edges = np.linspace(0, len(t), buckets + 1).astype(int)
+    keep: list[int] = []
+    for lo, hi in itertools.pairwise(edges.tolist()):
+        if hi <= lo:
+            continue
+        chunk = values[lo:hi]
+        finite = np.isfinite(chunk)
+        if not finite.any():
+            keep.append(lo)
+            continue
+        low = lo + int(np.nanargmin(chunk))
+        high = lo + int(np.nanargmax(chunk))
+        keep.extend(sorted({low, high}))
+    index = np.array(keep, dtype=int)
+    return t[index], values[index], [labels[k] for k in index] if labels is not None else None
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: v.tolist() if isinstance(v, np.ndarray) else list(v) if isinstance(v, tuple) else v
+            for k, v in d.items()}
