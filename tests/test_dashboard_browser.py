@@ -158,6 +158,61 @@ def test_the_page_survives_hostile_drone_ids(router: str, tmp_path: Path) -> Non
     assert errors == [], errors
 
 
+def test_the_review_page_shows_the_recording_at_t_plays_and_jumps_to_an_event(tmp_path: Path) -> None:
+    """Issue 26: ``swarmpath review`` on an experiment's recording, opened at ?t=7.3: the table holds the
+    recording's positions then; Play moves the cursor; an event's click puts the cursor on it; the plots
+    are drawn."""
+    import subprocess
+
+    from playwright.sync_api import sync_playwright
+
+    from tests.support.recordings import last_frame_positions
+
+    record = tmp_path / "obstacles.mcap"
+    flown = subprocess.run([sys.executable, "-m", "swarmpath", "experiment", str(SCENARIOS / "obstacles.yaml"),
+                            "--record", str(record)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert flown.returncode == 0, flown.stderr
+    port = free_port()
+    procs = ProcessGroup()
+    server = procs.start("review", [sys.executable, "-m", "swarmpath", "review", str(record), "--port", str(port)],
+                         ready_prefix="review of ")
+    errors: list[str] = []
+    try:
+        procs.wait_ready_line(server, 60)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--headless", "--no-sandbox",
+                                                                             "--disable-gpu"])
+            page = browser.new_page(viewport={"width": 1500, "height": 1100})
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(f"http://127.0.0.1:{port}/review/obstacles.mcap?t=7.3")
+            page.wait_for_selector("#drones[data-time-s='7.300']")
+            for drone, position in last_frame_positions(record, 7.3).items():
+                cells = page.locator(f"#drones tbody tr[data-drone='{drone}'] td").all_inner_texts()
+                assert cells[1:4] == [f"{v:.2f}" for v in position], (drone, cells, position)
+            page.wait_for_function("document.querySelectorAll('canvas.plot[data-drawn=\"1\"]').length == 5")
+            asked = os.environ.get(UPDATE_FIGURES) == "1"  # the README's picture, rewritten only when asked
+            page.screenshot(path=str(ROOT / "docs" / "review.png" if asked else tmp_path / "review.png"),
+                            full_page=True)
+            page.click("#play")
+            page.wait_for_function("parseFloat(document.getElementById('timeline').dataset.timeS) > 7.6")
+            page.click("#play")  # paused
+            paused = float(page.get_attribute("#timeline", "data-time-s") or "nan")
+            page.wait_for_timeout(300)  # a cursor left alone stays put (a check of absence: waited for on purpose)
+            assert float(page.get_attribute("#timeline", "data-time-s") or "nan") == paused
+            start = page.locator("#events li[data-kind='command']", has_text="start")
+            at = float(start.get_attribute("data-t") or "nan")
+            start.click()
+            page.wait_for_function(f"document.getElementById('timeline').dataset.timeS === '{at:.3f}'")
+            page.wait_for_selector(f"#drones[data-time-s='{at:.3f}']")
+            assert page.url.endswith(f"?t={at:.2f}")
+            page.click("#next-event")
+            assert float(page.get_attribute("#timeline", "data-time-s") or "nan") > at
+            browser.close()
+    finally:
+        procs.stop()
+    assert errors == [], errors
+
+
 PAGES = 3
 BIG_SWARM = 50
 API_AGE_P99_LIMIT_S = 0.100

@@ -15,11 +15,10 @@ from services.dashboard.app import create_app
 from services.dashboard.recordings import Recordings
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
-from shared import messages as m
 from shared.keys import Keys
-from shared.mcap_reader import read_records
 from swarmpath.analysis.review import OneRecording
 from tests.conftest import SCENARIOS, run_cli
+from tests.support.recordings import last_frame_positions
 
 NAME = "obstacles.mcap"
 KEYS = Keys("swarm")
@@ -42,20 +41,6 @@ def live(flown, tmp_path_factory: pytest.TempPathFactory) -> TestClient:
     shutil.copy(flown[0], folder / NAME)
     app = create_app(SwarmState(KEYS), DashboardSettings(record_dir=folder), Recordings(folder, KEYS, 0.5, 10_000_000))
     return TestClient(app, base_url="http://127.0.0.1")
-
-
-def last_frame_positions(record: Path, t: float) -> dict[str, tuple[float, ...]]:
-    """Each drone's position in the last frame received at or before ``t`` [s since the first message]."""
-    first, found = None, {}
-    for rec in read_records(record):
-        first = rec.log_time_ns if first is None else first
-        if (rec.log_time_ns - first) / 1e9 > t:
-            break
-        if rec.topic.endswith("/frame"):  # a live run's frames, or an offline run's per-drone poses
-            found.update((d, pose.position) for d, pose in m.decode(m.MocapFrame, rec.data).poses())
-        elif (parsed := KEYS.drone_topic(rec.topic)) is not None and parsed[1] == "pose":
-            found[parsed[0]] = m.decode(m.Pose, rec.data).position
-    return found
 
 
 @pytest.mark.parametrize("t", [0.0, 3.3, 7.3, 12.01])

@@ -13,10 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from services.dashboard.review import FlightIndex
 from shared import messages as m
 from shared.mcap_reader import read_records
 from swarmpath.live.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
+from tests.support.recordings import last_frame_positions
 from tests.support.zenoh_helpers import Liveliness, open_session
 
 
@@ -90,6 +92,12 @@ def test_run_gate_flies_to_the_goal_and_records_everything(gate_flight, tmp_path
     assert compared["compare"]["total_ape_percent"] < 3.0
     assert all(v < 3.0 for v in compared["compare"]["ape_percent"].values())
     assert compared["compare"]["compared_seconds"] > 10
+
+    index = FlightIndex(record)  # looking back on it (issue 26): the swarm at a moment is the recording's
+    for t in (2.0, index.duration_s / 2):
+        state = index.state(t)["drones"]
+        for drone, position in last_frame_positions(record, t).items():
+            assert state[drone]["pose"]["position"] == pytest.approx(position, abs=1e-4), (t, drone)
 
 
 TERMINAL_LINES_AT_MOST = 25
@@ -186,6 +194,17 @@ def test_a_follower_dying_mid_flight_lands_its_drone_and_the_others_finish(tmp_p
         assert final[drone][2] < 0.05, (drone, final[drone])  # and landed there
     assert final["cf2"][2] < 0.05  # cf2 landed where it was left
     assert processes_mentioning(str(scenario)) == [], "run must wait for every child it stopped"
+
+    # looking back on it (issue 26): the review lists the safety events at their times, and the swarm then
+    index = FlightIndex(record)
+    start_s = index.meta()["mission"]["start_s"]
+    reviewed = [(e["t"] - start_s, e["text"]) for e in index.event_list() if e["kind"] == "safety" and
+                e["drone"] == "cf2"]
+    for event in summary["safety_events"]["cf2"]:  # the summary's times are from the start command's stamp
+        assert any(abs(t - event["time_s"]) < 0.05 and text == event["reason"] for t, text in reviewed), \
+            (event, reviewed)
+    held = next(t for t, text in reviewed if "holding position" in text) + start_s
+    assert index.state(held + 0.05)["drones"]["cf2"]["status"]["reason"].endswith("holding position")
 
 
 def test_ctrl_c_at_the_terminal_reaches_run_alone_which_lands_the_swarm_before_it_stops_the_rest(

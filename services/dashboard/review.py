@@ -220,7 +220,7 @@ class FlightIndex:
             view: dict[str, Any] = {}
             i = bisect.bisect_right(self.pose[d].t, t) - 1
             if i >= 0:
-                view["pose"] = {"position": [round(float(v), 4) for v in self.pose[d].rows[i]]}
+                view["pose"] = {"position": [float(v) for v in self.pose[d].rows[i]]}
                 view["pose_age_s"] = round(t - self.pose[d].t[i], 4)
                 times, positions = self._arrays[d]
                 first = int(np.searchsorted(times, t - TRAIL_S, side="left"))
