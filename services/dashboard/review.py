@@ -32,6 +32,8 @@ DEFAULT_POINTS = 2000
 TRAIL_S = 2.0
 TRAIL_POINTS = 20
 """A drone's trail at a moment: its positions over the last ``TRAIL_S`` [s], at most this many."""
+PAIR_BLOCK_FRAMES = 256
+"""Frames whose pair distances are computed at once (50 drones: 1225 pairs a frame)."""
 SPEED_SPAN_S = 0.05
 """Speed is measured over poses at least this far apart [s]: mocap noise over 10 ms would swamp it."""
 EVENT_KINDS = ("safety", "command", "takeoff", "landing", "landed", "mocap")
@@ -96,6 +98,7 @@ class FlightIndex:
         """Per pose stamp [ns]: each drone's (receipt [s], position) (the common stamps give the pair series)."""
         self._body_state: dict[str, str] = {}
         self.mission: dict[str, float | None] = {"start_s": None, "land_s": None}
+        self._pairs: tuple[np.ndarray, np.ndarray, list[str]] | None = None
         try:
             for rec in read_records(self.path):
                 self._take(rec.topic, rec.data, rec.log_time_ns)
@@ -106,6 +109,8 @@ class FlightIndex:
         self.events.sort(key=lambda e: e.t)
         self._arrays = {d: (np.array(s.t), np.array(s.rows, dtype=np.float64).reshape(-1, 3))
                         for d, s in self.pose.items()}
+        self._wanted = {d: (np.array(s.t), np.array([p for p, _ in s.rows], dtype=np.float64).reshape(-1, 3))
+                        for d, s in self.setpoint.items()}
 
     @property
     def duration_s(self) -> float:
@@ -273,32 +278,34 @@ class FlightIndex:
         return self._tracking(drone, t, pos)
 
     def _pair_series(self) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """At each pose stamp every drone was seen at (as the summary measures them): the smallest distance
+        between two drones [m] and which two, vectorised over frames a block at a time."""
+        if self._pairs is not None:
+            return self._pairs
         n = len(self.drones)
-        times, values, labels = [], [], []
-        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
-        if not pairs:
-            return np.zeros(0), np.zeros(0), []
-        first, second = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
-        for stamp in sorted(self._frames):
-            frame = self._frames[stamp]
-            if len(frame) < n:
-                continue  # the drones seen together only, as the summary measures them
-            at = np.array([frame[d][1] for d in self.drones], dtype=float)
-            dist = np.linalg.norm(at[first] - at[second], axis=1)
-            k = int(dist.argmin())
-            times.append(max(frame[d][0] for d in self.drones))
-            values.append(float(dist[k]))
-            labels.append(f"{self.drones[first[k]]}-{self.drones[second[k]]}")
+        first, second = np.triu_indices(n, k=1)
+        complete = [frame for _, frame in sorted(self._frames.items()) if len(frame) == n]
+        if not len(first) or not complete:
+            self._pairs = (np.zeros(0), np.zeros(0), [])
+            return self._pairs
+        times = np.array([max(frame[d][0] for d in self.drones) for frame in complete])
+        at = np.array([[frame[d][1] for d in self.drones] for frame in complete], dtype=float)  # (F, N, 3)
+        values, which = np.empty(len(complete)), np.empty(len(complete), dtype=int)
+        for lo in range(0, len(complete), PAIR_BLOCK_FRAMES):
+            block = at[lo:lo + PAIR_BLOCK_FRAMES]
+            dist = np.linalg.norm(block[:, first] - block[:, second], axis=2)  # (F, pairs)
+            which[lo:lo + len(block)] = dist.argmin(axis=1)
+            values[lo:lo + len(block)] = dist[np.arange(len(block)), which[lo:lo + len(block)]]
         order = np.argsort(times, kind="stable")
-        return np.array(times)[order], np.array(values)[order], [labels[k] for k in order]
+        names = [f"{self.drones[a]}-{self.drones[b]}" for a, b in zip(first.tolist(), second.tolist(), strict=True)]
+        self._pairs = (times[order], values[order], [names[k] for k in which[order].tolist()])
+        return self._pairs
 
     def _tracking(self, drone: str, t: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, None]:
         """Distance from each setpoint to the pose received at or before it [m]."""
-        stream = self.setpoint[drone]
-        if not stream.t or not len(t):
+        st, wanted = self._wanted[drone]
+        if not len(st) or not len(t):
             return np.zeros(0), np.zeros(0), None
-        st = np.array(stream.t)
-        wanted = np.array([position for position, _ in stream.rows], dtype=float)
         k = np.searchsorted(t, st, side="right") - 1
         seen = k >= 0
         return st[seen], np.linalg.norm(wanted[seen] - pos[k[seen]], axis=1), None

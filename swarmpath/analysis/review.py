@@ -4,7 +4,10 @@ bus: a timeline, the swarm at any moment, the events, plots (``services/dashboar
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -66,13 +69,20 @@ def review(args: argparse.Namespace) -> int:
     app.state.indexes.prime(path, index)
     server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning",
                                            access_log=False))
+    thread = threading.Thread(target=server.run, name="review-http", daemon=True)
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    thread.start()
+    while not server.started:  # the address is printed once it answers: a ready line, not a promise
+        if not thread.is_alive():
+            print(f"swarmpath review: cannot serve on {args.host}:{args.port}", file=sys.stderr)
+            return 1
+        time.sleep(0.02)
     print(f"review of {path.name} ({index.duration_s:.1f} s, {len(index.drones)} drones): "
           f"http://{args.host}:{args.port}/review/{path.name}?t={args.t:g}", flush=True)
-    try:
-        server.run()
-    except KeyboardInterrupt:
+    while not stop.wait(0.5) and thread.is_alive():
         pass
-    if not server.started:
-        print(f"swarmpath review: cannot serve on {args.host}:{args.port}", file=sys.stderr)
-        return 1
+    server.should_exit = True
+    thread.join(timeout=5)
     return 0

@@ -9,6 +9,7 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse
 
@@ -115,8 +116,9 @@ def series(request: Request, name: str, series_name: str = Query(..., alias="nam
     except ReviewError as exc:
         raise HTTPException(404, str(exc)) from None
     t, values, labels = decimate(t, values, labels, points)
-    out: dict[str, Any] = {"name": series_name, "t": [round(float(x), 4) for x in t],
-                           "values": [None if v != v else round(float(v), 5) for v in values]}
+    rounded = np.round(values.astype(float), 5)
+    out: dict[str, Any] = {"name": series_name, "t": np.round(t.astype(float), 4).tolist(),
+                           "values": [None if v != v else v for v in rounded.tolist()]}  # NaN: no value
     if labels is not None:
         out["labels"] = labels
     return out
