@@ -15,7 +15,9 @@ from services.dashboard.app import create_app
 from services.dashboard.recordings import Recordings
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
+from shared import messages as m
 from shared.keys import Keys
+from shared.mcap_writer import McapRecorder
 from swarmpath.analysis.review import OneRecording
 from tests.conftest import SCENARIOS, run_cli
 from tests.support.recordings import last_frame_positions
@@ -128,3 +130,36 @@ def test_a_file_that_cannot_be_reviewed_is_one_line_and_exit_2(tmp_path: Path) -
                        (junk, "junk.mcap: no scenario stored in the recording")):
         result = run_cli("review", str(path), "--port", "1")
         assert result.returncode == 2 and result.stderr == f"swarmpath review: {said}\n", result.stderr
+
+
+def test_a_schema_version_1_recording_of_frames_statuses_and_a_vanishing_body_reads_the_same(tmp_path: Path) -> None:
+    """Rows as nested lists (recordings made before the blocks), swarm-wide frames, a safety status and a body
+    the mocap lost and found: the index shows the recorded positions and lists those events at their times."""
+    import msgpack
+
+    from services.dashboard.review import FlightIndex
+    from shared.mcap_reader import scenario_metadata
+
+    record = tmp_path / "v1.mcap"
+    recorder = McapRecorder(record, KEYS, metadata=scenario_metadata(str(SCENARIOS / "gate.yaml"), "swarm"))
+    t0 = 1_000_000_000_000
+    ids = ["cf1", "cf2", "cf3", "cf4"]
+    for k in range(100):  # 1 s of frames at 100 Hz, cf1 moving along x
+        stamp = t0 + k * 10_000_000
+        positions = [[0.01 * k, 0.0, 1.0], [1.0, 0.0, 1.0], [2.0, 0.0, 1.0], [3.0, 0.0, 1.0]]
+        recorder.write("swarm/mocap/main/frame", msgpack.packb({"v": 1, "stamp_ns": stamp, "seq": k, "ids": ids,
+                       "positions": positions, "orientations": [[0.0, 0.0, 0.0, 1.0]] * 4}), stamp)
+    held = m.DroneStatus(stamp_ns=t0 + 500_000_000, seq=1, state="flying", battery_v=4.0, link_quality=1.0,
+                         link_latency_s=0.0, reason=f"{m.SAFETY_REASON_PREFIX}no setpoint for 0.30 s, holding position")
+    recorder.write("swarm/drone/cf2/status", m.encode(held), held.stamp_ns)
+    for k, state in enumerate(("tracked", "vanished", "tracked")):
+        status = m.MocapStatus(stamp_ns=t0 + (2 + 3 * k) * 100_000_000, seq=k, source="vicon", bodies=("cf3",),
+                               states=(state,), rates_hz=(100.0,), ages_s=(0.0,))
+        recorder.write("swarm/mocap/main/status", m.encode(status), status.stamp_ns)
+    recorder.close()
+    index = FlightIndex(record)
+    assert index.state(0.5)["drones"]["cf1"]["pose"]["position"] == pytest.approx([0.5, 0.0, 1.0])
+    assert [(e["t"], e["drone"], e["kind"]) for e in index.event_list()] == [
+        (0.5, "cf2", "safety"), (0.5, "cf3", "mocap"), (0.8, "cf3", "mocap")]
+    t, values, labels = index.series("min_pair_distance_m")
+    assert len(t) == 100 and values.min() == pytest.approx(0.01) and labels[-1] == "cf1-cf2"
