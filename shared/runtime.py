@@ -38,7 +38,7 @@ import zenoh
 from shared import messages as m
 from shared.argparsing import OneLineParser
 from shared.clock import wall_ns
-from shared.freshness import FreshnessRule, SenderClocks
+from shared.freshness import FreshnessRule, PoleReports, SenderClocks
 from shared.keys import Keys, Topic
 from shared.latency import InputMeter
 from shared.realtime import MODES, REALTIME_ENV, SAID_ENV, raise_priority
@@ -303,6 +303,20 @@ class ServiceContext:
         log them (rate-limited)."""
         self.counters.bad_inputs += count
         self._bad_log.warning(f"dropped {what} from {where[:120]}", reason)
+
+    def believed_pole(self, poles: PoleReports, key: str, payload: bytes,
+                      now_ns: int) -> tuple[str, tuple[float, float]] | None:
+        """A pole pose on ``key`` to move the pole by: (name, centre [m, world]) if it decodes and ``poles``
+        believes it (fresh, newer, no faster than a pole moves); else None, counted and logged."""
+        pose = self.decode(m.ObstaclePose, payload, key)
+        if pose is None:
+            return None
+        name, center = self.keys.name_in(key), (pose.position[0], pose.position[1])
+        problem = poles.accept(name, center, pose.stamp_ns, now_ns, self.skew_ns(key, pose.stamp_ns, now_ns))
+        if problem is not None:
+            self.drop_stale("obstacle pose", key, problem)
+            return None
+        return name, center
 
     def drop_stale(self, what: str, key: str, reason: str) -> None:
         """Count and log (rate-limited) a valid message not acted on for its stamp or its claim."""

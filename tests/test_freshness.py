@@ -130,3 +130,25 @@ def test_a_forged_leader_tick_does_not_stop_a_live_follower_s_setpoints() -> Non
         tick(time.time_ns(), seq)
     batches = bus.messages("swarm/follower/main/setpoints", m.SetpointBatch)
     assert len(batches) == 51 and all(b.ids == ("cf1",) for b in batches) and ctx.counters.stale_inputs == 1
+
+
+def test_planner_and_follower_move_a_pole_that_moved_believably_and_not_one_that_jumped() -> None:
+    scenario = gate_scenario()
+    pole = scenario.obstacles[0]
+    key = f"swarm/obstacle/{pole.name}/pose"
+    planner_ctx, planner_bus = fake_context("planner", scenario)
+    follower_ctx, follower_bus = fake_context("follower", scenario)
+    planner, follower = PlannerNode(planner_ctx), FollowerNode(follower_ctx, ["cf1"])
+    nudged = (pole.center[0] + 0.02, pole.center[1], 0.0)  # 2 cm: within what a pole may move
+    jumped = (pole.center[0] + 3.0, pole.center[1], 0.0)
+    for seq, (position, moved) in enumerate(((nudged, True), (jumped, False))):
+        time.sleep(0.05)  # the next report is stamped later: 50 ms allow 2 cm, never 3 m
+        report = m.encode(m.ObstaclePose(stamp_ns=time.time_ns(), seq=seq, position=position, radius=pole.radius))
+        planner_bus.put(key, report)
+        follower_bus.put(key, report)
+        planner._apply_inputs()
+        follower.serve_inbox()
+        where = nudged[:2]
+        assert np.allclose(planner.leader.batch.field.centers[0, 0], where), (position, moved)
+        assert np.allclose(follower.group.field.centers[0, 0], where), (position, moved)
+    assert planner_ctx.counters.stale_inputs == follower_ctx.counters.stale_inputs == 1

@@ -96,17 +96,8 @@ class FollowerNode:
                 for drone, position in zip(frame.ids, frame.positions, strict=True):
                     if drone in self.other_set:
                         self.other_positions[drone] = position
-            else:
-                obstacle = self.ctx.decode(m.ObstaclePose, payload, key)
-                if obstacle is None:
-                    continue
-                name = self.ctx.keys.name_in(key)
-                problem = self.poles.accept(name, obstacle.position[:2], obstacle.stamp_ns, now,
-                                            self.ctx.skew_ns(key, obstacle.stamp_ns, now))
-                if problem is not None:
-                    self.ctx.drop_stale("obstacle pose", key, problem)
-                else:
-                    self.group.field.move(0, name, obstacle.position[:2])
+            elif (pole := self.ctx.believed_pole(self.poles, key, payload, now)) is not None:
+                self.group.field.move(0, *pole)
 
     def run(self) -> None:
         while not self.ctx.stop.is_set():

@@ -34,16 +34,8 @@ class PlannerNode:
         latest, queued = self.ctx.mailbox.take()
         now = wall_ns()
         for key, payload in latest.items():
-            pose = self.ctx.decode(m.ObstaclePose, payload, key)
-            if pose is None:
-                continue
-            name = self.ctx.keys.name_in(key)
-            problem = self.poles.accept(name, pose.position[:2], pose.stamp_ns, now,
-                                        self.ctx.skew_ns(key, pose.stamp_ns, now))
-            if problem is not None:
-                self.ctx.drop_stale("obstacle pose", key, problem)
-            else:
-                self.leader.move_obstacle(name, pose.position[:2])
+            if (pole := self.ctx.believed_pole(self.poles, key, payload, now)) is not None:
+                self.leader.move_obstacle(*pole)
         for key, payload in queued:
             cmd = self.ctx.decode_fresh(m.Command, payload, key, self.command_rule, now)
             if cmd is not None:
