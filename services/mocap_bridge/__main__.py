@@ -9,7 +9,7 @@ import sys
 from services.mocap_bridge.motioncapture_source import TYPES
 from services.mocap_bridge.node import MocapNode
 from services.mocap_bridge.registry import SOURCES
-from services.mocap_bridge.source import SourceError
+from services.mocap_bridge.source import SourceError, SourceOptions
 from shared.keys import check_name, group_instance
 from shared.runtime import run_service, service_parser
 from shared.scenario import MocapParams
@@ -47,6 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
 
+    options = SourceOptions(args.type, args.hostname, tuple(args.mocap_option))
+
     def make(ctx):
         effects = dataclasses.replace(ctx.scenario.mocap, **flags)  # raises ValueError on bad values
         ids = drones or list(ctx.scenario.drone_ids)
@@ -56,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.instance == "main" and drones:
             ctx.instance = group_instance(ids)
         try:
-            source = SOURCES[args.source](ctx.scenario, ids, effects, args)
+            source = SOURCES[args.source](ctx.scenario, ids, effects, options)
         except SourceError as exc:
             raise ValueError(str(exc)) from None  # one line, exit 2
         return MocapNode(ctx, ids, source, per_drone_poses=args.per_drone_poses)

@@ -13,7 +13,6 @@ waited for.
 
 from __future__ import annotations
 
-import argparse
 import collections
 import select
 import subprocess
@@ -24,7 +23,7 @@ from typing import Any
 import msgpack
 import numpy as np
 
-from services.mocap_bridge.source import Frame, SourceError
+from services.mocap_bridge.source import Frame, SourceError, SourceOptions
 from shared.clock import wall_ns
 from shared.scenario import MocapParams, Scenario
 
@@ -157,10 +156,10 @@ def parse_options(items: list[str]) -> dict[str, str]:
 
 
 def make_motioncapture_source(scenario: Scenario, drone_ids: list[str], effects: MocapParams,
-                              args: argparse.Namespace) -> MotionCaptureSource:
-    if not getattr(args, "type", None):
+                              options: SourceOptions) -> MotionCaptureSource:
+    if not options.type:
         raise ValueError("--source motioncapture needs --type (" + ", ".join(TYPES) + ")")
-    if args.type != "mock" and not getattr(args, "hostname", None):
-        raise ValueError(f"--type {args.type} needs --hostname (the motion-capture server)")
-    options: dict[str, Any] = parse_options(getattr(args, "mocap_option", []) or [])
-    return MotionCaptureSource(args.type, args.hostname or "", options)
+    if options.type != "mock" and not options.hostname:
+        raise ValueError(f"--type {options.type} needs --hostname (the motion-capture server)")
+    settings: dict[str, Any] = parse_options(list(options.settings))
+    return MotionCaptureSource(options.type, options.hostname or "", settings)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
 from services.mocap_bridge.sim_mocap import SimMocap
-from services.mocap_bridge.source import Frame
+from services.mocap_bridge.source import Frame, SourceOptions
 from shared.scenario import MocapParams, Scenario
 from shared.units import NS_PER_S
 
@@ -38,5 +36,5 @@ class SimSource:
 
 
 def make_sim_source(scenario: Scenario, drone_ids: list[str], effects: MocapParams,
-                    args: argparse.Namespace) -> SimSource:
+                    options: SourceOptions) -> SimSource:
     return SimSource(drone_ids, effects)

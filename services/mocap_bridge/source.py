@@ -7,7 +7,6 @@ array operations, not 50 objects). The node maps names to drones and poles and p
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -84,5 +83,15 @@ class PoseSource(Protocol):
     def close(self) -> None: ...
 
 
-SourceFactory = Callable[[Scenario, list[str], MocapParams, argparse.Namespace], PoseSource]
-"""Builds a source for the drones tracked, with the simulated effects and the bridge's parsed flags."""
+@dataclass(frozen=True)
+class SourceOptions:
+    """What the mocap bridge's flags say about a real system: its type, its server, libmotioncapture's extra
+    settings (``KEY=VALUE`` items)."""
+
+    type: str | None = None
+    hostname: str | None = None
+    settings: tuple[str, ...] = ()
+
+
+SourceFactory = Callable[[Scenario, list[str], MocapParams, SourceOptions], PoseSource]
+"""Builds a source for the drones tracked, with the simulated effects and the bridge's options."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+from services.radio_bridge.backend import BackendOptions
 from services.radio_bridge.node import RadioNode
 from services.radio_bridge.registry import BACKENDS, backend_factory
 from services.radio_bridge.sim_backend import MODELS
@@ -26,8 +27,10 @@ def main(argv: list[str] | None = None) -> int:
     if not 1.0 <= args.rate <= 1000.0:
         parser.error("--rate must be within 1..1000 Hz")
 
+    options = BackendOptions(model=args.model, crazyflies=args.crazyflies, force=args.force)
+
     def make(ctx):
-        return RadioNode(ctx, backend_factory(args.backend)(ctx.scenario, args), args.rate)
+        return RadioNode(ctx, backend_factory(args.backend)(ctx.scenario, options), args.rate)
 
     return run_service("radio", args, make)
 

@@ -7,7 +7,6 @@ poses, stepping, and a snapshot per drone. The safety rules sit in front of it, 
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -100,5 +99,15 @@ class DroneBackend(Protocol):
     def close(self) -> None: ...
 
 
-BackendFactory = Callable[[Scenario, argparse.Namespace], DroneBackend]
-"""Builds a backend for a scenario's drones from the bridge's parsed flags (``registry.BACKENDS`` lists them)."""
+@dataclass(frozen=True)
+class BackendOptions:
+    """What the radio bridge's flags say about its drones: the simulated model (``sim``); the fleet file and
+    whether to fly above a Crazyradio's packet budget (``cflib``)."""
+
+    model: str = "point"
+    crazyflies: str | None = None
+    force: bool = False
+
+
+BackendFactory = Callable[[Scenario, BackendOptions], DroneBackend]
+"""Builds a backend for a scenario's drones from the bridge's options (``registry.BACKENDS`` lists them)."""

@@ -21,7 +21,6 @@ trip (cflib's ping, 95th percentile) is in each snapshot.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
 import threading
@@ -32,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.radio_bridge.backend import DroneSnapshot, Preflight, Truth
+from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflight, Truth
 from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, merge_params, radio_budget
 from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX, DroneState, MissionCommand
 from shared.scenario import Scenario
@@ -358,17 +357,17 @@ class CflibBackend:
                 pass
 
 
-def make_cflib_backend(scenario: Scenario, args: argparse.Namespace) -> CflibBackend:
+def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBackend:
     """``--backend cflib --crazyflies FILE [--force]``: the fleet file checked, the radio budget printed."""
-    if not getattr(args, "crazyflies", None):
+    if not options.crazyflies:
         raise ValueError("--backend cflib needs --crazyflies FILE (Crazyswarm2's crazyflies.yaml shape)")
-    fleet = load_fleet(args.crazyflies, scenario)
+    fleet = load_fleet(options.crazyflies, scenario)
     if fleet.unused:
-        log.warning("%s: %s", args.crazyflies, fleet.unused_line())
+        log.warning("%s: %s", options.crazyflies, fleet.unused_line())
     loads = radio_budget(fleet, SETPOINT_HZ, POSE_HZ)
     log.info("radio budget:\n%s", format_budget(loads))
     over = [r.dongle for r in loads if r.over]
-    if over and not getattr(args, "force", False):
+    if over and not options.force:
         raise ValueError(f"{', '.join(over)} over its radio budget ({format_budget(loads).splitlines()[0]}); "
                          "add a Crazyradio or pass --force")
     return CflibBackend(fleet, scenario.altitude)

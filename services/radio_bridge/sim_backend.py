@@ -11,13 +11,12 @@ height reference along a smooth (smoothstep) profile, so the commanded height ne
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from services.radio_bridge.backend import DroneSnapshot, Truth
+from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Truth
 from services.radio_bridge.quadrotor import QuadrotorParams, position_control, so_rpy_derivatives
 from shared.messages import DRONE_STATES, DroneState, MissionCommand
 from shared.numeric import cap_norm
@@ -293,7 +292,7 @@ class SimBackend:
         pass
 
 
-def make_sim_backend(scenario: Scenario, args: argparse.Namespace) -> SimBackend:
+def make_sim_backend(scenario: Scenario, options: BackendOptions) -> SimBackend:
     """``--backend sim [--model point|quadrotor]``: the scenario's drones on the ground at their start slots."""
-    model = getattr(args, "model", "point")
-    return SimBackend(SimDrones(list(scenario.drone_ids), scenario.start_slots(), scenario.altitude, model=model))
+    return SimBackend(SimDrones(list(scenario.drone_ids), scenario.start_slots(), scenario.altitude,
+                                model=options.model))
