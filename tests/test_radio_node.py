@@ -19,7 +19,7 @@ DT = 0.01
 class Flight:
     """A radio node on a fake bus with a clock of our own; the test plays the mocap and the followers."""
 
-    def __init__(self, backend: type[SimBackend] = SimBackend) -> None:
+    def __init__(self, backend: type = SimBackend) -> None:
         self.scenario = gate_scenario()
         self.ctx, self.bus = fake_context("radio", self.scenario)
         sc = self.scenario
@@ -176,22 +176,25 @@ def test_stale_and_future_setpoints_are_not_flown() -> None:
     assert flight.ctx.counters.stale_inputs == 2
 
 
-class HardwareLike(SimBackend):
-    """A backend with no ground truth, as a radio backend is: it receives the mocap poses instead."""
+class HardwareLike:
+    """A backend with no ground truth, as a radio backend is: the simulated drones, without the truth
+    capability and with readiness (it receives the mocap poses instead, and is ready once each has one)."""
 
     def __init__(self, drones: SimDrones) -> None:
-        super().__init__(drones)
+        self._sim = SimBackend(drones)
         self.forwarded: list[tuple[str, tuple[float, ...]]] = []
 
-    def forward_poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
-        self.forwarded += [(self.ids[i], tuple(p)) for i, p in zip(idx, positions, strict=True)]
+    def __getattr__(self, name: str):
+        if name == "truth":  # the capability a real backend lacks
+            raise AttributeError(name)
+        return getattr(self._sim, name)
 
-    def truth(self):
-        return None
+    def forward_poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
+        self.forwarded += [(self._sim.ids[i], tuple(p)) for i, p in zip(idx, positions, strict=True)]
 
     def not_ready(self) -> list[str]:
         seen = {d for d, _ in self.forwarded}
-        return [f"{d}: no mocap pose yet" for d in self.ids if d not in seen]
+        return [f"{d}: no mocap pose yet" for d in self._sim.ids if d not in seen]
 
 
 def test_the_bridge_is_ready_only_once_its_backend_is() -> None:

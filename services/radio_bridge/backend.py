@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -54,17 +54,19 @@ class Truth:
 
 
 class DroneBackend(Protocol):
-    """Drones ``ids`` (the scenario's, in order), commanded and reported by index or id."""
+    """Drones ``ids`` (the scenario's, in order), commanded and reported by their index in ``ids`` (the radio
+    core turns the ids of a command into indices once). What only some backends can do is a capability of its
+    own: :class:`HasTruth` (a simulator), :class:`HasReadiness` (real drones)."""
 
     ids: list[str]
     index: dict[str, int]
 
-    def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
-        """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty); ``reason`` into their status.
-        ``start`` and ``pause`` are the planner's and change nothing here."""
+    def command(self, name: str, idx: Sequence[int], reason: str = "") -> None:
+        """``takeoff``, ``land`` or ``estop`` for drones ``idx``; ``reason`` into their status. ``start`` and
+        ``pause`` are the planner's and change nothing here."""
 
-    def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
-        """Hold where it is, or at ``at`` [m, world], until further setpoints (or a landing)."""
+    def hold(self, i: int, reason: str, at: np.ndarray | None = None) -> None:
+        """Drone ``i`` holds where it is, or at ``at`` [m, world], until further setpoints (or a landing)."""
 
     def set_setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> None:
         """Drones ``idx`` (k,) track ``positions`` (k, 3) [m, world] with ``velocities`` (k, 3) [m/s, world]
@@ -89,14 +91,22 @@ class DroneBackend(Protocol):
         """Every drone's (state, reason) as in its snapshot, in order: what the bridge watches each tick for a
         change (a whole snapshot per drone per tick is more than it needs)."""
 
-    def not_ready(self) -> list[str]:
-        """What still keeps the drones from flying (a drone whose mocap is not live yet, ...); empty once
-        the backend is ready (the bridge declares itself ready only then)."""
-
-    def truth(self) -> Truth | None:
-        """Ground truth if the backend simulates the drones, else None (nothing is published)."""
-
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class HasTruth(Protocol):
+    """A backend that simulates its drones: it knows where they really are (the bridge publishes it)."""
+
+    def truth(self) -> Truth: ...
+
+
+@runtime_checkable
+class HasReadiness(Protocol):
+    """A backend whose drones may not be ready to fly at once (real ones: connected, mocap live)."""
+
+    def not_ready(self) -> list[str]:
+        """What still keeps the drones from flying; empty once ready (the bridge declares itself ready then)."""
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflight, Truth
+from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflight
 from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, merge_params, radio_budget
 from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX, DroneState, MissionCommand
 from shared.scenario import Scenario
@@ -186,8 +186,6 @@ class CflibBackend:
 
     # ---- DroneBackend ----
 
-    def _select(self, drones: Sequence[str]) -> list[_Link]:
-        return [self.links[self.index[d]] for d in drones if d in self.index] if drones else list(self.links)
 
     def _usable(self, link: _Link) -> bool:
         return not link.lost and link.state != EMERGENCY
@@ -198,8 +196,8 @@ class CflibBackend:
             link.streaming = False
         link.reference = None
 
-    def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
-        for link in self._select(drones):
+    def command(self, name: str, idx: Sequence[int], reason: str = "") -> None:
+        for link in (self.links[int(i)] for i in idx):
             if not self._usable(link):
                 continue
             if name == MissionCommand.TAKEOFF and link.state == LANDED:
@@ -247,8 +245,8 @@ class CflibBackend:
                            "take-off refused")
             log.warning("%s: %s", link.drone.id, link.reason)
 
-    def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
-        link = self.links[self.index[drone_id]]
+    def hold(self, i: int, reason: str, at: np.ndarray | None = None) -> None:
+        link = self.links[i]
         if link.state == FLYING and self._usable(link):
             here = at if at is not None else (link.reference[0] if link.reference is not None else None)
             if here is not None:
@@ -310,8 +308,9 @@ class CflibBackend:
             return
         link.low_since_s = self.now_s if link.low_since_s is None else link.low_since_s
         if self.now_s - link.low_since_s >= CRITICAL_FOR_S:
-            self.command("land", [link.drone.id], f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below "
-                                                  f"{link.drone.voltage_critical:.2f} V for 2 s, landing")
+            self.command(MissionCommand.LAND, [self.index[link.drone.id]],
+                         f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below "
+                         f"{link.drone.voltage_critical:.2f} V for 2 s, landing")
 
     def snapshot(self, i: int) -> DroneSnapshot:
         link = self.links[i]
@@ -321,9 +320,6 @@ class CflibBackend:
 
     def states(self) -> list[tuple[str, str]]:
         return [(link.state, link.reason) for link in self.links]
-
-    def truth(self) -> Truth | None:
-        return None
 
     def not_ready(self) -> list[str]:
         """A connected drone whose mocap is not live yet (no pose forwarded, estimator not reset)."""

@@ -60,11 +60,11 @@ class RadioCore:
         """Told to stop at ``now_s`` [s]: land every drone in the air and not landing yet; those drones' ids."""
         self.stop_deadline_s = now_s + STOP_LANDING_TIMEOUT_S
         airborne = self.drones.airborne()
-        up = [d for i, d in enumerate(self.drones.ids) if airborne[i]
+        up = [i for i in range(len(self.drones.ids)) if airborne[i]
               and self.drones.snapshot(i).state != DroneState.LANDING]
         if up:
-            self.command(MissionCommand.LAND, up, STOP_REASON)
-        return up
+            self.command_rows(MissionCommand.LAND, np.array(up, dtype=int), STOP_REASON)
+        return [self.drones.ids[i] for i in up]
 
     def stop_over(self, now_s: float) -> bool:
         """Once stopping: True when every drone is down or the landing time is up."""
@@ -72,18 +72,24 @@ class RadioCore:
                                                     and now_s > self.stop_deadline_s)
 
     def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
-        """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty); a take-off only for drones
-        whose mocap pose passes :meth:`ground_problem`."""
+        """``takeoff``, ``land`` or ``estop`` for the listed drones (all if empty; ids not flown here are
+        ignored); see :meth:`command_rows`."""
+        index = self.drones.index
+        self.command_rows(name, np.array([index[d] for d in drones if d in index], dtype=int) if drones
+                          else np.arange(len(self.drones.ids)), reason)
+
+    def command_rows(self, name: str, idx: np.ndarray, reason: str = "") -> None:
+        """``takeoff``, ``land`` or ``estop`` for drones ``idx``; a take-off only for drones whose mocap pose
+        passes :meth:`ground_problem`."""
         if name == MissionCommand.TAKEOFF:
-            wanted = [d for d in (drones or self.drones.ids) if d in self.drones.index]
-            refused = {d: why for d in wanted if (why := self.ground_problem(self.drones.index[d])) is not None}
-            for drone_id, why in refused.items():
-                self.report(SafetyEvent(self.drones.index[drone_id], ADJUST, why), self.now_s)
+            refused = {int(i): why for i in idx if (why := self.ground_problem(int(i))) is not None}
+            for i, why in refused.items():
+                self.report(SafetyEvent(i, ADJUST, why), self.now_s)
             if refused:
-                drones = [d for d in wanted if d not in refused]
-                if not drones:
+                idx = np.array([i for i in idx if int(i) not in refused], dtype=int)
+                if not len(idx):
                     return
-        self.drones.command(name, drones, reason)
+        self.drones.command(name, idx, reason)
 
     def ground_problem(self, i: int) -> str | None:
         """Why drone ``i``'s last mocap pose is not that of a drone standing on a Z-up floor, or None (also
@@ -137,10 +143,10 @@ class RadioCore:
         if self.on_event is not None and self.drones.snapshot(event.drone).reason != event.reason:
             self.on_event(drone_id, event.reason, now_s)
         if event.action == HOLD:
-            self.drones.hold(drone_id, event.reason)
+            self.drones.hold(event.drone, event.reason)
         elif event.action == HOLD_AT:
-            self.drones.hold(drone_id, event.reason, at=event.target)
+            self.drones.hold(event.drone, event.reason, at=event.target)
         elif event.action == LAND:
-            self.drones.command(MissionCommand.LAND, [drone_id], event.reason)
+            self.drones.command(MissionCommand.LAND, [event.drone], event.reason)
         else:
             self.drones.set_reason(event.drone, event.reason)

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from services.radio_bridge.backend import DroneBackend
+from services.radio_bridge.backend import DroneBackend, HasReadiness, HasTruth
 from services.radio_bridge.core import RadioCore
 from services.radio_bridge.safety import SafetyLimits
 from shared import keys as topics
@@ -99,7 +99,8 @@ class RadioNode:
         ctx.subscribe(topics.MOCAP_FRAME)
         ctx.subscribe(topics.COMMAND)
         ctx.measure("setpoint", "pose")
-        self.truth_out = ctx.outlet(ctx.keys.sim_truth) if backend.truth() is not None else None
+        self.simulated = backend if isinstance(backend, HasTruth) else None
+        self.truth_out = ctx.outlet(ctx.keys.sim_truth) if self.simulated is not None else None
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
         self._not_ready_logged_s = -1e9
         self._status_turns = Turns(len(backend.ids), STATUS_PERIOD_S)
@@ -174,7 +175,7 @@ class RadioNode:
         self._previous = states
 
     def _declare_ready_when_backend_is(self, now_s: float) -> None:
-        waiting = self.drones.not_ready()
+        waiting = self.drones.not_ready() if isinstance(self.drones, HasReadiness) else []
         if not waiting:
             self.ctx.declare_ready()
             return
@@ -198,8 +199,8 @@ class RadioNode:
         self.core.step(now_s, dt)
         if not self.ctx.ready:
             self._declare_ready_when_backend_is(now_s)
-        truth = self.drones.truth()
-        if truth is not None and self.truth_out is not None:
+        if self.simulated is not None and self.truth_out is not None:
+            truth = self.simulated.truth()
             self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids, positions=truth.positions,
                                    velocities=truth.velocities)
         self._publish_status(now_s, now_ns)

@@ -97,7 +97,11 @@ class SimDrones:
 
     def command(self, name: str, drones: list[str] | tuple[str, ...] = (), reason: str = "") -> None:
         """Apply takeoff, land or estop to the listed drones (all if empty); ``reason`` goes in their status."""
-        idx = self._select(drones)
+        self.command_rows(name, self._select(drones), reason)
+
+    def command_rows(self, name: str, idx: np.ndarray, reason: str = "") -> None:
+        """:meth:`command` for drones ``idx`` (their indices)."""
+        idx = np.asarray(idx, dtype=int)
         if name == MissionCommand.TAKEOFF:
             idx = idx[self.mode[idx] == LANDED]
             self.reference[idx] = self.position[idx]
@@ -114,9 +118,8 @@ class SimDrones:
             self.mode[idx] = EMERGENCY
             self._set_reason(idx, reason or "emergency stop")
 
-    def hold(self, drone_id: str, reason: str = "", at: np.ndarray | None = None) -> None:
-        """Hold drone ``drone_id`` where it is now, or at ``at`` [m, world] (zero velocity reference)."""
-        i = self.index[drone_id]
+    def hold(self, i: int, reason: str = "", at: np.ndarray | None = None) -> None:
+        """Hold drone ``i`` where it is now, or at ``at`` [m, world] (zero velocity reference)."""
         if self.mode[i] == FLYING:
             self.reference[i] = self.position[i] if at is None else at
             self.reference_velocity[i] = 0.0
@@ -253,11 +256,11 @@ class SimBackend:
         self.ids, self.index = drones.ids, drones.index
         self.elapsed_s = 0.0
 
-    def command(self, name: str, drones: Sequence[str] = (), reason: str = "") -> None:
-        self.sim.command(name, tuple(drones), reason)
+    def command(self, name: str, idx: Sequence[int], reason: str = "") -> None:
+        self.sim.command_rows(name, np.asarray(idx, dtype=int), reason)
 
-    def hold(self, drone_id: str, reason: str, at: np.ndarray | None = None) -> None:
-        self.sim.hold(drone_id, reason, at)
+    def hold(self, i: int, reason: str, at: np.ndarray | None = None) -> None:
+        self.sim.hold(i, reason, at)
 
     def set_setpoints(self, idx: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> None:
         self.sim.set_setpoints(idx, positions, velocities)
@@ -284,9 +287,6 @@ class SimBackend:
 
     def truth(self) -> Truth:
         return Truth(tuple(self.ids), self.sim.position, self.sim.velocity)
-
-    def not_ready(self) -> list[str]:
-        return []  # simulated drones know where they are
 
     def close(self) -> None:
         pass

@@ -169,7 +169,7 @@ class OfflineBatch:
             if name == "start":
                 self.planner.command("start", runs if self.method == "swarmpath" else drone_idx)
             else:
-                self.radio.command(name, [self.sim.ids[i] for i in drone_idx])
+                self.radio.command_rows(name, np.asarray(drone_idx, dtype=int))
 
     def _view(self) -> MissionView:
         return MissionView(self.sim.mode.reshape(self.r, self.n), self.sim.reason,
