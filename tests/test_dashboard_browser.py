@@ -222,7 +222,7 @@ PAGE_AGE_MEDIAN_LIMIT_S = 0.5
 PAGE_AGE_P99_LIMIT_S = 1.0
 """What the pages show, held here (issue 12 saw 6 s, growing); docs/speed.md has what was measured."""
 API_POLL_PERIOD_S = 0.1
-"""The API's pose ages are sampled this often through the flight, on a thread of their own: a percentile over
+"""The API's pose ages are sampled this often through the flight, by a process of its own: a percentile over
 time (90-110 polls of a ~10 s flight here), not over the ~50 polls the pages' slower loop made, where one
 stall of the machine was 2 % of them."""
 API_MIN_POLLS = 30
@@ -234,6 +234,10 @@ PAGE_MIN_READS = 10
 PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')].map(td => td.textContent)"
                 ".filter(t => t.endsWith(' ms') || t.endsWith(' s'))"
                 ".map(t => t.endsWith(' ms') ? parseFloat(t) / 1000 : parseFloat(t))")  # '136 ms', '1.2 s'
+PAGE_SAMPLER_JS = f"""() => {{ window.__ages = []; window.__sampling = false;
+  setInterval(() => {{ if (window.__sampling) window.__ages.push(...({PAGE_AGES_JS})); }}, 100); }}"""
+"""Each page reads its own table ten times a second while ``window.__sampling``: what it shows, sampled by
+itself (a test process starved of CPU would read it less often, not fresher)."""
 
 
 def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(tmp_path: Path) -> None:
@@ -244,8 +248,6 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     The browser runs at normal priority, as a lab's does. Starved, the pages draw later, never older
     snapshots."""
     import subprocess
-    import threading
-    import time
 
     import numpy as np
     import yaml
@@ -261,25 +263,7 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     run = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(scenario), "--dashboard-port", str(port),
                             "--record", str(tmp_path / "fifty.mcap"), "--timeout", "90"],
                            stdout=run_log_file, stderr=subprocess.STDOUT, cwd=ROOT)
-    api_ages: list[float] = []
-    page_ages: list[list[float]] = [[] for _ in range(PAGES)]
-    polling, flown, landed = threading.Event(), threading.Event(), threading.Event()
-
-    def poll_api() -> None:  # every drone's pose age while any is up, at a steady rate; and when they land
-        while not polling.wait(API_POLL_PERIOD_S):
-            try:
-                drones = swarm(port)["drones"].values()
-            except OSError:  # the run stops its dashboard once the drones are down, maybe before a poll saw
-                landed.set()  # them all landed (its exit code below says how the mission ended)
-                return
-            if {d.get("status", {}).get("state") for d in drones} - {"landed", None}:
-                flown.set()
-                api_ages.extend(d["pose_age_s"] for d in drones if "pose_age_s" in d)
-            elif flown.is_set():
-                landed.set()
-                return
-
-    poller = threading.Thread(target=poll_api, daemon=True)
+    poller: subprocess.Popen[str] | None = None
     try:
         assert wait_until(lambda: _answers(port), 60), "the dashboard never answered"
         with sync_playwright() as p:
@@ -290,26 +274,31 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
             for page in pages:
                 page.goto(f"http://127.0.0.1:{port}/")
                 page.wait_for_selector(f"#drones tbody tr[data-drone='cf{BIG_SWARM}']")
-            poller.start()
-            while run.poll() is None and not landed.is_set():  # the whole mission: until the drones are down
-                if flown.is_set():
-                    for ages, page in zip(page_ages, pages, strict=True):
-                        ages += page.evaluate(PAGE_AGES_JS)
-                time.sleep(0.1)
-            polling.set()
-            poller.join(timeout=10)
+                page.evaluate(PAGE_SAMPLER_JS)
+            poller = subprocess.Popen([sys.executable, "-m", "tests.support.api_poller", str(port),
+                                       str(API_POLL_PERIOD_S)], cwd=ROOT, stdout=subprocess.PIPE, text=True,
+                                      start_new_session=True)
+            assert poller.stdout is not None and poller.stdout.readline().strip() == "flying", \
+                f"no drone flew: {run_log.read_text()[-2000:]}"
+            for page in pages:  # each page samples what it shows, at its own pace, while the swarm is up
+                page.evaluate("window.__sampling = true")
+            polled = json.loads(poller.communicate(timeout=120)[0].strip().splitlines()[-1])
+            page_ages = [page.evaluate("window.__sampling = false, window.__ages") for page in pages]
             browser.close()
         code = run.wait(timeout=60)
         assert code == 0, f"the mission did not complete (exit {code}): {run_log.read_text()[-2000:]}"
     finally:
-        polling.set()
+        if poller is not None and poller.poll() is None:
+            poller.kill()
+            poller.wait(timeout=10)
         if run.poll() is None:
             run.terminate()
             run.wait(timeout=30)
         run_log_file.close()
+    api_ages = polled["ages"]
     # enough to speak of: a flight of ~10 s gives ~90 polls of every drone (a poll waits 0.1 s after the last)
-    assert len(api_ages) > API_MIN_POLLS * BIG_SWARM and all(len(a) > PAGE_MIN_READS * BIG_SWARM for a in page_ages), \
-        f"too few samples: API {len(api_ages)}, pages {[len(ages) for ages in page_ages]}"
+    assert polled["polls"] > API_MIN_POLLS and all(len(a) > PAGE_MIN_READS * BIG_SWARM for a in page_ages), \
+        f"too few samples: API {polled['polls']} polls, pages {[len(ages) // BIG_SWARM for ages in page_ages]} reads"
     api_p99 = float(np.percentile(api_ages, 99))
     page_p50 = [float(np.percentile(ages, 50)) for ages in page_ages]
     page_p99 = [float(np.percentile(ages, 99)) for ages in page_ages]
