@@ -29,6 +29,6 @@ class DashboardSettings:
     rotate_bytes: int = 512 * 1024 * 1024
     storage: StorageLimits = field(default_factory=StorageLimits)
     update_hz: float = 10.0
-    """Live page updates per second at most: with 50 drones a headless Chromium page costs about 0.5 of a
-    core here at 25 Hz, 0.3 at 10 (docs/speed.md)."""
+    """Live page updates per second at most: a 50-drone page's drawing is most of a browser's cost, and 10
+    a second is smooth (docs/speed.md has the cost at 10 and 25)."""
     max_ws_clients: int = 16

@@ -70,10 +70,10 @@ YIELD_PASSES = 3
 
 STEP_RESOLUTION_NS = 10_000
 """A live follower's step (the difference of two leader stamps) is rounded to this [ns, 10 us]: the impedance
-link's exact discretisation (a matrix exponential, ~60 us) is then reused across ticks whose stamps jitter
-by microseconds (a few hundred distinct steps a flight instead of one per tick); the rounding, at most 5 us,
-is 0.05% of a 100 Hz tick and moves a flight by under 0.1 mm (0.03 mm over the gate with stamps jittering by
-0.3 ms: tests/test_follower_core.py). Offline steps (whole ticks) are multiples of it and unchanged."""
+link's exact discretisation (a matrix exponential) is then reused across ticks whose stamps jitter by
+microseconds (a few hundred distinct steps a flight instead of one per tick); the rounding, at most 5 us, is
+0.05% of a 100 Hz tick and moves a flight by under 0.1 mm (tests/test_follower_core.py holds it there).
+Offline steps (whole ticks) are multiples of it and unchanged."""
 
 
 CATCH_UP_AFTER_S = 0.1

@@ -5,8 +5,8 @@ Dynamics: the identified second-order roll-pitch-yaw model of ``drone-models`` (
 fitted model: commanded roll, pitch, yaw drive the attitude as
 ``rpy_dd = rpy_coef * rpy + rpy_rates_coef * rpy_d + cmd_rpy_coef * cmd_rpy``; collective thrust is
 ``acc_coef + cmd_f_coef * cmd_thrust`` along the body z axis. ``tests/test_quadrotor.py`` checks these
-derivatives against the library's own (when it is installed) to floating-point precision; the library
-itself costs 0.25-0.45 ms per call here (4 to 400 drones), this 0.02-0.05 ms, and it needs casadi.
+derivatives against the library's own (when it is installed) to floating-point precision; this is about ten
+times cheaper a call than the library and needs no casadi (docs/speed.md, "Choices in the code").
 
 Control: the firmware's position controller runs at 100 Hz (one command per step), the attitude model
 is integrated at 500 Hz (2 ms substeps). Position control is a PD on acceleration with velocity
