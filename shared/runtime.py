@@ -396,17 +396,31 @@ past it the runtime dumps every thread's stack to stderr and exits with code 1. 
 (the radio bridge landing its drones) is inside its loop, before this starts."""
 
 
+SIGNAL_CHECK_S = 0.1
+"""The longest a wait on the stop signal sleeps at a stretch [s]: a signal that lands on a Zenoh thread runs
+its Python handler only once the main thread wakes, so a wait without a time-out would never see it."""
+
+
 class StopSignal(threading.Event):
-    """Set by the first SIGINT or SIGTERM; ``forced`` is set by a second one (stop now, whatever is left)."""
+    """Set by the first SIGINT or SIGTERM; ``forced`` is set by a second one (stop now, whatever is left).
+    ``wait`` wakes every ``SIGNAL_CHECK_S`` on its own, so even a node that waits with no time-out stops."""
 
     def __init__(self) -> None:
         super().__init__()
         self.forced = threading.Event()
 
+    def wait(self, timeout: float | None = None) -> bool:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = SIGNAL_CHECK_S if deadline is None else min(SIGNAL_CHECK_S, deadline - time.monotonic())
+            if left <= 0:
+                return self.is_set()
+            if super().wait(left):
+                return True
+
 
 def stop_on_signals(name: str) -> StopSignal:
-    """A :class:`StopSignal` set by SIGINT or SIGTERM. Wait on it with a timeout: a signal that lands on a
-    Zenoh thread only runs its Python handler once the main thread wakes."""
+    """A :class:`StopSignal` set by SIGINT or SIGTERM."""
     stop = StopSignal()
 
     def on_signal(signum: int, _frame: object) -> None:

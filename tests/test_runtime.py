@@ -10,6 +10,7 @@ import msgpack
 
 from shared import messages as m
 from swarmpath.live.processes import ProcessGroup
+from tests.conftest import ROOT
 from tests.support.zenoh_helpers import Liveliness, open_session, query_status, wait_until
 
 
@@ -153,3 +154,24 @@ def test_zenoh_works_on_one_thread_unless_the_environment_says_otherwise(router:
             finally:
                 proc.terminate()
                 assert proc.wait(timeout=10) == 0
+
+
+SIGNAL_ON_ANOTHER_THREAD = """
+import signal, sys, threading
+from shared.runtime import stop_on_signals
+stop = stop_on_signals("t")
+other = threading.Thread(target=threading.Event().wait, args=(10,), daemon=True)  # a Zenoh thread, say
+other.start()
+threading.Timer(0.3, signal.pthread_kill, (other.ident, signal.SIGTERM)).start()
+print("stopped" if stop.wait() else "not stopped", flush=True)  # a wait with no time-out
+"""
+
+
+def test_a_signal_that_lands_on_another_thread_still_stops_a_wait_with_no_time_out() -> None:
+    """The handler runs only when the main thread wakes: the stop signal's wait wakes on its own (a plain
+    Event.wait here hung: the shutdown test above timed out in CI when SIGTERM landed on a Zenoh thread)."""
+    import subprocess
+
+    result = subprocess.run([sys.executable, "-c", SIGNAL_ON_ANOTHER_THREAD], cwd=ROOT, capture_output=True,
+                            text=True, timeout=30)
+    assert result.returncode == 0 and result.stdout.strip() == "stopped", result.stdout + result.stderr
