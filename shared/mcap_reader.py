@@ -15,6 +15,8 @@ import zstandard
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from shared.scenario import Scenario, scenario_from_text
+
 log = logging.getLogger("swarmpath.recording")
 
 
@@ -116,3 +118,13 @@ def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
         except Exception:  # a truncated tail: keep what came before it
             pass
     return found
+
+
+def recorded_scenario(path: str | Path) -> tuple[Scenario | None, str]:
+    """The scenario a recording stored (its ``SCENARIO_METADATA``; None if it has none) and its namespace;
+    a stored scenario that does not validate raises ``ScenarioError``."""
+    meta = read_metadata(path).get(SCENARIO_METADATA, {})
+    namespace = meta.get("namespace", "swarm")
+    if "yaml" not in meta:
+        return None, namespace
+    return scenario_from_text(meta["yaml"], f"{path} (stored scenario)"), namespace

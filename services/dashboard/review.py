@@ -23,8 +23,8 @@ import numpy as np
 
 from shared import messages as m
 from shared.keys import Keys
-from shared.mcap_reader import SCENARIO_METADATA, RecordingError, read_metadata, read_records
-from shared.scenario import Scenario, ScenarioError, scenario_from_text
+from shared.mcap_reader import RecordingError, read_records, recorded_scenario
+from shared.scenario import Scenario, ScenarioError
 from shared.units import NS_PER_S
 
 DEFAULT_POINTS = 2000
@@ -67,13 +67,13 @@ class Event:
 def _scenario(path: Path) -> tuple[Scenario, str]:
     if not path.is_file():
         raise ReviewError(f"{path.name}: no such recording")
-    meta = read_metadata(path).get(SCENARIO_METADATA, {})
-    if "yaml" not in meta:
-        raise ReviewError(f"{path.name}: no scenario stored in the recording")
     try:
-        return scenario_from_text(meta["yaml"], f"{path.name} (stored scenario)"), meta.get("namespace", "swarm")
+        scenario, namespace = recorded_scenario(path)
     except ScenarioError as exc:
         raise ReviewError(str(exc)) from None
+    if scenario is None:
+        raise ReviewError(f"{path.name}: no scenario stored in the recording")
+    return scenario, namespace
 
 
 class FlightIndex:

@@ -19,20 +19,19 @@ from typing import Any
 
 import numpy as np
 
-from shared.mcap_reader import SCENARIO_METADATA, RecordingError, read_metadata
-from shared.scenario import Scenario, ScenarioError, load_scenario, scenario_from_text
+from shared.mcap_reader import RecordingError, recorded_scenario
+from shared.scenario import Scenario, ScenarioError, load_scenario
 from swarmpath.analysis.summary import Trajectories, format_summary, load_mission, summarize
 
 
 def scenario_of(path: Path, override: str | None) -> tuple[Scenario, str]:
     """The scenario a recording flew (``--scenario`` wins over the one stored in it), and its namespace."""
-    meta = read_metadata(path).get(SCENARIO_METADATA, {})
-    namespace = meta.get("namespace", "swarm")
+    stored, namespace = recorded_scenario(path)
     if override:
         return load_scenario(override), namespace
-    if "yaml" not in meta:
+    if stored is None:
         raise ScenarioError(f"{path}: no scenario stored in the recording; pass --scenario FILE.yaml")
-    return scenario_from_text(meta["yaml"], f"{path} (stored scenario)"), namespace
+    return stored, namespace
 
 
 def ape(flight: Trajectories, reference: Trajectories) -> dict[str, Any]:
