@@ -63,8 +63,11 @@ MOCAP_STATUS = Topic("mocap/*/status", m.MocapStatus, ("mocap",), latest=True)
 OBSTACLE_POSE = Topic("obstacle/*/pose", m.ObstaclePose, ("mocap",), latest=True)
 COMMAND = Topic("cmd", m.Command, ("dashboard", "operator"), latest=False, control=True)
 SIM_TRUTH = Topic("sim/truth", m.SimTruth, ("radio",), latest=True)
+SERVICE_PRESENCE = Topic("presence/*/change", m.ServicePresence, (), latest=False)
+"""Written by a recording dashboard (``*``: its instance) into its recording, never published: no role may."""
 TOPICS: tuple[Topic, ...] = (LEADER_STATE, LEADER_PATH, DRONE_POSE, DRONE_SETPOINT, DRONE_STATUS, DRONE_LINK,
-                             SETPOINT_BATCH, MOCAP_FRAME, MOCAP_STATUS, OBSTACLE_POSE, COMMAND, SIM_TRUTH)
+                             SETPOINT_BATCH, MOCAP_FRAME, MOCAP_STATUS, OBSTACLE_POSE, COMMAND, SIM_TRUTH,
+                             SERVICE_PRESENCE)
 """Every topic of the contract. Liveliness tokens (``alive/{service}/{instance}``) and status queryables
 (``svc/{service}/{instance}/status``) are not topics: :class:`Keys` writes them too."""
 _BY_SHAPE: dict[tuple[int, str, str], Topic] = {}
@@ -83,7 +86,8 @@ def topic_table() -> str:
     rows = ["| topic | message | published by | subscribers keep | commands drones | received by |",
             "|---|---|---|---|---|---|"]
     for topic in TOPICS:
-        rows.append(f"| `{{ns}}/{topic.pattern}` | `{topic.message.TYPE}` | {', '.join(topic.publishers)} | "
+        publishers = ", ".join(topic.publishers) or "none (recorded only)"
+        rows.append(f"| `{{ns}}/{topic.pattern}` | `{topic.message.TYPE}` | {publishers} | "
                     f"{'the latest per key' if topic.latest else 'every one, in order'} | "
                     f"{'yes' if topic.control else 'no'} | "
                     f"{', '.join(topic.readers) if topic.readers else 'every role'} |")
@@ -191,6 +195,10 @@ class Keys:
     def mocap_frames(self) -> str:
         """Every mocap bridge's frames."""
         return self.every(MOCAP_FRAME)
+
+    def presence(self, recorder_instance: str) -> str:
+        """Where a recording dashboard writes the services' comings and goings (in its recording only)."""
+        return self.of(SERVICE_PRESENCE, recorder_instance)
 
     def svc_status(self, service: str, instance: str) -> str:
         return f"{self.ns}/svc/{service}/{instance}/status"

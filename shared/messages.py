@@ -349,6 +349,26 @@ class MocapStatus(Message):
             raise DecodeError("bodies, states, rates_hz and ages_s differ in length")
 
 
+class PresenceChange(StrEnum):
+    """A service instance's liveliness token appearing or vanishing."""
+
+    APPEARED = "appeared"
+    VANISHED = "vanished"
+
+
+@dataclass(frozen=True, slots=True)
+class ServicePresence(Message):
+    """A service instance came or went, as the dashboard saw its liveliness token; written into the
+    recording (never published) so that a review can show when services appeared and vanished."""
+
+    service: str = _spec("str", "service name (planner, follower, mocap, radio, dashboard)")
+    instance: str = _spec("str", "its instance name")
+    change: str = _spec("enum", "what happened to its token", choices=tuple(PresenceChange))
+
+    TYPE: ClassVar[str] = "ServicePresence"
+    MAX_BYTES: ClassVar[int] = 2048
+
+
 MAX_INPUT_TOPICS = 8
 """A service measures the timeliness of at most this many input topics."""
 
@@ -397,7 +417,7 @@ class ServiceStatus(Message):
 
 ALL_TYPES: tuple[type[Message], ...] = (
     LeaderState, LeaderPath, Pose, MocapFrame, Setpoint, SetpointBatch, DroneStatus, Link, ObstaclePose, Command,
-    SimTruth, MocapStatus, ServiceStatus,
+    SimTruth, MocapStatus, ServiceStatus, ServicePresence,
 )
 
 M = TypeVar("M", bound=Message)

@@ -133,8 +133,9 @@ def test_a_file_that_cannot_be_reviewed_is_one_line_and_exit_2(tmp_path: Path) -
 
 
 def test_a_schema_version_1_recording_of_frames_statuses_and_a_vanishing_body_reads_the_same(tmp_path: Path) -> None:
-    """Rows as nested lists (recordings made before the blocks), swarm-wide frames, a safety status and a body
-    the mocap lost and found: the index shows the recorded positions and lists those events at their times."""
+    """Rows as nested lists (recordings made before the blocks), swarm-wide frames, a safety status, a body
+    the mocap lost and found and a service gone: the index shows the recorded positions and lists those events
+    at their times."""
     import msgpack
 
     from services.dashboard.review import FlightIndex
@@ -156,10 +157,14 @@ def test_a_schema_version_1_recording_of_frames_statuses_and_a_vanishing_body_re
         status = m.MocapStatus(stamp_ns=t0 + (2 + 3 * k) * 100_000_000, seq=k, source="vicon", bodies=("cf3",),
                                states=(state,), rates_hz=(100.0,), ages_s=(0.0,))
         recorder.write("swarm/mocap/main/status", m.encode(status), status.stamp_ns)
+    gone = m.ServicePresence(stamp_ns=t0 + 900_000_000, seq=0, service="follower", instance="cf4",
+                             change=m.PresenceChange.VANISHED)
+    recorder.write(KEYS.presence("main"), m.encode(gone), gone.stamp_ns)
     recorder.close()
     index = FlightIndex(record)
     assert index.state(0.5)["drones"]["cf1"]["pose"]["position"] == pytest.approx([0.5, 0.0, 1.0])
     assert [(e["t"], e["drone"], e["kind"]) for e in index.event_list()] == [
-        (0.5, "cf2", "safety"), (0.5, "cf3", "mocap"), (0.8, "cf3", "mocap")]
+        (0.5, "cf2", "safety"), (0.5, "cf3", "mocap"), (0.8, "cf3", "mocap"), (0.9, "cf4", "service")]
+    assert index.event_list()[-1]["text"] == "follower/cf4 vanished"
     t, values, labels = index.series("min_pair_distance_m")
     assert len(t) == 100 and values.min() == pytest.approx(0.01) and labels[-1] == "cf1-cf2"

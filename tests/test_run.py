@@ -98,6 +98,9 @@ def test_run_gate_flies_to_the_goal_and_records_everything(gate_flight, tmp_path
         state = index.state(t)["drones"]
         for drone, position in last_frame_positions(record, t).items():
             assert state[drone]["pose"]["position"] == pytest.approx(position, abs=1e-4), (t, drone)
+    came_and_went = {e["text"] for e in index.event_list() if e["kind"] == "service"}
+    assert {"planner/main appeared", "radio/main appeared", "radio/main vanished",
+            "follower/cf1 appeared"} <= came_and_went, came_and_went  # the recorder stops last
 
 
 TERMINAL_LINES_AT_MOST = 25

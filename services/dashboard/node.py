@@ -4,6 +4,7 @@ HTTP commands out on ``{ns}/cmd``."""
 from __future__ import annotations
 
 import collections
+import itertools
 import threading
 import time
 
@@ -48,12 +49,19 @@ class SampleQueue:
         if size > MAX_MESSAGE_BYTES:  # no contract message is this long: refused before it is copied
             self.oversize += 1
             return
-        item = (str(sample.key_expr), sample.payload.to_bytes(), wall_ns())
+        self._append(str(sample.key_expr), sample.payload.to_bytes())
+
+    def put_local(self, key: str, payload: bytes) -> None:
+        """A record made here (a service's presence) queued beside the bus's samples, in receipt order."""
+        self._append(key, payload)
+
+    def _append(self, key: str, payload: bytes) -> None:
+        item = (key, payload, wall_ns())
         with self._lock:
-            if len(self._items) >= MAX_BACKLOG or self._bytes + size > MAX_BACKLOG_BYTES:
+            if len(self._items) >= MAX_BACKLOG or self._bytes + len(payload) > MAX_BACKLOG_BYTES:
                 self.dropped += 1
                 return
-            self._bytes += size
+            self._bytes += len(payload)
             self._items.append(item)
         self.arrived.set()
 
@@ -80,6 +88,7 @@ class DashboardNode:
         self.samples = SampleQueue()
         self._cmd_lock = threading.Lock()
         self._cmd_seq = 0
+        self._presence_seq = itertools.count()
         self.cmd_out = ctx.track(ctx.session.declare_publisher(ctx.keys.cmd))
         ctx.track(ctx.session.declare_subscriber(ctx.keys.all, self.samples.put))
         ctx.track(ctx.session.liveliness().declare_subscriber(ctx.keys.alive_all, self._on_alive, history=True))
@@ -118,7 +127,16 @@ class DashboardNode:
         self.ctx.log.info("command %s from the dashboard (%s)", command, ",".join(drones) or "all")
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        self.state.set_alive(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+        """A token came or went: shown now, and recorded (by the ingest thread, in order with the samples)."""
+        key, alive = str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT
+        self.state.set_alive(key, alive)
+        parts = self.ctx.keys.alive_parts(key)
+        if parts is None:
+            return
+        change = m.PresenceChange.APPEARED if alive else m.PresenceChange.VANISHED
+        msg = m.ServicePresence(stamp_ns=wall_ns(), seq=next(self._presence_seq), service=parts[0],
+                                instance=parts[1], change=change)
+        self.samples.put_local(self.ctx.keys.presence(self.ctx.instance), m.encode(msg))
 
     def _ingest(self) -> None:
         for key, payload, recv_ns in self.samples.drain():

@@ -36,7 +36,7 @@ PAIR_BLOCK_FRAMES = 256
 """Frames whose pair distances are computed at once (50 drones: 1225 pairs a frame)."""
 SPEED_SPAN_S = 0.05
 """Speed is measured over poses at least this far apart [s]: mocap noise over 10 ms would swamp it."""
-EVENT_KINDS = ("safety", "command", "takeoff", "landing", "landed", "mocap")
+EVENT_KINDS = ("safety", "command", "takeoff", "landing", "landed", "mocap", "service")
 
 
 class ReviewError(ValueError):
@@ -165,6 +165,9 @@ class FlightIndex:
             self._command(t, msg)
         elif isinstance(msg, m.MocapStatus):
             self._mocap(t, msg)
+        elif isinstance(msg, m.ServicePresence):
+            self.events.append(Event(t, msg.instance if msg.instance in self._index else "", "service",
+                                     f"{msg.service}/{msg.instance} {msg.change}"))
 
     def _latency(self, kind: str, t: float, log_time_ns: int, stamp_ns: int) -> None:
         """Receipt at the recorder minus the message's stamp [s]: what the dashboard saw of the bus."""

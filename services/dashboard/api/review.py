@@ -101,7 +101,8 @@ def state(request: Request, name: str, t: float = Query(..., description="second
 
 @router.get("/api/recordings/{name}/events")
 def events(request: Request, name: str) -> list[dict[str, Any]]:
-    """Every event: ``{t [s], drone, kind, text}``, kinds safety, command, takeoff, landing, landed, mocap."""
+    """Every event: ``{t [s], drone, kind, text}``, kinds safety, command, takeoff, landing, landed, mocap,
+    service (a service instance appeared or vanished)."""
     return _index(request, name).event_list()
 
 
