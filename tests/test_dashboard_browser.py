@@ -5,7 +5,9 @@ Needs /usr/bin/chromium: ``make test`` installs Debian's ``chromium`` package wh
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
 import sys
 import urllib.request
@@ -45,6 +47,12 @@ CELLS_CUT_JS = """[...document.querySelectorAll('#drones tbody td:not(:nth-child
 """Each drone's cells whose text does not fit (the safety reason, free text, may be shortened)."""
 
 
+LIVE_PLOTS_DRAWN_JS = """document.querySelectorAll('#live-plots canvas.plot[data-drawn="1"]').length === 5
+  && document.querySelector('#live-plots canvas').dataset.latest !== ''"""
+LIVE_PAIR_TOLERANCE_M = 0.25
+"""The plot is redrawn once a second from snapshots; the gate's pairs close at well under 0.25 m/s."""
+
+
 def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path) -> None:
     from playwright.sync_api import sync_playwright
 
@@ -70,6 +78,8 @@ def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path)
             page = browser.new_page(viewport={"width": 1500, "height": 950})
             answer = {"token": "wrong-token"}  # what the user types when the page asks for the token
             page.on("dialog", lambda dialog: dialog.accept(answer["token"]))
+            errors: list[str] = []
+            page.on("pageerror", lambda error: errors.append(str(error)))
             page.goto(f"http://127.0.0.1:{port}/")
             page.wait_for_selector("#drones tbody tr[data-drone='cf4']")
             page.wait_for_function("document.querySelectorAll('#services span[data-alive=true]').length >= 5")
@@ -89,13 +99,19 @@ def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path)
                                           for d, v in swarm(port)["drones"].items()), 15)
             rows = page.locator("#drones tbody tr")
             assert rows.count() == 4 and page.locator("#drones tbody tr.ok").count() == 4
+            # the last 30 s plotted (issue 26): five plots, the smallest pair distance the swarm's now
+            page.wait_for_function(LIVE_PLOTS_DRAWN_JS)
+            shown = float(page.evaluate("document.querySelector('#live-plots canvas').dataset.latest"))
+            now = [v["pose"]["position"] for v in swarm(port)["drones"].values()]
+            closest = min(math.dist(a, b) for a, b in itertools.combinations(now, 2))
+            assert abs(shown - closest) < LIVE_PAIR_TOLERANCE_M, (shown, closest)
             page.wait_for_function("[...document.querySelectorAll('#drones tbody tr td:nth-child(6)')]"
                                    ".every(td => / Hz$/.test(td.textContent))")  # the mocap bridge's body rates
             # the README's picture is rewritten only when asked (SWARMPATH_UPDATE_FIGURES=1): a test run
             # leaves the work tree as it found it
             asked = os.environ.get(UPDATE_FIGURES) == "1"
             picture = ROOT / "docs" / "dashboard.png" if asked else tmp_path / "page.png"
-            page.screenshot(path=str(picture))
+            page.screenshot(path=str(picture), full_page=True)
             assert picture.stat().st_size > 10_000  # a drawn page, not an empty one
 
             # each drone's own land and stop buttons are whole on the page (the stop was once clipped to a dot)
@@ -107,6 +123,7 @@ def test_page_shows_the_swarm_and_its_controls_work(router: str, tmp_path: Path)
                                    ".every(td => td.textContent === 'landed')")
             page.click("#drones tbody tr[data-drone='cf2'] button.danger")  # that drone's own emergency stop
             assert wait_until(lambda: swarm(port)["drones"]["cf2"]["status"]["state"] == "emergency", 10)
+            assert errors == [], errors
             browser.close()
     finally:
         procs.stop()
