@@ -159,6 +159,11 @@ def wait_for_line(proc: subprocess.Popen[str], text: str) -> list[str]:
     raise AssertionError(f"never saw {text!r}:\n{''.join(lines)[-3000:]}")
 
 
+STATUS_DELIVERY_S = 0.25
+"""A status's stamp to its receipt at the recorder, less the start command's own, at most (77 ms seen with
+both cores busy)."""
+
+
 def test_a_follower_dying_mid_flight_lands_its_drone_and_the_others_finish(tmp_path: Path) -> None:
     scenario = tmp_path / "gate.yaml"
     shutil.copy(SCENARIOS / "gate.yaml", scenario)
@@ -203,9 +208,16 @@ def test_a_follower_dying_mid_flight_lands_its_drone_and_the_others_finish(tmp_p
     start_s = index.meta()["mission"]["start_s"]
     reviewed = [(e["t"] - start_s, e["text"]) for e in index.event_list() if e["kind"] == "safety" and
                 e["drone"] == "cf2"]
-    for event in summary["safety_events"]["cf2"]:  # the summary's times are from the start command's stamp
-        assert any(abs(t - event["time_s"]) < 0.05 and text == event["reason"] for t, text in reviewed), \
-            (event, reviewed)
+    # the review places a record at its receipt (the recorder's clock), the summary at its stamp (the
+    # sender's): each event at the receipt of the first status saying it, and near the summary's time
+    statuses = [(r.log_time_ns, m.decode(m.DroneStatus, r.data).reason) for r in read_records(record)
+                if r.topic == "swarm/drone/cf2/status"]
+    for event in summary["safety_events"]["cf2"]:
+        said = next(ns for ns, reason in statuses if reason == m.SAFETY_REASON_PREFIX + event["reason"])
+        expected = (said - index.first_ns) / 1e9 - start_s
+        assert any(abs(t - expected) < 1e-3 and text == event["reason"] for t, text in reviewed), \
+            (event, expected, reviewed)
+        assert abs(expected - event["time_s"]) < STATUS_DELIVERY_S, (event, expected)
     held = next(t for t, text in reviewed if "holding position" in text) + start_s
     assert index.state(held + 0.05)["drones"]["cf2"]["status"]["reason"].endswith("holding position")
 

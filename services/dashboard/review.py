@@ -2,9 +2,9 @@
 events, and time series. Pure: no Zenoh, no HTTP (``api/review.py`` serves it).
 
 Times are seconds since the recording's first message (``t``); every record is placed at its receipt time
-(the recorder's clock), so the swarm at ``t`` is what the dashboard would have shown then. Positions are kept
-as arrays (float32 rows per drone), statuses and links (about one a second each) as messages; reading the
-file once costs what ``swarmpath report`` costs, a question afterwards a binary search.
+(the recorder's clock), so the swarm at ``t`` is what the dashboard would have shown then. Poses and setpoints
+are kept as arrays per drone (``review_rows``), statuses and links (about one a second each) as messages;
+reading the file once costs what ``swarmpath report`` costs, a question afterwards a binary search.
 
 It reads per-drone keys and swarm-wide frames and batches alike, and recordings of schema version 1.
 """
@@ -14,13 +14,13 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import itertools
-from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from services.dashboard.review_rows import RowLog, closest_pairs
 from shared import messages as m
 from shared.keys import Keys
 from shared.mcap_reader import RecordingError, read_records, recorded_scenario
@@ -32,10 +32,10 @@ DEFAULT_POINTS = 2000
 TRAIL_S = 2.0
 TRAIL_POINTS = 20
 """A drone's trail at a moment: its positions over the last ``TRAIL_S`` [s], at most this many."""
-PAIR_BLOCK_FRAMES = 256
-"""Frames whose pair distances are computed at once (50 drones: 1225 pairs a frame)."""
 SPEED_SPAN_S = 0.05
 """Speed is measured over poses at least this far apart [s]: mocap noise over 10 ms would swamp it."""
+MAX_ID_LISTS = 64
+"""Distinct id lists (one per mocap bridge or follower process, as a rule) whose indices are remembered."""
 EVENT_KINDS = ("safety", "command", "takeoff", "landing", "landed", "mocap", "service")
 
 
@@ -87,15 +87,14 @@ class FlightIndex:
         self._index = {d: i for i, d in enumerate(self.drones)}
         self.first_ns: int | None = None
         self.last_ns = 0
-        self.pose = {d: _Stream() for d in self.drones}
-        self.setpoint = {d: _Stream() for d in self.drones}
+        self._poses = RowLog(len(self.drones), 3)  # position [m, world]
+        self._setpoints = RowLog(len(self.drones), 6, np.float32, frames=False)  # position [m], velocity [m/s], world
+        self._who: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.status = {d: _Stream() for d in self.drones}
         self.link = {d: _Stream() for d in self.drones}
         self.leader, self.path_ = _Stream(), _Stream()
         self.events: list[Event] = []
         self.latency: dict[str, _Stream] = {"setpoint": _Stream(), "pose": _Stream()}
-        self._frames: dict[int, dict[str, tuple[float, np.ndarray]]] = defaultdict(dict)
-        """Per pose stamp [ns]: each drone's (receipt [s], position) (the common stamps give the pair series)."""
         self._body_state: dict[str, str] = {}
         self.mission: dict[str, float | None] = {"start_s": None, "land_s": None}
         self._pairs: tuple[np.ndarray, np.ndarray, list[str]] | None = None
@@ -107,10 +106,8 @@ class FlightIndex:
         if self.first_ns is None:
             raise ReviewError(f"{self.path.name}: no message in the recording")
         self.events.sort(key=lambda e: e.t)
-        self._arrays = {d: (np.array(s.t), np.array(s.rows, dtype=np.float64).reshape(-1, 3))
-                        for d, s in self.pose.items()}
-        self._wanted = {d: (np.array(s.t), np.array([p for p, _ in s.rows], dtype=np.float64).reshape(-1, 3))
-                        for d, s in self.setpoint.items()}
+        self._poses.finish()
+        self._setpoints.finish()
 
     @property
     def duration_s(self) -> float:
@@ -134,21 +131,19 @@ class FlightIndex:
         parsed = self.keys.drone_topic(topic)
         drone = parsed[0] if parsed is not None and parsed[0] in self._index else None
         if isinstance(msg, m.MocapFrame):
-            self._poses(t, msg.stamp_ns, zip(msg.ids, msg.positions.tolist(), strict=True))
+            who, shown = self._indices(msg.ids)
+            self._poses.add(t, msg.stamp_ns, who, msg.positions[shown])
             self._latency("pose", t, log_time_ns, msg.stamp_ns)
         elif isinstance(msg, m.Pose) and drone:
-            self._poses(t, msg.stamp_ns, [(drone, list(msg.position))])
+            self._poses.add(t, msg.stamp_ns, np.array([self._index[drone]]), np.array([msg.position]))
             self._latency("pose", t, log_time_ns, msg.stamp_ns)
         elif isinstance(msg, m.SetpointBatch):
-            for drone_id, position, velocity in zip(msg.ids, msg.positions.tolist(), msg.velocities.tolist(),
-                                                    strict=True):
-                if drone_id in self._index:
-                    self.setpoint[drone_id].t.append(t)
-                    self.setpoint[drone_id].rows.append((position, velocity))
+            who, shown = self._indices(msg.ids)
+            self._setpoints.add(t, msg.stamp_ns, who, np.hstack([msg.positions[shown], msg.velocities[shown]]))
             self._latency("setpoint", t, log_time_ns, msg.stamp_ns)
         elif isinstance(msg, m.Setpoint) and drone:
-            self.setpoint[drone].t.append(t)
-            self.setpoint[drone].rows.append((list(msg.position), list(msg.velocity)))
+            self._setpoints.add(t, msg.stamp_ns, np.array([self._index[drone]]),
+                                np.array([[*msg.position, *msg.velocity]]))
             self._latency("setpoint", t, log_time_ns, msg.stamp_ns)
         elif isinstance(msg, m.DroneStatus) and drone:
             self._status(t, drone, msg)
@@ -174,13 +169,16 @@ class FlightIndex:
         self.latency[kind].t.append(t)
         self.latency[kind].rows.append((log_time_ns - stamp_ns) / NS_PER_S)
 
-    def _poses(self, t: float, stamp_ns: int, poses: Any) -> None:
-        frame = self._frames[stamp_ns]
-        for drone_id, position in poses:
-            if drone_id in self._index:
-                self.pose[drone_id].t.append(t)
-                self.pose[drone_id].rows.append(position)
-                frame[drone_id] = (t, position)
+    def _indices(self, ids: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """For a frame's or a batch's ids: the reviewed drones' indices, and which rows are theirs (a lab's
+        frames carry the same ids every time: worked out once)."""
+        found = self._who.get(ids)
+        if found is None:
+            shown = np.array([d in self._index for d in ids], dtype=bool)
+            found = (np.array([self._index[d] for d in ids if d in self._index], dtype=np.int32), shown)
+            if len(self._who) < MAX_ID_LISTS:
+                self._who[ids] = found
+        return found
 
     def _status(self, t: float, drone: str, status: m.DroneStatus) -> None:
         before = self.status[drone].rows[-1] if self.status[drone].rows else None
@@ -224,21 +222,22 @@ class FlightIndex:
         if not 0 <= t <= self.duration_s + 1e-9:
             raise ReviewError(f"t must be within 0..{self.duration_s:.3f} s")
         drones: dict[str, dict[str, Any]] = {}
-        for d in self.drones:
+        for number, d in enumerate(self.drones):
             view: dict[str, Any] = {}
-            i = bisect.bisect_right(self.pose[d].t, t) - 1
+            poses = self._poses.per_drone[number]
+            i = poses.last_at(t)
             if i >= 0:
-                view["pose"] = {"position": [float(v) for v in self.pose[d].rows[i]]}
-                view["pose_age_s"] = round(t - self.pose[d].t[i], 4)
-                times, positions = self._arrays[d]
-                first = int(np.searchsorted(times, t - TRAIL_S, side="left"))
+                view["pose"] = {"position": poses.rows[i].tolist()}
+                view["pose_age_s"] = round(t - float(poses.t[i]), 4)
+                first = int(np.searchsorted(poses.t, t - TRAIL_S, side="left"))
                 step = max(1, (i + 1 - first) // TRAIL_POINTS)
-                view["trail"] = np.round(positions[first:i + 1][::-1][::step][::-1], 3).tolist()
-            k = bisect.bisect_right(self.setpoint[d].t, t) - 1
+                view["trail"] = np.round(poses.rows[first:i + 1][::-1][::step][::-1], 3).tolist()
+            setpoints = self._setpoints.per_drone[number]
+            k = setpoints.last_at(t)
             if k >= 0:
-                position, velocity = self.setpoint[d].rows[k]
-                view["setpoint"] = {"position": position, "velocity": velocity}
-                view["setpoint_age_s"] = round(t - self.setpoint[d].t[k], 4)
+                row = setpoints.rows[k].astype(float).round(5).tolist()
+                view["setpoint"] = {"position": row[:3], "velocity": row[3:]}
+                view["setpoint_age_s"] = round(t - float(setpoints.t[k]), 4)
             for name, stream in (("status", self.status[d]), ("link", self.link[d])):
                 k = bisect.bisect_right(stream.t, t) - 1
                 if k >= 0:
@@ -269,7 +268,8 @@ class FlightIndex:
         if drone not in self._index or kind not in ("clearance_m", "speed_mps", "tracking_error_m"):
             raise ReviewError(f"no series {name[:80]!r} (known: min_pair_distance_m, setpoint_latency_s, "
                               "pose_latency_s, clearance_m:<drone>, speed_mps:<drone>, tracking_error_m:<drone>)")
-        t, pos = self._arrays[drone]
+        poses = self._poses.per_drone[self._index[drone]]
+        t, pos = poses.t, poses.rows
         if kind == "clearance_m":
             centers, radii, _, _ = self.scenario.obstacle_array()
             if not len(centers) or not len(t):
@@ -287,18 +287,11 @@ class FlightIndex:
             return self._pairs
         n = len(self.drones)
         first, second = np.triu_indices(n, k=1)
-        complete = [frame for _, frame in sorted(self._frames.items()) if len(frame) == n]
-        if not len(first) or not complete:
+        times, frames = self._poses.complete_frames()
+        if not len(first) or not len(times):
             self._pairs = (np.zeros(0), np.zeros(0), [])
             return self._pairs
-        times = np.array([max(frame[d][0] for d in self.drones) for frame in complete])
-        at = np.array([[frame[d][1] for d in self.drones] for frame in complete], dtype=float)  # (F, N, 3)
-        values, which = np.empty(len(complete)), np.empty(len(complete), dtype=int)
-        for lo in range(0, len(complete), PAIR_BLOCK_FRAMES):
-            block = at[lo:lo + PAIR_BLOCK_FRAMES]
-            dist = np.linalg.norm(block[:, first] - block[:, second], axis=2)  # (F, pairs)
-            which[lo:lo + len(block)] = dist.argmin(axis=1)
-            values[lo:lo + len(block)] = dist[np.arange(len(block)), which[lo:lo + len(block)]]
+        values, which = closest_pairs(frames)
         order = np.argsort(times, kind="stable")
         names = [f"{self.drones[a]}-{self.drones[b]}" for a, b in zip(first.tolist(), second.tolist(), strict=True)]
         self._pairs = (times[order], values[order], [names[k] for k in which[order].tolist()])
@@ -306,7 +299,8 @@ class FlightIndex:
 
     def _tracking(self, drone: str, t: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, None]:
         """Distance from each setpoint to the pose received at or before it [m]."""
-        st, wanted = self._wanted[drone]
+        setpoints = self._setpoints.per_drone[self._index[drone]]
+        st, wanted = setpoints.t, setpoints.rows[:, :3].astype(np.float64)
         if not len(st) or not len(t):
             return np.zeros(0), np.zeros(0), None
         k = np.searchsorted(t, st, side="right") - 1
