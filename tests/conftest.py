@@ -23,7 +23,7 @@ SCENARIOS = ROOT / "scenarios"
 FLIGHT_FILES = {
     "test_bench.py", "test_campaign_faults.py", "test_campaign_hostile.py", "test_cflib_backend.py",
     "test_cli_commands.py", "test_clock_offsets.py", "test_dashboard_browser.py", "test_load.py",
-    "test_multihost.py", "test_realtime.py", "test_run.py", "test_scenes.py", "test_secure.py"}
+    "test_multihost.py", "test_radio_link.py", "test_realtime.py", "test_run.py", "test_scenes.py", "test_secure.py"}
 """Files whose tests fly the live stack (``swarmpath run`` or its services on a router): marked ``flight``.
 ``make test`` runs them one at a time on one pytest-xdist worker (two flights at once would share this
 machine's two cores), the other tests beside them on the other worker; ``make quick`` leaves them out."""
@@ -58,7 +58,7 @@ def flies(item: pytest.Item) -> bool:
 BROWSER_FILES = {"test_dashboard_browser.py"}
 CAMPAIGN_FILES = {"test_campaign_faults.py", "test_campaign_hostile.py", "test_load.py", "test_scenes.py"}
 """Files of campaigns: many flights or many offline runs, each a short version of a ``make`` target's."""
-PROCESS_FIXTURES = {"router", "lab", "gate_flight", "flight", "flight_over_cflib", "bus", "small_disk"}
+PROCESS_FIXTURES = {"router", "lab", "gate_flight", "flight", "flight_over_cflib", "radio_flight", "bus", "small_disk"}
 PROCESS_WORDS = ("run_cli(", "subprocess", "Popen", "ProcessGroup", "sync_playwright", "run_runs(", "Pool(",
                  "MotionCaptureSource(", "mount")
 """What in a test's source (or a helper of its module that it calls) says it starts a process: a router, a

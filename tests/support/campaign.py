@@ -56,6 +56,8 @@ class Flight:
     """Called with the router's endpoint before run starts (to start what run's services will need)."""
     own_router: bool = False
     """Let run start its own router (as a user's ``swarmpath run`` does) instead of joining the test's."""
+    env: dict[str, str] | None = None
+    """More environment for run and its services (a fake Crazyradio's, say)."""
     _reader: threading.Thread | None = None
 
     def start(self, *extra: str) -> Flight:
@@ -70,7 +72,8 @@ class Flight:
                 self.before_run(self.endpoint)
         self.proc = subprocess.Popen([sys.executable, "-m", "swarmpath", "run", str(self.scenario), "--json",
                                       "--verbose", "--record", str(self.record), *join, *extra],
-                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                     cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env={**os.environ, **self.env} if self.env else None)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         return self

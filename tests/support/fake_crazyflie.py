@@ -4,6 +4,14 @@ and sends commander, high-level, external-pose and supervisor packets. The drone
 (``SimDrones``, point model); their ground truth goes out on ``{ns}/sim/truth`` for the sim mocap source.
 
     python -m tests.support.fake_crazyflie --scenario S.yaml --ports 19850,19851,... --connect ROUTER --report OUT.json
+    python -m tests.support.fake_crazyflie --scenario S.yaml --air PORT --uris radio://0/80/2M/E7E7E7E701,... ...
+
+With ``--air`` the drones are on the radio instead: one UDP port where fake Crazyradio dongles
+(tests/support/fake_crazyradio.py) send each packet they transmit; it reaches the drone tuned to its channel,
+data rate and address (a broadcast, address FF:E7:E7:E7:E7, every drone on the channel), which answers in
+the ack with its next downlink packet, as the Crazyflie's radio does (with cflib's safelink: a packet sent
+again is not acted on twice, a downlink packet is resent until the ack says it arrived; with nothing to
+send, a null packet).
 
 On SIGTERM it writes ``--report``: per drone what it received (take-offs, landings, full-state setpoints,
 external poses, parameters, notify-stops before high-level commands, emergency stops, arming). SIGUSR1
@@ -15,6 +23,7 @@ ID`` never arms that one. Link-control echo packets (cflib's latency pings) are 
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import select
 import signal
@@ -54,13 +63,40 @@ def _header(port: int, channel: int) -> int:
     return (port & 0x0F) << 4 | 0x0C | (channel & 0x03)
 
 
+NULL_PACKET = 0xF3
+"""Port 15, channel 3: the null packet (a radio poll up, nothing to say down)."""
+SAFELINK_ENABLE = b"\xff\x05\x01"
+SAFELINK_BITS = 0x0C
+DOWNLINK_QUEUE = 100
+"""Packets a drone holds for the radio before it drops the oldest (its CRTP queue)."""
+BROADCAST_ADDRESS = bytes([0xFF, 0xE7, 0xE7, 0xE7, 0xE7])
+ACKED = bytes([0x01])
+AIR_HEAD = struct.Struct("<BBBB5sII")
+"""From a fake dongle: dongle, channel, data rate, ack enabled, address, its transfers and vendor requests."""
+
+
+@dataclass
+class RadioSide:
+    """A drone on the radio: where it listens, what waits to go down in acks, cflib's safelink state."""
+
+    channel: int
+    datarate: int
+    address: bytes
+    downlink: collections.deque[bytes] = field(default_factory=lambda: collections.deque(maxlen=DOWNLINK_QUEUE))
+    safelink: bool = False
+    up_expected: int = 0
+    pending: bytes | None = None
+    pending_bit: int = 0
+
+
 @dataclass
 class FakeDrone:
     """One fake's radio side: its socket, the client's address, its parameters, log blocks, what it received."""
 
     drone_id: str
-    sock: socket.socket
+    sock: socket.socket | None
     battery_v: float
+    radio: RadioSide | None = None
     client: tuple[str, int] | None = None
     params: dict[int, float] = field(default_factory=lambda: {i: 0.0 if kind == 0x06 else 0
                                                              for i, (kind, _, _) in enumerate(PARAM_TOC)})
@@ -71,38 +107,133 @@ class FakeDrone:
     crashed: bool = False
     armed: bool = True
     arms_on_request: bool = True
+    arrivals: dict[str, list[float]] = field(default_factory=lambda: {"extpose": [], "full_state": []})
+    """When each external pose and each full-state setpoint arrived [s, monotonic]: their rates."""
     hl_while_streaming: int = 0
     """High-level commands that came while streaming without a notify-stop first (firmware #1297)."""
 
 
+def radio_side(uri: str) -> RadioSide:
+    """Where a drone with this ``radio://`` URI listens (parsed as cflib parses it)."""
+    from cflib.crtp.radiodriver import RadioDriver
+
+    _, channel, datarate, address, _ = RadioDriver.parse_uri(uri)
+    return RadioSide(channel, datarate, bytes(address))
+
+
 class FakeFleet:
     def __init__(self, scenario_path: str, ports: list[int], ns: str, battery_v: list[float],
-                 brushless: bool = False, refuse_arming: str | None = None) -> None:
+                 brushless: bool = False, refuse_arming: str | None = None, uris: list[str] | None = None) -> None:
         self.scenario = load_scenario(scenario_path)
-        ids = list(self.scenario.drone_ids)[:len(ports)]
-        self.sim = SimDrones(ids, self.scenario.start_slots()[:len(ports)], self.scenario.altitude)
+        count = len(uris) if uris else len(ports)
+        ids = list(self.scenario.drone_ids)[:count]
+        self.sim = SimDrones(ids, self.scenario.start_slots()[:count], self.scenario.altitude)
         self.drones = []
-        for i, (drone_id, port) in enumerate(zip(ids, ports, strict=True)):
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.bind(("127.0.0.1", port))
-            sock.setblocking(False)
+        for i, drone_id in enumerate(ids):
+            sock = None
+            if not uris:
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sock.bind(("127.0.0.1", ports[i]))
+                sock.setblocking(False)
             self.drones.append(FakeDrone(drone_id, sock, battery_v[i] if i < len(battery_v) else 4.1,
+                                         radio_side(uris[i]) if uris else None,
                                          armed=not brushless, arms_on_request=drone_id != refuse_arming))
         self.keys = Keys(ns)
         self.started = time.monotonic()
+        self.lock = threading.Lock()
+        """Held by the air's thread and the main loop alike: the drones are one state."""
+        self.dongles: dict[int, dict[str, int]] = {}
+        """Per fake dongle: what it said it did (transfers, vendor requests), what the air saw (packets,
+        broadcasts, packets no drone heard)."""
 
     # ---- the radio ----
 
     def send(self, drone: FakeDrone, port: int, channel: int, data: bytes) -> None:
-        if drone.client is not None and not drone.crashed:
-            drone.sock.sendto(bytes([_header(port, channel)]) + data, drone.client)
+        if drone.crashed:
+            return
+        packet = bytes([_header(port, channel)]) + data
+        if drone.radio is not None:
+            if len(drone.radio.downlink) == DOWNLINK_QUEUE:
+                drone.received["downlink_dropped"] += 1
+            drone.radio.downlink.append(packet)
+        elif drone.client is not None and drone.sock is not None:
+            drone.sock.sendto(packet, drone.client)
+
+    # ---- the radio (``--air``) ----
+
+    def air(self, packet: bytes, now_s: float) -> bytes:
+        """One packet a dongle sent, with its head: the ack the drone it reached answers (or no ack)."""
+        if len(packet) < AIR_HEAD.size + 1:
+            return bytes([0])
+        dongle, channel, datarate, _acks, address, transfers, vendor = AIR_HEAD.unpack_from(packet)
+        payload = packet[AIR_HEAD.size:]
+        seen = self.dongles.setdefault(dongle, collections.Counter())
+        seen["transfers"], seen["vendor_requests"] = transfers, vendor
+        seen["packets"] += 1
+        tuned = [d for d in self.drones if d.radio is not None and not d.crashed
+                 and d.radio.channel == channel and d.radio.datarate == datarate]
+        if address == BROADCAST_ADDRESS:
+            seen["broadcasts"] += 1
+            for drone in tuned:
+                drone.received["broadcast_packets"] += 1
+                self.handle(drone, payload[0] & ~SAFELINK_BITS, payload[1:], now_s)
+            return bytes([0])  # nobody acks a broadcast
+        drone = next((d for d in tuned if d.radio is not None and d.radio.address == address), None)
+        if drone is None:
+            seen["unheard"] += 1
+            return bytes([0])
+        return ACKED + self._unicast(drone, payload, now_s)
+
+    def _unicast(self, drone: FakeDrone, payload: bytes, now_s: float) -> bytes:
+        radio = drone.radio
+        assert radio is not None
+        drone.received["radio_packets"] += 1
+        if payload == SAFELINK_ENABLE:
+            radio.safelink, radio.up_expected, radio.pending = True, 0, None
+            return payload
+        header = payload[0]
+        fresh = True
+        if radio.safelink:
+            fresh = (header >> 3) & 1 == radio.up_expected
+            if fresh:
+                radio.up_expected ^= 1
+            else:
+                drone.received["radio_repeats"] += 1
+        if (header & ~SAFELINK_BITS) & 0xFF == NULL_PACKET:
+            drone.received["radio_polls"] += 1
+        elif fresh:
+            self.handle(drone, header & ~SAFELINK_BITS, payload[1:], now_s)
+        if not radio.safelink:
+            return radio.downlink.popleft() if radio.downlink else bytes([NULL_PACKET])
+        down = (header >> 2) & 1
+        if radio.pending is not None and radio.pending_bit != down:
+            radio.pending = None  # the last ack arrived: cflib asks for the next one
+        if radio.pending is None:
+            radio.pending = radio.downlink.popleft() if radio.downlink else bytes([NULL_PACKET])
+            radio.pending_bit = down
+        return bytes([(radio.pending[0] & ~SAFELINK_BITS & 0xFF) | radio.pending_bit << 2]) + radio.pending[1:]
+
+    def serve_air(self, sock: socket.socket, stop: threading.Event) -> None:
+        """The air's thread: each packet answered at once (a dongle waits for its ack)."""
+        sock.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                packet, sender = sock.recvfrom(128)
+            except TimeoutError:
+                continue
+            with self.lock:
+                ack = self.air(packet, time.monotonic())
+            sock.sendto(ack, sender)
 
     def receive(self, now_s: float) -> None:
-        ready, _, _ = select.select([d.sock for d in self.drones], [], [], 0)
+        sockets = [d.sock for d in self.drones if d.sock is not None]
+        if not sockets:
+            return
+        ready, _, _ = select.select(sockets, [], [], 0)
         for drone in self.drones:
             if drone.sock not in ready:
                 continue
-            while True:
+            while drone.sock is not None:
                 try:
                     datagram, addr = drone.sock.recvfrom(64)
                 except BlockingIOError:
@@ -114,7 +245,7 @@ class FakeFleet:
 
     def handle(self, drone: FakeDrone, header: int, data: bytes, now_s: float) -> None:
         port, channel = (header & 0xF0) >> 4, header & 0x03
-        if header == 0xFF:  # a scan's null probe
+        if header == 0xFF and drone.sock is not None:  # a scan's null probe
             drone.sock.sendto(b"\xff", drone.client)
         elif port == LINKCTRL and channel == 0:  # echo: cflib's latency ping
             self.send(drone, LINKCTRL, 0, data)
@@ -148,6 +279,7 @@ class FakeFleet:
             self._high_level(drone, data)
         elif port == LOCALIZATION and channel == 1 and data[:1] == bytes([8]):
             drone.received["extpose"] += 1
+            drone.arrivals["extpose"].append(now_s)
         elif port == SUPERVISOR and channel == 1 and data[:1] == bytes([3]):
             drone.received["estop"] += 1
             self.sim.command("estop", [drone.drone_id], "emergency stop")
@@ -189,6 +321,7 @@ class FakeFleet:
         values = struct.unpack("<BhhhhhhhhhIhhh", data)
         position, velocity = np.array(values[1:4]) / 1000.0, np.array(values[4:7]) / 1000.0
         drone.received["full_state"] += 1
+        drone.arrivals["full_state"].append(now_s)
         drone.streaming, drone.last_setpoint_s = True, now_s
         self.sim.set_setpoint(drone.drone_id, position, velocity)
 
@@ -244,8 +377,22 @@ class FakeFleet:
                 drone.crashed = True
                 self.sim.command("estop", [drone_id], "crashed")
 
+    def rates(self, drone: FakeDrone) -> dict[str, float]:
+        """External poses and setpoints a second [Hz] while setpoints streamed (first to last setpoint)."""
+        streamed = drone.arrivals["full_state"]
+        if len(streamed) < 2:
+            return {}
+        first, last = streamed[0], streamed[-1]
+        return {kind: sum(first <= t <= last for t in times) / (last - first)
+                for kind, times in drone.arrivals.items()}
+
     def report(self) -> dict:
+        drones = self._drone_reports()
+        return {**drones, "_dongles": self.dongles} if self.dongles else drones
+
+    def _drone_reports(self) -> dict:
         return {d.drone_id: {**d.received, "hl_while_streaming": d.hl_while_streaming, "crashed": d.crashed,
+                             "rates_hz": self.rates(d),
                              "armed": d.armed,
                              "params": {f"{group}.{name}": d.params[i] for i, (_, group, name) in enumerate(PARAM_TOC)},
                              "final_z": float(self.sim.position[self.sim.index[d.drone_id], 2]),
@@ -255,7 +402,9 @@ class FakeFleet:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="fake Crazyflies on loopback UDP for cflib")
     parser.add_argument("--scenario", required=True)
-    parser.add_argument("--ports", required=True, help="one UDP port per drone, in the scenario's order")
+    parser.add_argument("--ports", default="", help="one UDP port per drone, in the scenario's order")
+    parser.add_argument("--air", type=int, help="drones on the radio: the UDP port fake dongles send to")
+    parser.add_argument("--uris", default="", help="with --air: each drone's radio:// URI, in the scenario's order")
     parser.add_argument("--connect", required=True)
     parser.add_argument("--namespace", default="swarm")
     parser.add_argument("--battery", default="", help="battery voltage per drone, comma-separated (default 4.1)")
@@ -264,9 +413,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--refuse-arming", metavar="ID", help="a drone that never arms")
     parser.add_argument("--report", required=True)
     args = parser.parse_args(argv)
-    fleet = FakeFleet(args.scenario, [int(p) for p in args.ports.split(",")], args.namespace,
-                      [float(v) for v in args.battery.split(",") if v], args.brushless, args.refuse_arming)
+    fleet = FakeFleet(args.scenario, [int(p) for p in args.ports.split(",") if p], args.namespace,
+                      [float(v) for v in args.battery.split(",") if v], args.brushless, args.refuse_arming,
+                      [u for u in args.uris.split(",") if u] if args.air else None)
     stop = threading.Event()
+    if args.air:
+        air = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        air.bind(("127.0.0.1", args.air))
+        threading.Thread(target=fleet.serve_air, args=(air, stop), name="air", daemon=True).start()
     crash = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
@@ -277,13 +431,14 @@ def main(argv: list[str] | None = None) -> int:
         seq, last = 0, time.monotonic()
         while not stop.wait(TICK_S):
             now = time.monotonic()
-            if crash.is_set() and args.crash:
-                fleet.crash(args.crash)
-                crash.clear()
-            fleet.receive(now)
-            fleet.sim.step(now - last)
-            last = now
-            fleet.tick(now)
+            with fleet.lock:
+                if crash.is_set() and args.crash:
+                    fleet.crash(args.crash)
+                    crash.clear()
+                fleet.receive(now)
+                fleet.sim.step(now - last)
+                last = now
+                fleet.tick(now)
             alive = [i for i, d in enumerate(fleet.drones) if not d.crashed]
             truth.put(m.encode(m.SimTruth(
                 stamp_ns=time.time_ns(), seq=seq, ids=tuple(fleet.sim.ids[i] for i in alive),
