@@ -43,6 +43,7 @@ from shared import messages as m
 from shared.keys import Keys
 from shared.scenario import load_scenario
 from shared.zenoh_config import zenoh_config
+from tests.support import firmware_layouts
 
 PROTOCOL_VERSION = 12
 TICK_S = 0.01
@@ -109,6 +110,8 @@ class FakeDrone:
     arms_on_request: bool = True
     arrivals: dict[str, list[float]] = field(default_factory=lambda: {"extpose": [], "full_state": []})
     """When each external pose and each full-state setpoint arrived [s, monotonic]: their rates."""
+    last_packed: tuple | None = None
+    """The last packed position (and quaternion) this drone took as its own [m, (x, y, z, w)]."""
     hl_while_streaming: int = 0
     """High-level commands that came while streaming without a notify-stop first (firmware #1297)."""
 
@@ -277,6 +280,11 @@ class FakeFleet:
             drone.streaming = False
         elif port == HIGH_LEVEL:
             self._high_level(drone, data)
+        elif port == LOCALIZATION and channel == 2:
+            self._packed(drone, [(i, p, None) for i, p in firmware_layouts.position_items(data)], data, data, 7,
+                         now_s)
+        elif port == LOCALIZATION and channel == 1 and data[:1] == bytes([firmware_layouts.EXT_POSE_PACKED_TYPE]):
+            self._packed(drone, firmware_layouts.pose_items(data), data, data[1:], 11, now_s)
         elif port == LOCALIZATION and channel == 1 and data[:1] == bytes([8]):
             drone.received["extpose"] += 1
             drone.arrivals["extpose"].append(now_s)
@@ -286,6 +294,21 @@ class FakeFleet:
         elif port == SUPERVISOR and channel == 1 and data[:1] == bytes([1]):
             drone.received["arm"] += 1
             drone.armed = drone.armed or (drone.arms_on_request and data[1:2] == b"\x01")
+
+    def _packed(self, drone: FakeDrone, items: list, data: bytes, body: bytes, item_bytes: int, now_s: float) -> None:
+        """A packed broadcast: the item with this drone's id (its address's last byte) is its external pose; the
+        packet must hold whole items, its data at most 30 bytes."""
+        if not items or len(body) % item_bytes or len(data) > firmware_layouts.CRTP_MAX_DATA:
+            drone.received["packed_malformed"] += 1
+            return
+        if drone.radio is None:
+            return
+        mine = [item for item in items if item[0] == drone.radio.address[-1]]
+        drone.received["packed_items_for_others"] += len(items) - len(mine)
+        for _, position, quaternion in mine:
+            drone.received["packed_pose" if quaternion is not None else "packed_position"] += 1
+            drone.arrivals["extpose"].append(now_s)
+            drone.last_packed = (position, quaternion)
 
     def _toc(self, drone: FakeDrone, port: int, data: bytes) -> None:
         toc = LOG_TOC if port == LOG else PARAM_TOC
