@@ -165,7 +165,7 @@ def router() -> Iterator[str]:
     assert codes == {"router": 0}, f"router did not exit cleanly on SIGTERM: {codes}"
 
 
-def run_cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
-    """Run ``python -m swarmpath ARGS`` from the repo root, capturing output."""
+def run_cli(*args: str, timeout: float = 60, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m swarmpath ARGS`` from the repo root, capturing output (``env``: more environment)."""
     return subprocess.run([sys.executable, "-m", "swarmpath", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                          timeout=timeout, env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})})

@@ -14,8 +14,6 @@ from pathlib import Path
 import pytest
 import yaml
 
-from shared import messages as m
-from shared.mcap_reader import read_records
 from shared.scenario import load_scenario
 from swarmpath.live.processes import ProcessGroup, free_port
 from tests.conftest import ROOT, SCENARIOS, run_cli
@@ -69,26 +67,8 @@ def flight_over_cflib(tmp_path: Path):
     return start
 
 
-def test_the_gate_mission_flies_through_cflib_to_fake_crazyflies(flight_over_cflib) -> None:
-    flight, fake = flight_over_cflib()
-    try:
-        code, summary = flight.finish()
-    finally:
-        flight.stop()
-    report = fake.report()
-    assert code == 0, flight.log()[-3000:]
-    assert summary["reached_goal"] and summary["collisions"] == 0
-    for drone, seen in report.items():  # checked on the drones' side
-        assert seen["takeoff"] == 1 and seen["land"] == 1, (drone, seen)
-        assert seen["full_state"] > 500 and seen["extpose"] > 500, (drone, seen)
-        assert seen["notify_setpoint_stop"] >= 1 and seen["hl_while_streaming"] == 0, (drone, seen)
-        assert seen["param stabilizer.estimator"] >= 1 and seen["param kalman.resetEstimation"] == 2
-        assert seen["final_state"] == "landed" and seen["final_z"] < 0.02, (drone, seen)
-        assert seen.get("arm", 0) == 0, "a drone that arms itself is not sent an arming request"
-    assert "radio budget" in flight.log()
-    latencies = [m.decode(m.DroneStatus, r.data).link_latency_s for r in read_records(flight.record)
-                 if r.topic == "swarm/drone/cf1/status"]
-    assert 0.0 < max(latencies) < 0.5, "cflib's pings, answered by the fake, give the link's round trip"
+# The whole gate mission over cflib is flown over radio:// (tests/test_radio_link.py): the same checks on the
+# drones' side, through cflib's radio driver and a fake dongle. The tests here fly udp:// links.
 
 
 def test_brushless_drones_are_armed_at_take_off_and_one_that_never_arms_stays_down(flight_over_cflib) -> None:

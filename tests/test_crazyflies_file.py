@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from services.radio_bridge.crazyflies import FleetError, format_budget, load_fleet, radio_budget
+from services.radio_bridge.crazyflies import FleetError, load_fleet
+from services.radio_bridge.radio_plan import BUSY_LIMIT, format_plans, plan_dongle, plan_radios
 from tests.conftest import SCENARIOS, gate_scenario, run_cli
 
 GATE = gate_scenario()
@@ -44,6 +45,7 @@ def test_the_shipped_fleet_file_flies_the_gate() -> None:
     (robots(cf4={"uri": "radio://0/90/2M/E7E7E7E704"}), "Crazyradio 0 is on channel 80 at 2M"),
     (robots(cf4={"uri": "radio://0/80/1M/E7E7E7E704"}), "cannot listen on channel 80 at 1M"),
     (robots(cf4={"uri": "radio://0/80/2M/e7e7e7e701"}), "robots.cf4.uri: same link as cf1"),
+    (robots(cf4={"uri": "radio://1/80/2M/A7E7E7E701"}), "robots.cf4.uri: its address ends in 01 as cf1's does"),
     (robots(cf2={"initial_position": [-3.0, 3.0, 0.0]}), "robots.cf2.initial_position: 0.90 m from its start"),
     (robots(cf1={"uri": "bluetooth://cf1"}), "robots.cf1.uri"),
     (robots(cf1={"speed": 3}), "robots.cf1.speed"),
@@ -60,21 +62,28 @@ def test_a_bad_fleet_file_is_one_line_naming_the_field(tmp_path: Path, data: dic
     assert message.startswith(f"{path}: ") and problem in message and "\n" not in message, message
 
 
-def test_other_radios_may_use_other_channels(tmp_path: Path) -> None:
+def test_other_radios_may_use_other_channels_and_each_is_planned_on_its_own(tmp_path: Path) -> None:
     data = robots(cf3={"uri": "radio://1/60/2M/E7E7E7E703"}, cf4={"uri": "radio://1/60/2M/E7E7E7E704"})
     fleet = load_fleet(write(tmp_path, data), GATE)
-    loads = radio_budget(fleet, setpoint_hz=100, pose_hz=100)
-    assert [(r.dongle, r.drones, r.packets_per_s) for r in loads] == [
-        ("radio://0", ("cf1", "cf2"), 400.0), ("radio://1", ("cf3", "cf4"), 400.0)]
-    assert not any(r.over for r in loads)
+    plans = plan_radios({d.id: d.uri for d in fleet.drones})
+    assert [(p.dongle, p.channel, p.drones, p.setpoint_hz, p.pose_hz) for p in plans] == [
+        ("radio://0", 80, ("cf1", "cf2"), 50, 100), ("radio://1", 60, ("cf3", "cf4"), 50, 100)]
+    assert all(p.fits for p in plans)
 
 
-def test_the_budget_flags_a_radio_carrying_too_much() -> None:
-    fleet = load_fleet(SCENARIOS / "crazyflies.yaml", GATE)
-    loads = radio_budget(fleet, setpoint_hz=100, pose_hz=100)
-    assert loads[0].packets_per_s == 800 and not loads[0].over
-    loads = radio_budget(fleet, setpoint_hz=200, pose_hz=100)
-    assert loads[0].over and "1200 of 1000 packets/s OVER BUDGET" in format_budget(loads)
+def test_the_plan_slows_a_full_dongle_s_poses_to_50_hz_and_refuses_only_what_does_not_fit_at_50() -> None:
+    def plan(n: int):
+        return plan_dongle("radio://0", 80, "2M", tuple(f"cf{i}" for i in range(n)))
+
+    four, eight, ten = plan(4), plan(8), plan(10)
+    assert (four.setpoint_hz, four.pose_hz, four.fits) == (50, 100, True)
+    assert four.packets_per_s == 4 * four.link_hz + 100  # four links, one packed broadcast a frame
+    assert (eight.setpoint_hz, eight.pose_hz, eight.fits) == (50, 50, True)
+    assert eight.broadcasts_per_s == 2 * 50 and eight.busy <= BUSY_LIMIT
+    assert (ten.setpoint_hz, ten.pose_hz, ten.fits) == (50, 50, False)
+    assert "OVER BUDGET" in format_plans([ten]) and "OVER BUDGET" not in format_plans([four, eight])
+    alone = plan_dongle("radio://0", 80, "2M", ("cf1",), mocap_hz=30)
+    assert alone.pose_hz == 30, "never faster than mocap"
 
 
 EVERY_KEY = Path(__file__).parent / "fleets" / "crazyswarm2_every_key.yaml"

@@ -8,7 +8,11 @@ configured and has live mocap. Take-off and landing use the high-level commander
 setpoints stream as full-state setpoints (rates in rad/s), and a held drone keeps receiving its hold point
 so the firmware's streaming watchdog never trips. Before any high-level command after streaming, a notify-
 stop (without it the supervisor locks: crazyflie-firmware #1297). An emergency stop goes through the
-supervisor, repeated. Each fresh mocap pose is forwarded as the drone's external pose. Take-off is refused
+supervisor, repeated. Each fresh mocap pose is forwarded as the drone's external pose: on a Crazyradio, packed
+with its dongle's other drones' into broadcasts (services/radio_bridge/cflib_radio.py), elsewhere (udp://) one
+packet each. Every send leaves the bridge's loop at once: each link has a writer thread. Each dongle's rates come
+from its plan (services/radio_bridge/radio_plan.py): setpoints at 100 or 50 Hz, poses at the mocap rate or
+50 Hz, each link's packets limited by cflib's ``rate_limit``. Take-off is refused
 below the fleet file's warning voltage; a drone below its critical voltage for 2 s lands. A lost link is
 that drone's ``safety: link lost``; the others fly on.
 
@@ -25,14 +29,16 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflight
-from services.radio_bridge.crazyflies import Drone, Fleet, format_budget, load_fleet, merge_params, radio_budget
+from services.radio_bridge.cflib_radio import Broadcaster, LinkWriter
+from services.radio_bridge.crazyflies import Drone, Fleet, load_fleet, merge_params
+from services.radio_bridge.radio_plan import DonglePlan, format_plans, plan_radios
 from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX, DroneState, MissionCommand
 from shared.scenario import Scenario
 
@@ -45,6 +51,9 @@ CRITICAL_FOR_S = 2.0
 LINK_SILENT_S = 1.0
 """A drone whose 10 Hz log block has not arrived for this long has lost its link [s]."""
 ESTOP_REPEATS = 3
+SETPOINT_SLACK = 0.25
+"""A setpoint is due a quarter period early: the bridge's loop jitters, and at the loop's own rate a step
+0.1 ms early would skip a setpoint."""
 ARM_TIMEOUT_S = 2.0
 """How long a take-off waits for the supervisor to report the drone armed [s]."""
 ARMED_BIT = 1
@@ -53,7 +62,6 @@ SUPERVISOR_BITS = {0: "can be armed", 1: "armed", 2: "auto-arm", 3: "can fly", 4
                    6: "locked", 7: "crashed"}
 BAD_SUPERVISOR_BITS = (5, 6, 7)
 """Supervisor states a drone must not take off in."""
-SETPOINT_HZ = POSE_HZ = 100.0
 BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
                "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
 TOC_CACHE = Path.home() / ".cache" / "swarmpath" / "cflib-toc"
@@ -88,6 +96,11 @@ class _Link:
     """When its log block last arrived [s, monotonic]: the link's heartbeat (UDP and broadcast have no acks)."""
     latency_s: float = 0.0
     """The link's round trip, 95th percentile of cflib's pings [s] (0 until the first answer)."""
+    writer: LinkWriter | None = None
+    """Sends this link's packets off the bridge's loop."""
+    plan: DonglePlan | None = None
+    """Its Crazyradio's plan (None off the radio: setpoints at every step, poses one packet each)."""
+    next_setpoint_s: float = 0.0
     arm_deadline_s: float | None = None
     """Set while a take-off waits for the drone to be armed: when it gives up [s, backend clock]."""
     takeoff_reason: str = ""
@@ -101,9 +114,10 @@ class CflibBackend:
     """The :class:`~services.radio_bridge.backend.DroneBackend` of real Crazyflies."""
 
     def __init__(self, fleet: Fleet, altitude: float, connect_timeout_s: float = CONNECT_TIMEOUT_S,
-                 require_all: bool = True) -> None:
+                 require_all: bool = True, plans: list[DonglePlan] | None = None) -> None:
         """Connect to every drone of ``fleet``; with ``require_all`` (flight) one that does not answer within
-        ``connect_timeout_s`` is an error naming it, else (a preflight check) it is kept as lost."""
+        ``connect_timeout_s`` is an error naming it, else (a preflight check) it is kept as lost. ``plans``:
+        each Crazyradio's rates (default: planned here)."""
         import cflib.crtp
         from cflib.crazyflie import Crazyflie
 
@@ -119,10 +133,14 @@ class CflibBackend:
         self.ids = [d.id for d in fleet.drones]
         self.index = {d: i for i, d in enumerate(self.ids)}
         self.links = [_Link(d, Crazyflie(rw_cache=str(TOC_CACHE))) for d in fleet.drones]
+        self.plans = plans if plans is not None else plan_radios({d.id: d.uri for d in fleet.drones})
+        self.broadcasters: list[tuple[Broadcaster, DonglePlan]] = []
         self.now_s = 0.0
         for link in self.links:
+            link.plan = next((p for p in self.plans if link.drone.id in p.drones), None)
+            link.writer = LinkWriter(link.drone.id)
             self._wire(link)
-            link.cf.open_link(link.drone.uri)
+            link.cf.open_link(_rate_limited(link.drone.uri, link.plan))
         deadline = time.monotonic() + connect_timeout_s
         for link in self.links:
             link.connected.wait(max(0.0, deadline - time.monotonic()))
@@ -136,6 +154,18 @@ class CflibBackend:
                 self._configure(link)
             else:
                 link.lost, link.failed = True, link.failed or "no answer"
+        self._start_broadcasts()
+
+    def _start_broadcasts(self) -> None:
+        """A broadcaster per Crazyradio, on its links' channel and rate (cflib's instance of that dongle)."""
+        from cflib.crtp.radiodriver import RadioDriver
+
+        for plan in self.plans:
+            members = [i for i, k in enumerate(self.links) if k.plan is plan]
+            devid, channel, datarate, _, _ = RadioDriver.parse_uri(self.links[members[0]].drone.uri)
+            ids = {i: RadioDriver.parse_uri(self.links[i].drone.uri)[3][-1] for i in members}
+            self.broadcasters.append((Broadcaster(devid, channel, datarate, ids, plan.pose_hz,
+                                                  plan.with_orientation), plan))
 
     def _wire(self, link: _Link) -> None:
         cf = link.cf
@@ -190,9 +220,15 @@ class CflibBackend:
     def _usable(self, link: _Link) -> bool:
         return not link.lost and link.state != EMERGENCY
 
+    @staticmethod
+    def _send(link: _Link, send: Callable[[], object]) -> None:
+        """A command for ``link``: queued in order on its writer, never waiting on the radio here."""
+        assert link.writer is not None
+        link.writer.command(send)
+
     def _stop_streaming(self, link: _Link) -> None:
         if link.streaming:
-            link.cf.commander.send_notify_setpoint_stop()
+            self._send(link, link.cf.commander.send_notify_setpoint_stop)
             link.streaming = False
         link.reference = None
 
@@ -212,7 +248,7 @@ class CflibBackend:
                 if link.armed:
                     self._take_off(link, reason)
                 elif link.arm_deadline_s is None:  # a drone that must be armed first: take off once it is
-                    link.cf.supervisor.send_arming_request(True)
+                    self._send(link, lambda cf=link.cf: cf.supervisor.send_arming_request(True))
                     link.arm_deadline_s, link.takeoff_reason = self.now_s + ARM_TIMEOUT_S, reason
                     log.info("%s: arming before take-off", link.drone.id)
             elif name == MissionCommand.LAND and link.arm_deadline_s is not None:
@@ -220,17 +256,17 @@ class CflibBackend:
             elif name == MissionCommand.LAND and link.state in (TAKING_OFF, FLYING):
                 self._stop_streaming(link)
                 duration = max(1.5 * self.altitude / LAND_SPEED_MPS, 1.0)
-                link.cf.high_level_commander.land(0.0, duration)
+                self._send(link, lambda cf=link.cf, d=duration: cf.high_level_commander.land(0.0, d))
                 link.state, link.reason, link.phase_ends_s = LANDING, reason, self.now_s + duration + 0.5
             elif name == MissionCommand.ESTOP:
                 for _ in range(ESTOP_REPEATS):
-                    link.cf.supervisor.send_emergency_stop()
+                    self._send(link, link.cf.supervisor.send_emergency_stop)
                 link.state, link.reason, link.streaming = EMERGENCY, reason or "emergency stop", False
                 link.arm_deadline_s = None
 
     def _take_off(self, link: _Link, reason: str) -> None:
         duration = max(1.5 * self.altitude / TAKEOFF_SPEED_MPS, 1.0)  # as the simulator climbs
-        link.cf.high_level_commander.takeoff(self.altitude, duration)
+        self._send(link, lambda cf=link.cf, z=self.altitude, d=duration: cf.high_level_commander.takeoff(z, d))
         link.state, link.reason, link.phase_ends_s = TAKING_OFF, reason, self.now_s + duration + 0.5
 
     def _watch_arming(self, link: _Link) -> None:
@@ -261,12 +297,16 @@ class CflibBackend:
                 link.reference, link.fresh_setpoint = (np.array(position, dtype=float), np.array(velocity, float)), True
 
     def forward_poses(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
-        """Forward fresh mocap poses; a drone's first one (mocap is live for it) resets its estimator."""
+        """Forward fresh mocap poses (a Crazyradio's packed in its broadcasts); a drone's first one (mocap is
+        live for it) resets its estimator."""
+        for broadcaster, _ in self.broadcasters:
+            broadcaster.offer(idx, positions, orientations)
         for i, position, orientation in zip(idx.tolist(), positions.tolist(), orientations.tolist(), strict=True):
             link = self.links[i]
             if link.lost:
                 continue
-            link.cf.extpos.send_extpose(*position, *orientation)
+            if link.plan is None:  # no broadcast off the radio: one packet each (UDP never waits)
+                link.cf.extpos.send_extpose(*position, *orientation)
             if not link.estimator_reset and link.state == LANDED:
                 link.cf.param.set_value("kalman.resetEstimation", 1)
                 link.cf.param.set_value("kalman.resetEstimation", 0)
@@ -295,12 +335,24 @@ class CflibBackend:
                 link.state = FLYING
             elif link.state == LANDING and self.now_s >= link.phase_ends_s:
                 link.state = LANDED
-            if link.state == FLYING and link.reference is not None:
-                position, velocity = link.reference  # streamed every tick: a held drone keeps its hold point
-                link.cf.commander.send_full_state_setpoint(tuple(position), tuple(velocity), (0.0, 0.0, 0.0),
-                                                           IDENTITY_QUATERNION, 0.0, 0.0, 0.0)
+            if link.state == FLYING and link.reference is not None and self._setpoint_due(link):
+                position, velocity = link.reference  # streamed on: a held drone keeps its hold point
+                assert link.writer is not None
+                link.writer.setpoint(lambda cf=link.cf, p=tuple(position), v=tuple(velocity):
+                                     cf.commander.send_full_state_setpoint(p, v, (0.0, 0.0, 0.0),
+                                                                           IDENTITY_QUATERNION, 0.0, 0.0, 0.0))
                 link.streaming, link.fresh_setpoint = True, False
             self._watch_battery(link)
+
+    def _setpoint_due(self, link: _Link) -> bool:
+        """At its dongle's setpoint rate (every step off the radio)."""
+        if link.plan is None:
+            return True
+        period = 1.0 / link.plan.setpoint_hz
+        if self.now_s < link.next_setpoint_s - SETPOINT_SLACK * period:  # a step a little early still sends
+            return False
+        link.next_setpoint_s = max(link.next_setpoint_s + period, self.now_s - period)
+        return True
 
     def _watch_battery(self, link: _Link) -> None:
         if link.state not in (TAKING_OFF, FLYING) or not link.battery_v < link.drone.voltage_critical:
@@ -346,6 +398,16 @@ class CflibBackend:
         return report
 
     def close(self) -> None:
+        """Queued commands out first (a landing, an emergency stop), then the broadcasts, then the links."""
+        for link in self.links:
+            if link.writer is not None:
+                link.writer.close()
+                if link.writer.replaced:
+                    log.info("%s: %d setpoints sent, %d replaced by a newer one before the link took them",
+                             link.drone.id, link.writer.sent, link.writer.replaced)
+        for broadcaster, plan in self.broadcasters:
+            broadcaster.close()
+            log.info("%s: %d broadcast frames, %d packets", plan.dongle, broadcaster.frames, broadcaster.packets)
         for link in self.links:
             try:
                 link.cf.close_link()
@@ -360,10 +422,18 @@ def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBack
     fleet = load_fleet(options.crazyflies, scenario)
     if fleet.unused:
         log.warning("%s: %s", options.crazyflies, fleet.unused_line())
-    loads = radio_budget(fleet, SETPOINT_HZ, POSE_HZ)
-    log.info("radio budget:\n%s", format_budget(loads))
-    over = [r.dongle for r in loads if r.over]
+    plans = plan_radios({d.id: d.uri for d in fleet.drones})
+    if plans:
+        log.info("radio budget:\n%s", format_plans(plans))
+    over = [p for p in plans if not p.fits]
     if over and not options.force:
-        raise ValueError(f"{', '.join(over)} over its radio budget ({format_budget(loads).splitlines()[0]}); "
-                         "add a Crazyradio or pass --force")
-    return CflibBackend(fleet, scenario.altitude)
+        raise ValueError(f"{', '.join(p.dongle for p in over)} over its radio budget "
+                         f"({format_plans(over).splitlines()[0]}); add a Crazyradio or pass --force")
+    return CflibBackend(fleet, scenario.altitude, plans=plans)
+
+
+def _rate_limited(uri: str, plan: DonglePlan | None) -> str:
+    """``uri`` with cflib's ``rate_limit`` at its dongle's link rate (a lab's own ``rate_limit`` is kept)."""
+    if plan is None or "rate_limit=" in uri:
+        return uri
+    return f"{uri}{'&' if '?' in uri else '?'}rate_limit={round(plan.rate_limit_hz)}"

@@ -14,13 +14,12 @@ Then against the scenario: every scenario drone present, enabled and a Crazyflie
 channel and data rate (a dongle listens on one at a time); no address twice; each drone's initial position
 within ``MAX_START_OFFSET_M`` of its start slot. Firmware parameters merge as Crazyswarm2 merges them: ``all``,
 then the robot's type, then the robot, one parameter at a time. Every problem is one line naming the file
-and the field. :func:`radio_budget` says how many packets per second each dongle must carry.
+and the field. What each dongle carries is services/radio_bridge/radio_plan.py.
 """
 
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,8 +40,6 @@ from shared.scenario import Scenario
 
 MAX_START_OFFSET_M = 0.3
 """How far a drone's ``initial_position`` may be from its scenario start slot (x, y) [m]."""
-PACKETS_PER_S_PER_RADIO = 1000.0
-"""What one Crazyradio carries, roughly (Bitcraze: at least 500 each way; labs report about 1000)."""
 MAX_FILE_BYTES = 1024 * 1024
 
 
@@ -141,6 +138,7 @@ def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
 def _check_links(drones: list[Drone], source: str) -> None:
     seen: dict[str, str] = {}
     band: dict[str, tuple[str, str, str]] = {}
+    packed_ids: dict[tuple[str, str, str], str] = {}
     for d in drones:
         match = RADIO_URI.fullmatch(d.uri)
         key = f"{match.group(1)}/{match.group(4).upper()}" if match else d.uri
@@ -154,32 +152,11 @@ def _check_links(drones: list[Drone], source: str) -> None:
                 raise FleetError(f"{source}: robots.{d.id}.uri: Crazyradio {match.group(1)} is on channel "
                                  f"{first[0]} at {first[1]} for {first[2]}; one dongle cannot listen on "
                                  f"channel {tuned[0]} at {tuned[1]} too")
+            # a packed broadcast names a drone by its address's last byte, and every drone on the channel hears it
+            heard = (match.group(2), match.group(3), match.group(4)[-2:].upper())
+            if heard in packed_ids:
+                raise FleetError(f"{source}: robots.{d.id}.uri: its address ends in {heard[2]} as "
+                                 f"{packed_ids[heard]}'s does on channel {heard[0]}: packed broadcasts could not "
+                                 "tell them apart")
+            packed_ids[heard] = d.id
 
-
-@dataclass(frozen=True)
-class RadioLoad:
-    """Packets per second one radio must carry, against what it can [packets/s]."""
-
-    dongle: str
-    drones: tuple[str, ...]
-    packets_per_s: float
-    capacity_per_s: float
-
-    @property
-    def over(self) -> bool:
-        return self.packets_per_s > self.capacity_per_s
-
-
-def radio_budget(fleet: Fleet, setpoint_hz: float, pose_hz: float) -> list[RadioLoad]:
-    """Each dongle's load: one setpoint and one external pose per drone per period (unicast, no packing)."""
-    per_dongle: dict[str, list[str]] = defaultdict(list)
-    for d in fleet.drones:
-        per_dongle[d.dongle].append(d.id)
-    return [RadioLoad(dongle, tuple(ids), len(ids) * (setpoint_hz + pose_hz), PACKETS_PER_S_PER_RADIO)
-            for dongle, ids in sorted(per_dongle.items())]
-
-
-def format_budget(loads: list[RadioLoad]) -> str:
-    """The radio budget as the lines the bridge prints at start."""
-    return "\n".join(f"{r.dongle}: {len(r.drones)} drone(s) ({', '.join(r.drones)}), {r.packets_per_s:.0f} of "
-                     f"{r.capacity_per_s:.0f} packets/s" + (" OVER BUDGET" if r.over else "") for r in loads)

@@ -22,6 +22,7 @@ from services.mocap_bridge.source import SourceError
 from services.radio_bridge.cflib_backend import CflibBackend
 from services.radio_bridge.core import GROUND_Z_TOLERANCE_M
 from services.radio_bridge.crazyflies import MAX_START_OFFSET_M, FleetError, load_fleet
+from services.radio_bridge.radio_plan import DonglePlan, format_plans
 from shared.clock import wall_ns
 from shared.scenario import load_scenario_or_report
 
@@ -85,7 +86,16 @@ def _print_table(result: dict[str, Any]) -> None:
         print(f"{drone_id:<8}{'connected' if e['connected'] else 'NOT CONNECTED':<15}{battery:<9}"
               f"link {e['link_quality']:.0%} {e['link_latency_s'] * 1000:4.0f} ms  "
               + ("ok" if not e["problems"] else "; ".join(e["problems"])))
+    for radio in result["radios"]:
+        print(radio["line"])
     print("ready" if result["ready"] else "NOT READY")
+
+
+def _radio_entry(plan: DonglePlan) -> dict[str, Any]:
+    """A Crazyradio's budget: its drones, their rates [Hz], what it carries [packets/s], how busy [0..1]."""
+    return {"dongle": plan.dongle, "channel": plan.channel, "drones": list(plan.drones),
+            "setpoint_hz": plan.setpoint_hz, "pose_hz": plan.pose_hz, "packets_per_s": round(plan.packets_per_s),
+            "busy": round(plan.busy, 3), "fits": plan.fits, "line": format_plans([plan])}
 
 
 def check(args: argparse.Namespace) -> int:
@@ -112,7 +122,11 @@ def check(args: argparse.Namespace) -> int:
     finally:
         backend.close()
     slots = dict(zip(scenario.drone_ids, scenario.start_slots(), strict=True))
-    result: dict[str, Any] = {"ready": True, "drones": {}, "mocap": args.mocap, "mocap_problem": mocap_problem}
+    result: dict[str, Any] = {"ready": True, "drones": {}, "mocap": args.mocap, "mocap_problem": mocap_problem,
+                              "radios": [_radio_entry(p) for p in backend.plans]}
+    for plan in backend.plans:
+        if not plan.fits:
+            result["ready"] = False
     for d in drones:
         entry: dict[str, Any] = {"connected": d.connected, "uri": d.uri, "battery_v": d.battery_v,
                                  "link_quality": d.link_quality, "link_latency_s": d.link_latency_s,

@@ -72,8 +72,10 @@ DOWNLINK_QUEUE = 100
 """Packets a drone holds for the radio before it drops the oldest (its CRTP queue)."""
 BROADCAST_ADDRESS = bytes([0xFF, 0xE7, 0xE7, 0xE7, 0xE7])
 ACKED = bytes([0x01])
-AIR_HEAD = struct.Struct("<BBBB5sII")
-"""From a fake dongle: dongle, channel, data rate, ack enabled, address, its transfers and vendor requests."""
+AIR_SWITCH_INTERVAL_S = 0.0002
+AIR_HEAD = struct.Struct("<BBBB5sIIQ")
+"""From a fake dongle: dongle, channel, data rate, ack enabled, address, its transfers and vendor requests, the
+time it was busy so far [us]."""
 
 
 @dataclass
@@ -168,10 +170,12 @@ class FakeFleet:
         """One packet a dongle sent, with its head: the ack the drone it reached answers (or no ack)."""
         if len(packet) < AIR_HEAD.size + 1:
             return bytes([0])
-        dongle, channel, datarate, _acks, address, transfers, vendor = AIR_HEAD.unpack_from(packet)
+        dongle, channel, datarate, _acks, address, transfers, vendor, busy_us = AIR_HEAD.unpack_from(packet)
         payload = packet[AIR_HEAD.size:]
         seen = self.dongles.setdefault(dongle, collections.Counter())
-        seen["transfers"], seen["vendor_requests"] = transfers, vendor
+        seen["transfers"], seen["vendor_requests"], seen["busy_ms"] = transfers, vendor, busy_us // 1000
+        seen.setdefault("first_ms", int(now_s * 1000))
+        seen["last_ms"] = int(now_s * 1000)
         seen["packets"] += 1
         tuned = [d for d in self.drones if d.radio is not None and not d.crashed
                  and d.radio.channel == channel and d.radio.datarate == datarate]
@@ -436,6 +440,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--refuse-arming", metavar="ID", help="a drone that never arms")
     parser.add_argument("--report", required=True)
     args = parser.parse_args(argv)
+    if args.air:  # the air answers each packet as a radio would, at once: hand the GIL over in 0.2 ms, not 5
+        sys.setswitchinterval(AIR_SWITCH_INTERVAL_S)
     fleet = FakeFleet(args.scenario, [int(p) for p in args.ports.split(",") if p], args.namespace,
                       [float(v) for v in args.battery.split(",") if v], args.brushless, args.refuse_arming,
                       [u for u in args.uris.split(",") if u] if args.air else None)
@@ -452,7 +458,11 @@ def main(argv: list[str] | None = None) -> int:
         truth = session.declare_publisher(fleet.keys.sim_truth)
         print("fake crazyflies ready", flush=True)
         seq, last = 0, time.monotonic()
-        while not stop.wait(TICK_S):
+        due = last
+        while True:  # on a fixed 100 Hz schedule (waiting TICK_S after the work ran at ~87 Hz)
+            due = max(due + TICK_S, time.monotonic() - TICK_S)
+            if stop.wait(max(0.0, due - time.monotonic())):
+                break
             now = time.monotonic()
             with fleet.lock:
                 if crash.is_set() and args.crash:

@@ -33,8 +33,9 @@ VENDOR_REQUEST_S = 0.0005
 AIR_TIMEOUT_S = 0.5
 """No answer from the air this long: the packet was lost (a real dongle reports no ack)."""
 SET_RADIO_CHANNEL, SET_RADIO_ADDRESS, SET_DATA_RATE, SET_RADIO_ARC, ACK_ENABLE = 0x01, 0x02, 0x03, 0x06, 0x10
-DATAGRAM = struct.Struct("<BBBB5sII")
-"""To the air: dongle, channel, data rate, ack enabled, address, transfers, vendor requests; then the packet."""
+DATAGRAM = struct.Struct("<BBBB5sIIQ")
+"""To the air: dongle, channel, data rate, ack enabled, address, transfers, vendor requests, time the dongle
+was busy so far [us] (transfers and requests, as they really took here); then the packet."""
 NO_ACK = bytes([0])
 
 
@@ -54,6 +55,7 @@ class FakeDongle:
         self._ctx = _Context()
         self.channel, self.datarate, self.address, self.ack_enabled = 2, 2, bytes([0xE7] * 5), True
         self.transfers = self.vendor_requests = 0
+        self.busy_us = 0
         self._busy_until = 0.0
         self._ack = NO_ACK
         self._lock = threading.Lock()
@@ -78,6 +80,7 @@ class FakeDongle:
                       data_or_wLength: object = None, timeout: int | None = None) -> int | bytes:
         with self._lock:
             self.vendor_requests += 1
+            started = time.perf_counter()
             if bRequest == SET_RADIO_CHANNEL:
                 self.channel = wValue
             elif bRequest == SET_RADIO_ADDRESS:
@@ -87,6 +90,7 @@ class FakeDongle:
             elif bRequest == ACK_ENABLE:
                 self.ack_enabled = bool(wValue)
             self._spend(VENDOR_REQUEST_S)
+            self.busy_us += round((time.perf_counter() - started) * 1e6)
         if bmRequestType & 0x80:  # a read (the firmware's channel scan): nothing found
             return bytes(int(data_or_wLength or 0))  # type: ignore[call-overload]
         return 0
@@ -95,15 +99,16 @@ class FakeDongle:
         packet = bytes(data)  # type: ignore[arg-type]
         with self._lock:
             self.transfers += 1
-            head = DATAGRAM.pack(self.index, self.channel, self.datarate, self.ack_enabled, self.address,
-                                 self.transfers, self.vendor_requests)
             started = time.perf_counter()
+            head = DATAGRAM.pack(self.index, self.channel, self.datarate, self.ack_enabled, self.address,
+                                 self.transfers, self.vendor_requests, self.busy_us)
             self._sock.sendto(head + packet, self.air)
             try:
                 self._ack = self._sock.recv(64)
             except TimeoutError:
                 self._ack = NO_ACK
             self._spend(max(0.0, TRANSFER_S - (time.perf_counter() - started)))
+            self.busy_us += round((time.perf_counter() - started) * 1e6)
         return len(packet)
 
     def read(self, endpoint: int, size: int, timeout: int | None = None) -> bytes:

@@ -1,0 +1,154 @@
+"""What the cflib backend sends, off the bridge's loop: one writer thread per link, one broadcaster per
+Crazyradio.
+
+cflib's radio link takes one packet at a time (a queue of one) and its ``send_packet`` waits until the link's
+thread has taken the last; with several links sharing a dongle that wait is several packets long. The bridge's
+loop must never wait on a radio (it is the last line: it holds and lands drones), so each link gets a
+:class:`LinkWriter`: commands go out in order and are never dropped, a setpoint waits in a slot of one (a newer
+one replaces it). Each dongle's drones get their mocap poses packed into broadcasts by a :class:`Broadcaster`
+(services/radio_bridge/packing.py) through cflib's own shared instance of that dongle, the one its links use.
+"""
+
+from __future__ import annotations
+
+import array
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+
+from services.radio_bridge.packing import Packed, pack_poses, pack_positions
+
+log = logging.getLogger("swarmpath.radio.cflib")
+
+BROADCAST_ADDRESS = (0xFF, 0xE7, 0xE7, 0xE7, 0xE7)
+"""The Crazyflie's broadcast address: every drone on the channel hears it, none acks."""
+CLOSE_TIMEOUT_S = 2.0
+
+Send = Callable[[], None]
+
+
+class LinkWriter:
+    """One link's sends on a thread of its own: commands first and in order, then the newest setpoint."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._cond = threading.Condition()
+        self._commands: deque[Send] = deque()
+        self._setpoint: Send | None = None
+        self._closing = False
+        self.sent = self.replaced = self.failed = 0
+        """Setpoints sent, setpoints replaced before they went (the link was slower than the bridge), sends
+        that raised."""
+        self._thread = threading.Thread(target=self._run, name=f"link-{name}", daemon=True)
+        self._thread.start()
+
+    def command(self, send: Send) -> None:
+        """Queued behind earlier commands; a setpoint not yet sent is dropped (the command supersedes it)."""
+        with self._cond:
+            self._commands.append(send)
+            self._setpoint = None
+            self._cond.notify()
+
+    def setpoint(self, send: Send) -> None:
+        with self._cond:
+            if self._setpoint is not None:
+                self.replaced += 1
+            self._setpoint = send
+            self._cond.notify()
+
+    def _next(self) -> tuple[Send | None, bool]:
+        with self._cond:
+            self._cond.wait_for(lambda: self._commands or self._setpoint is not None or self._closing)
+            if self._commands:
+                return self._commands.popleft(), False
+            if self._setpoint is not None:
+                send, self._setpoint = self._setpoint, None
+                return send, True
+            return None, False
+
+    def _run(self) -> None:
+        while True:
+            send, is_setpoint = self._next()
+            if send is None:
+                return
+            try:
+                send()
+                self.sent += is_setpoint
+            except Exception as exc:  # a link gone: the backend notices its silence and says so
+                self.failed += 1
+                if self.failed == 1:
+                    log.warning("%s: a send failed (%s)", self.name, str(exc).splitlines()[0][:200] if str(exc) else
+                                type(exc).__name__)
+
+    def close(self) -> None:
+        """Send what commands are queued (a landing, an emergency stop), then stop."""
+        with self._cond:
+            self._setpoint = None
+            self._closing = True
+            self._cond.notify()
+        self._thread.join(timeout=CLOSE_TIMEOUT_S)
+
+
+class Broadcaster:
+    """One Crazyradio's drones' poses, packed and broadcast at most ``rate_hz``, the newest of each drone's."""
+
+    def __init__(self, devid: int, channel: int, datarate: int, ids: dict[int, int], rate_hz: float,
+                 with_orientation: bool) -> None:
+        """``ids``: the backend's drone index -> its packed id (its address's last byte)."""
+        from cflib.crtp.radiodriver import RadioManager
+
+        self.devid, self.period_s, self.with_orientation = devid, 1.0 / rate_hz, with_orientation
+        self._radio = RadioManager.open(devid)
+        self._radio.set_channel(channel)
+        self._radio.set_data_rate(datarate)
+        self._radio.set_address(BROADCAST_ADDRESS)
+        self._ids = ids
+        self._cond = threading.Condition()
+        self._fresh: dict[int, tuple[list[float], list[float]]] = {}
+        self._closing = False
+        self.frames = self.packets = self.left_out = 0
+        self._thread = threading.Thread(target=self._run, name=f"broadcast-{devid}", daemon=True)
+        self._thread.start()
+
+    def offer(self, idx: np.ndarray, positions: np.ndarray, orientations: np.ndarray) -> None:
+        """Fresh poses [m, world; x, y, z, w] of some of this dongle's drones (others are ignored)."""
+        with self._cond:
+            for i, p, q in zip(idx.tolist(), positions.tolist(), orientations.tolist(), strict=True):
+                if i in self._ids:
+                    self._fresh[i] = (p, q)
+            self._cond.notify()
+
+    def _packed(self, fresh: dict[int, tuple[list[float], list[float]]]) -> Packed:
+        ids = [self._ids[i] for i in fresh]
+        positions = np.array([p for p, _ in fresh.values()], dtype=float).reshape(-1, 3)
+        if self.with_orientation:
+            return pack_poses(ids, positions, np.array([q for _, q in fresh.values()], dtype=float).reshape(-1, 4))
+        return pack_positions(ids, positions)
+
+    def _run(self) -> None:
+        due = time.monotonic()
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._fresh or self._closing)
+                if self._closing:
+                    return
+                fresh, self._fresh = self._fresh, {}
+            packed = self._packed(fresh)
+            self.left_out += packed.left_out
+            for packet in packed.packets:
+                self._radio.send_packet(array.array("B", packet))  # cflib's dongle thread: one in its queue
+            self.frames += 1
+            self.packets += len(packed.packets)
+            due = max(due + self.period_s, time.monotonic() - self.period_s)  # no burst after a stall
+            time.sleep(max(0.0, due - time.monotonic()))
+
+    def close(self) -> None:
+        with self._cond:
+            self._closing = True
+            self._cond.notify()
+        self._thread.join(timeout=CLOSE_TIMEOUT_S)
+        self._radio.close()

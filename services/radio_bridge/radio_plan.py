@@ -1,0 +1,129 @@
+"""What each Crazyradio carries, and at what rates its drones fly: the radio budget, from what cflib sends.
+
+Per dongle, every second: each link's packets (cflib's link thread sends one packet per turn, a setpoint or a
+poll, and the ack brings the downlink: log blocks, parameter replies, pings), limited to ``link_hz`` by cflib's
+``rate_limit``; the broadcasts of packed poses (``ceil(N / 4)`` a frame, positions; ``ceil(N / 2)``, poses);
+and before nearly every packet a vendor request, since the next packet goes to another address (cflib
+switches the dongle's address per packet, Crazyradio PA firmware has no per-packet address). The dongle's
+time: ``TRANSFER_S`` a packet and ``ADDRESS_SWITCH_S`` a switch (docs/speed.md, "The radio budget", has what
+was measured). Setpoints go at 50 Hz; each dongle's poses at the mocap rate if that keeps it under
+``BUSY_LIMIT``, else at 50 Hz; a dongle whose drones do not fit at 50 Hz is refused. Pure: no cflib.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass
+
+from services.radio_bridge.fleet_schema import RADIO_URI
+
+TRANSFER_S = 0.001
+"""One packet and its ack on a Crazyradio PA [s] (about 1000 a second)."""
+ADDRESS_SWITCH_S = 0.0005
+"""The vendor request that sets the dongle's address for the next packet [s]."""
+BUSY_LIMIT = 0.85
+"""The fraction of a dongle's time a plan may fill: links queue for it, and a full dongle slows every one."""
+LINK_HEADROOM_HZ = 5.0
+"""A link's packets a second beyond its setpoints, at least: the polls that bring its downlink (a 10 Hz log
+block rides on every ack, setpoints' included)."""
+FILL_TO = 0.75
+"""Spare time on the dongle goes to its links up to this fraction of its time (a fuller dongle queues every
+link and the broadcasts behind the others: 8 drones at 86% got 90% of their setpoints, at 80% 96%)."""
+LINK_AT_MOST = 1.6
+"""A link's packets a second at most, over its setpoint rate: a link's thread sends on its turn, so a setpoint
+that just missed one waits for the next (at 55 packets/s four drones got 87% of their 50 Hz setpoints, at 80
+packets/s 99.9%)."""
+SETPOINT_HZ = 50.0
+"""Setpoints to a drone on a Crazyradio: a link's thread takes a setpoint only on its turn at the dongle, and
+100 Hz to four drones on one dongle arrived at 75-82 Hz (docs/speed.md, "The radio budget"); full-state
+setpoints carry velocity, and 50 Hz flies well."""
+POSE_RATES_HZ = (100.0, 50.0)
+POSITIONS_PER_PACKET, POSES_PER_PACKET = 4, 2
+
+
+@dataclass(frozen=True)
+class DonglePlan:
+    """One Crazyradio's drones and the rates they get [Hz], what it then carries [packets/s] and how busy
+    that keeps it [fraction of its time]."""
+
+    dongle: str
+    channel: int
+    datarate: str
+    drones: tuple[str, ...]
+    setpoint_hz: float
+    pose_hz: float
+    with_orientation: bool
+    packets_per_s: float
+    switches_per_s: float
+    busy: float
+
+    @property
+    def fits(self) -> bool:
+        return self.busy <= BUSY_LIMIT
+
+    link_hz: float
+    """Each link's packets a second (what cflib's ``rate_limit`` is set for)."""
+
+    @property
+    def rate_limit_hz(self) -> float:
+        """What to ask of cflib's ``rate_limit`` for ``link_hz``: cflib sleeps ``1 / rate_limit`` after each
+        packet's ack, and each packet first waits its turn at the dongle (queued behind the other links and
+        the broadcasts: a queue of fixed service time, its mean wait ``busy / (2 (1 - busy))`` service
+        times) and then takes a transfer and a switch."""
+        service = TRANSFER_S + (ADDRESS_SWITCH_S if self.switches_per_s else 0.0)
+        busy = min(self.busy, BUSY_LIMIT)
+        turn = service * (1.0 + busy / (2.0 * (1.0 - busy)))
+        return 1.0 / max(1.0 / self.link_hz - turn, 1e-3)
+
+    @property
+    def broadcasts_per_s(self) -> float:
+        per_packet = POSES_PER_PACKET if self.with_orientation else POSITIONS_PER_PACKET
+        return math.ceil(len(self.drones) / per_packet) * self.pose_hz
+
+
+def _plan(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], setpoint_hz: float, pose_hz: float,
+          with_orientation: bool) -> DonglePlan:
+    per_packet = POSES_PER_PACKET if with_orientation else POSITIONS_PER_PACKET
+    broadcasts = math.ceil(len(drones) / per_packet) * pose_hz
+    switching = len(drones) + (broadcasts > 0) > 1  # one address only: never switched
+    service = TRANSFER_S + (ADDRESS_SWITCH_S if switching else 0.0)
+    spare = (FILL_TO / service - broadcasts) / max(len(drones), 1)  # what each link may have of the rest
+    link_hz = max(setpoint_hz + LINK_HEADROOM_HZ, min(LINK_AT_MOST * setpoint_hz, spare))
+    packets = len(drones) * link_hz + broadcasts
+    return DonglePlan(dongle, channel, datarate, drones, setpoint_hz, pose_hz, with_orientation, packets,
+                      packets if switching else 0.0, packets * service, link_hz)
+
+
+def plan_dongle(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], mocap_hz: float = 100.0,
+                with_orientation: bool = False) -> DonglePlan:
+    """Setpoints at ``SETPOINT_HZ``; poses at the first of 100 and 50 Hz that fits, else at 50 Hz (which does
+    not fit: its ``fits`` is False). Poses never faster than mocap sends them."""
+    choices = [(SETPOINT_HZ, min(p, mocap_hz)) for p in POSE_RATES_HZ]
+    plans = [_plan(dongle, channel, datarate, drones, s, p, with_orientation) for s, p in choices]
+    return next((p for p in plans if p.fits), plans[-1])
+
+
+def plan_radios(uris: dict[str, str], mocap_hz: float = 100.0, with_orientation: bool = False) -> list[DonglePlan]:
+    """Each Crazyradio's plan for drones ``uris`` (drone id -> URI; links that are not ``radio://`` have no
+    dongle to share and are left out)."""
+    groups: dict[tuple[str, int, str], list[str]] = defaultdict(list)
+    for drone, uri in uris.items():
+        match = RADIO_URI.fullmatch(uri)
+        if match:
+            groups[(f"radio://{match.group(1)}", int(match.group(2)), match.group(3) or "2M")].append(drone)
+    return [plan_dongle(dongle, channel, rate, tuple(ids), mocap_hz, with_orientation)
+            for (dongle, channel, rate), ids in sorted(groups.items())]
+
+
+def format_plans(plans: list[DonglePlan]) -> str:
+    """One line per dongle, as the bridge prints it at start and ``swarmpath check`` shows it."""
+    lines = []
+    for p in plans:
+        kind = "poses" if p.with_orientation else "positions"
+        lines.append(f"{p.dongle} (channel {p.channel}, {p.datarate}): {len(p.drones)} drone(s) "
+                     f"({', '.join(p.drones)}): setpoints {p.setpoint_hz:.0f} Hz, {kind} {p.pose_hz:.0f} Hz "
+                     f"broadcast ({p.broadcasts_per_s:.0f} packets/s); {p.packets_per_s:.0f} packets/s and "
+                     f"{p.switches_per_s:.0f} address switches/s: {100 * p.busy:.0f}% of the dongle"
+                     + ("" if p.fits else f" OVER BUDGET (at most {100 * BUSY_LIMIT:.0f}%)"))
+    return "\n".join(lines)
