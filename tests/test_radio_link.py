@@ -153,7 +153,7 @@ def test_check_connects_over_radio_and_prints_each_dongle_s_budget(tmp_path: Pat
         seen["radio_packets"] > 50 and seen.get("takeoff", 0) == 0 for d, seen in report.items() if d != "_dongles")
 
 
-def _many(radio_flight, tmp_path: Path, drones: int, dongles: int, delivered: float) -> None:
+def _many(radio_flight, tmp_path: Path, drones: int, dongles: int, delivered: float) -> str:
     """``drones`` dealt over ``dongles``: each dongle planned at 50 Hz setpoints and positions; the mission
     completes with no safety event (``fly``) and every drone receives ``delivered`` of both rates."""
     scenario = tmp_path / f"radio-{drones}.yaml"
@@ -163,6 +163,7 @@ def _many(radio_flight, tmp_path: Path, drones: int, dongles: int, delivered: fl
     assert log.count("setpoints 50 Hz, positions 50 Hz") == dongles, log[-3000:]
     for drone, r in rates.items():
         assert r["extpose"] >= delivered * 50 and r["full_state"] >= delivered * 50, (drone, r)
+    return log
 
 
 @pytest.mark.skipif(not FULL, reason="the campaign's (SWARMPATH_CAMPAIGN=full): 8 fake Crazyflies, ~40 s")
@@ -172,7 +173,8 @@ def test_eight_drones_on_one_dongle_get_50_hz_poses_and_setpoints(radio_flight, 
 
 @pytest.mark.skipif(not FULL, reason="the campaign's (SWARMPATH_CAMPAIGN=full): 24 fake Crazyflies, ~1 min")
 def test_twenty_four_drones_on_three_dongles_get_50_hz_poses_and_setpoints(radio_flight, tmp_path: Path) -> None:
-    """Measured: positions 42 Hz, setpoints 33 Hz of 50 (issue 27 asks 95%): one radio bridge process drives
-    all three dongles and its threads share one interpreter (each packet took 2.1 ms of the dongle's 1.5); a
-    bridge per dongle is the next step."""
-    _many(radio_flight, tmp_path, 24, 3, AT_LEAST)
+    """A radio bridge per dongle (run starts one each). Measured: positions 41-43 Hz, setpoints 31-34 Hz of 50
+    (issue 27 asks 95%), as with one bridge for all three (42 and 33 Hz): this 2-core machine runs out of CPU
+    with 24 fake Crazyflies, their cflib links and the stack (each packet took 2.2 ms of the dongle's 1.5)."""
+    log = _many(radio_flight, tmp_path, 24, 3, AT_LEAST)
+    assert all(f"radio/dongle{k}" in log for k in range(3)), "a bridge per dongle"

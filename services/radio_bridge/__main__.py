@@ -22,12 +22,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--crazyflies", metavar="FILE.yaml",
                         help="the fleet (Crazyswarm2's crazyflies.yaml shape), with --backend cflib")
     parser.add_argument("--force", action="store_true", help="fly even above a Crazyradio's packet budget")
+    parser.add_argument("--dongle", metavar="radio://N",
+                        help="with --backend cflib: fly only the fleet's drones on this Crazyradio (a bridge per "
+                             "dongle; swarmpath run starts one each when the fleet has several)")
     parser.add_argument("--rate", type=float, default=100.0, help="backend loop rate [Hz] (default %(default)s)")
     args = parser.parse_args(argv)
     if not 1.0 <= args.rate <= 1000.0:
         parser.error("--rate must be within 1..1000 Hz")
+    if args.dongle and args.backend != "cflib":
+        parser.error("--dongle needs --backend cflib")
 
-    options = BackendOptions(model=args.model, crazyflies=args.crazyflies, force=args.force)
+    options = BackendOptions(model=args.model, crazyflies=args.crazyflies, force=args.force, dongle=args.dongle)
 
     def make(ctx):
         return RadioNode(ctx, backend_factory(args.backend)(ctx.scenario, options), args.rate)

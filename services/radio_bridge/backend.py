@@ -117,6 +117,8 @@ class BackendOptions:
     model: str = "point"
     crazyflies: str | None = None
     force: bool = False
+    dongle: str | None = None
+    """Fly only the fleet's drones on this Crazyradio (``radio://N``): one bridge per dongle (``cflib``)."""
 
 
 BackendFactory = Callable[[Scenario, BackendOptions], DroneBackend]

@@ -422,6 +422,8 @@ def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBack
     fleet = load_fleet(options.crazyflies, scenario)
     if fleet.unused:
         log.warning("%s: %s", options.crazyflies, fleet.unused_line())
+    if options.dongle:
+        fleet = fleet.on_dongle(options.dongle)
     plans = plan_radios({d.id: d.uri for d in fleet.drones})
     if plans:
         log.info("radio budget:\n%s", format_plans(plans))

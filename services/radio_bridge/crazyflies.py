@@ -72,6 +72,19 @@ class Fleet:
     unused: tuple[str, ...] = ()
     """Keys the file sets that Crazyswarm2 defines and SwarmPath does not act on."""
 
+    def on_dongle(self, dongle: str) -> Fleet:
+        """The drones ``dongle`` (``radio://N``) carries; none is an error naming the dongles there are."""
+        drones = tuple(d for d in self.drones if d.dongle == dongle)
+        if not drones:
+            known = sorted({d.dongle for d in self.drones if d.dongle.startswith("radio://")})
+            raise FleetError(f"--dongle {dongle}: no drone of the fleet is on it (its Crazyradios: "
+                             f"{', '.join(known) or 'none'})")
+        return Fleet(drones, self.unused)
+
+    def dongles(self) -> list[str]:
+        """The Crazyradios the fleet's drones are on (``radio://N``), in order."""
+        return sorted({d.dongle for d in self.drones if d.dongle.startswith("radio://")})
+
     def unused_line(self) -> str:
         """``not used by SwarmPath: role, big_quad, ...`` (empty when every key set is used)."""
         return f"not used by SwarmPath: {', '.join(self.unused)}" if self.unused else ""

@@ -70,7 +70,7 @@ class RunConsole:
         if parsed is None:
             return f"{name}: {line}"
         clock, _logger, level, message = parsed.groups()
-        if level not in SHOWN_LEVELS or (self.flight_over and name != "radio"):
+        if level not in SHOWN_LEVELS or (self.flight_over and name.split("/")[0] != "radio"):
             return None
         return f"{clock} {name} {level}: {message}"
 

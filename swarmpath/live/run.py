@@ -27,6 +27,7 @@ import zenoh
 
 from services.mocap_bridge.motioncapture_source import TYPES
 from services.radio_bridge.core import STOP_LANDING_TIMEOUT_S
+from services.radio_bridge.crazyflies import FleetError, load_fleet
 from services.radio_bridge.registry import BACKENDS
 from services.radio_bridge.sim_backend import MODELS
 from shared import keys as topics
@@ -294,7 +295,7 @@ class Mission:
         token = os.environ.get("SWARMPATH_TOKEN") or secrets.token_urlsafe(16)
         services: list[tuple[str, str, str, list[str]]] = [
             ("planner", "main", "services.planner", []),
-            ("radio", "main", "services.radio_bridge", self._radio_args()),
+            *(("radio", instance, "services.radio_bridge", extra) for instance, extra in self._radio_bridges()),
             ("mocap", "main", "services.mocap_bridge", self._mocap_args()),
             ("dashboard", "main", "services.dashboard", ["--port", str(port), "--record", str(self.record)]),
         ]
@@ -338,10 +339,24 @@ class Mission:
         config = self.config_file(role)
         return ["--zenoh-config", config] if config else []
 
-    def _radio_args(self) -> list[str]:
-        if self.args.backend == "cflib":
-            return ["--backend", "cflib", "--crazyflies", self.args.crazyflies]
-        return ["--backend", "sim", "--model", self.args.model]
+    def _radio_bridges(self) -> list[tuple[str, list[str]]]:
+        """Each radio bridge's instance and flags: one per Crazyradio of the fleet (each dongle at its own pace,
+        and in a process of its own: one interpreter's threads could not keep three busy), else one."""
+        if self.args.backend != "cflib":
+            return [("main", ["--backend", "sim", "--model", self.args.model])]
+        fleet_args = ["--backend", "cflib", "--crazyflies", self.args.crazyflies]
+        try:
+            dongles = load_fleet(self.args.crazyflies, self.scenario).dongles()
+        except FleetError:  # the radio bridge says what is wrong with the file, in its one line
+            dongles = []
+        if len(dongles) < 2:
+            return [("main", fleet_args)]
+        return [(f"dongle{d.removeprefix('radio://')}", [*fleet_args, "--dongle", d, "--instance",
+                                                         f"dongle{d.removeprefix('radio://')}"]) for d in dongles]
+
+    @property
+    def radio_instances(self) -> list[str]:
+        return [instance for instance, _ in self._radio_bridges()]
 
     def _mocap_args(self) -> list[str]:
         if self.args.mocap in (None, "sim"):
@@ -355,7 +370,7 @@ class Mission:
         config = zenoh_config(connect=connect, mode="client", config_file=self.config_file("operator"))
         with zenoh.open(config) as session:
             watch = MissionWatch(session, self.keys, self.scenario)
-            timing = TimingWatch(session, self.keys)
+            timing = TimingWatch(session, self.keys, tuple(self.radio_instances))
             cmd = session.declare_publisher(self.keys.cmd)
             seq = 0
 
@@ -418,10 +433,12 @@ class Mission:
         down), then the other services, then the recorder, then the router."""
         self.console.progress("stopping", "the services")
         self.console.flight_over = True
-        codes = self.procs.stop({"radio"}, timeout_s=STOP_LANDING_TIMEOUT_S + 5.0)
-        if codes.get("radio", 0) not in (0, None):
-            log.warning("radio bridge exited with %s", codes["radio"])
-        others = {c.name for c in self.procs.children} - {"dashboard", "router", "radio"}
+        radios = {c.name for c in self.procs.children if c.name.split("/")[0] == "radio"}
+        codes = self.procs.stop(radios, timeout_s=STOP_LANDING_TIMEOUT_S + 5.0)
+        for name in sorted(radios):
+            if codes.get(name, 0) not in (0, None):
+                log.warning("%s exited with %s", "radio bridge" if name == "radio" else name, codes[name])
+        others = {c.name for c in self.procs.children} - {"dashboard", "router"} - radios
         self.procs.stop(others)
         codes = self.procs.stop({"dashboard"})
         self.procs.stop({"router"})

@@ -55,10 +55,11 @@ class TimingHealth:
 class TimingWatch:
     """Polls the radio bridge's status on a thread of its own while :attr:`flying` is set."""
 
-    def __init__(self, session: zenoh.Session, keys: Keys, instance: str = "main") -> None:
+    def __init__(self, session: zenoh.Session, keys: Keys, instances: tuple[str, ...] = ("main",)) -> None:
+        """``instances``: the radio bridges' (one per Crazyradio, or ``main``)."""
         self.health = TimingHealth()
         self.flying = threading.Event()
-        self._session, self._keys, self._instance = session, keys, instance
+        self._session, self._keys, self._instances = session, keys, instances
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._poll, name="timing-watch", daemon=True)
         self._thread.start()
@@ -67,9 +68,10 @@ class TimingWatch:
         while not self._stop.wait(POLL_PERIOD_S):
             if not self.flying.is_set():
                 continue
-            status = query_status(self._session, self._keys, "radio", self._instance, QUERY_TIMEOUT_S)
-            if status is not None:
-                self.health.add(status)
+            for instance in self._instances:
+                status = query_status(self._session, self._keys, "radio", instance, QUERY_TIMEOUT_S)
+                if status is not None:
+                    self.health.add(status)
 
     def close(self) -> TimingHealth:
         """Stop polling (before the session closes); the figures."""
