@@ -145,3 +145,24 @@ def test_swarmpath_check_refuses_a_misspelt_threshold_in_one_line(tmp_path: Path
     assert result.stderr.strip().splitlines() == [
         f"swarmpath check: {tmp_path / 'crazyflies.yaml'}: robot_types.C10X.battery.voltage_critcal: unknown key "
         "(did you mean voltage_critical?)"]
+
+
+def test_the_bridge_refuses_a_dongle_over_its_budget_before_it_opens_a_link(tmp_path: Path) -> None:
+    from services.radio_bridge.backend import BackendOptions
+    from services.radio_bridge.cflib_backend import make_cflib_backend
+    from shared.scenario import load_scenario
+    from swarmpath.bench.live import bench_scenario
+
+    path = tmp_path / "ten.yaml"
+    path.write_text(yaml.safe_dump(bench_scenario(10, 5.0)))
+    scenario = load_scenario(path)
+    robots = {d: {"enabled": True, "uri": f"radio://0/80/2M/E7E7E7E7{k + 1:02X}", "type": "cf21",
+                  "initial_position": [float(x), float(y), 0.0]}
+              for k, (d, (x, y, _)) in enumerate(zip(scenario.drone_ids, scenario.start_slots(), strict=True))}
+    fleet = tmp_path / "crazyflies.yaml"
+    fleet.write_text(yaml.safe_dump({"robots": robots, "robot_types": {"cf21": {}}}))
+    with pytest.raises(ValueError) as err:
+        make_cflib_backend(scenario, BackendOptions(crazyflies=str(fleet)))
+    message = str(err.value)
+    assert message.startswith("radio://0 over its radio budget") and "10 drone(s)" in message, message
+    assert "add a Crazyradio or pass --force" in message and "\n" not in message
