@@ -11,7 +11,7 @@ stop (without it the supervisor locks: crazyflie-firmware #1297). An emergency s
 supervisor, repeated. Each fresh mocap pose is forwarded as the drone's external pose: on a Crazyradio, packed
 with its dongle's other drones' into broadcasts (services/radio_bridge/cflib_radio.py), elsewhere (udp://) one
 packet each. Every send leaves the bridge's loop at once: each link has a writer thread. Each dongle's rates come
-from its plan (services/radio_bridge/radio_plan.py): setpoints at 100 or 50 Hz, poses at the mocap rate or
+from its plan (services/radio_bridge/radio_plan.py): setpoints at 50 Hz, positions at the mocap rate or
 50 Hz, each link's packets limited by cflib's ``rate_limit``. Take-off is refused
 below the fleet file's warning voltage; a drone below its critical voltage for 2 s lands. A lost link is
 that drone's ``safety: link lost``; the others fly on.
