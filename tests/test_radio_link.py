@@ -8,6 +8,8 @@ The gate on one dongle runs in the suite; 8 drones on one dongle and 24 on three
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -152,6 +154,34 @@ def test_check_connects_over_radio_and_prints_each_dongle_s_budget(tmp_path: Pat
         "radio://0", ["cf1", "cf2", "cf3", "cf4"], 50, 100, True) and "% of the dongle" in radio["line"]
     assert report["_dongles"]["0"]["transfers"] > 100 and all(
         seen["radio_packets"] > 50 and seen.get("takeoff", 0) == 0 for d, seen in report.items() if d != "_dongles")
+
+
+ESTOP_ALL = """
+import sys
+from services.radio_bridge.backend import BackendOptions
+from services.radio_bridge.cflib_backend import make_cflib_backend
+from shared.scenario import load_scenario
+backend = make_cflib_backend(load_scenario(sys.argv[1]), BackendOptions(crazyflies=sys.argv[2]))
+backend.command("estop", range(len(backend.ids)), "test")
+backend.close()
+print("stopped", [str(state) for state, _ in backend.states()])
+"""
+
+
+def test_an_emergency_stop_of_every_drone_on_a_dongle_is_broadcast_too(tmp_path: Path, router: str) -> None:
+    """The backend over cflib and a fake dongle, in a process of its own: each drone gets the broadcast stop
+    (Crazyswarm's, on the localization channel) 15 times and its own supervisor's stop 3 times."""
+    fleet = RadioFleet(tmp_path, router, GATE, 1)
+    try:
+        result = subprocess.run([sys.executable, "-c", ESTOP_ALL, str(GATE), str(fleet.file)], cwd=ROOT,
+                                capture_output=True, text=True, timeout=60, env={**os.environ, **fleet.env})
+    finally:
+        report = fleet.report()
+    assert result.returncode == 0 and "stopped ['emergency', 'emergency'" in result.stdout, result.stderr[-2000:]
+    for drone in ("cf1", "cf2", "cf3", "cf4"):
+        seen = report[drone]
+        assert seen["estop_localization"] == 15 and seen["estop"] == 3, (drone, seen)
+        assert seen["final_state"] == "emergency", seen
 
 
 def _many(radio_flight, tmp_path: Path, drones: int, dongles: int, delivered: float) -> str:

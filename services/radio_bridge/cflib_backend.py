@@ -29,6 +29,7 @@ import logging
 import math
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,10 +115,12 @@ class CflibBackend:
     """The :class:`~services.radio_bridge.backend.DroneBackend` of real Crazyflies."""
 
     def __init__(self, fleet: Fleet, altitude: float, connect_timeout_s: float = CONNECT_TIMEOUT_S,
-                 require_all: bool = True, plans: list[DonglePlan] | None = None) -> None:
+                 require_all: bool = True, plans: list[DonglePlan] | None = None,
+                 shared_channels: frozenset[int] = frozenset()) -> None:
         """Connect to every drone of ``fleet``; with ``require_all`` (flight) one that does not answer within
         ``connect_timeout_s`` is an error naming it, else (a preflight check) it is kept as lost. ``plans``:
-        each Crazyradio's rates (default: planned here)."""
+        each Crazyradio's rates (default: planned here). ``shared_channels``: channels other Crazyradios of
+        the lab's fleet use too (a broadcast there would reach their drones: never one)."""
         import cflib.crtp
         from cflib.crazyflie import Crazyflie
 
@@ -135,6 +138,7 @@ class CflibBackend:
         self.links = [_Link(d, Crazyflie(rw_cache=str(TOC_CACHE))) for d in fleet.drones]
         self.plans = plans if plans is not None else plan_radios({d.id: d.uri for d in fleet.drones})
         self.broadcasters: list[tuple[Broadcaster, DonglePlan]] = []
+        self.shared_channels = shared_channels
         self.now_s = 0.0
         for link in self.links:
             link.plan = next((p for p in self.plans if link.drone.id in p.drones), None)
@@ -263,6 +267,16 @@ class CflibBackend:
                     self._send(link, link.cf.supervisor.send_emergency_stop)
                 link.state, link.reason, link.streaming = EMERGENCY, reason or "emergency stop", False
                 link.arm_deadline_s = None
+        if name == MissionCommand.ESTOP:
+            self._broadcast_estop({self.links[int(i)].drone.id for i in idx})
+
+    def _broadcast_estop(self, stopped: set[str]) -> None:
+        """An emergency stop of every drone on a Crazyradio is broadcast too, repeated, ahead of its poses:
+        it reaches them however busy their links are. Never on a channel another dongle's drones share."""
+        for broadcaster, plan in self.broadcasters:
+            if set(plan.drones) <= stopped and plan.channel not in self.shared_channels:
+                broadcaster.emergency_stop()
+                log.warning("%s: emergency stop broadcast to its %d drones", plan.dongle, len(plan.drones))
 
     def _take_off(self, link: _Link, reason: str) -> None:
         duration = max(1.5 * self.altitude / TAKEOFF_SPEED_MPS, 1.0)  # as the simulator climbs
@@ -422,6 +436,9 @@ def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBack
     fleet = load_fleet(options.crazyflies, scenario)
     if fleet.unused:
         log.warning("%s: %s", options.crazyflies, fleet.unused_line())
+    every_plan = plan_radios({d.id: d.uri for d in fleet.drones})
+    channels = Counter(p.channel for p in every_plan)
+    shared = frozenset(channel for channel, dongles in channels.items() if dongles > 1)
     if options.dongle:
         fleet = fleet.on_dongle(options.dongle)
     plans = plan_radios({d.id: d.uri for d in fleet.drones})
@@ -431,7 +448,7 @@ def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBack
     if over and not options.force:
         raise ValueError(f"{', '.join(p.dongle for p in over)} over its radio budget "
                          f"({format_plans(over).splitlines()[0]}); add a Crazyradio or pass --force")
-    return CflibBackend(fleet, scenario.altitude, plans=plans)
+    return CflibBackend(fleet, scenario.altitude, plans=plans, shared_channels=shared)
 
 
 def _rate_limited(uri: str, plan: DonglePlan | None) -> str:

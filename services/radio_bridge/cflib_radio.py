@@ -20,13 +20,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from services.radio_bridge.packing import Packed, pack_poses, pack_positions
+from services.radio_bridge.packing import Packed, emergency_stop_packet, pack_poses, pack_positions
 
 log = logging.getLogger("swarmpath.radio.cflib")
 
 BROADCAST_ADDRESS = (0xFF, 0xE7, 0xE7, 0xE7, 0xE7)
 """The Crazyflie's broadcast address: every drone on the channel hears it, none acks."""
 CLOSE_TIMEOUT_S = 2.0
+ESTOP_BROADCAST_REPEATS = 15
+"""A broadcast is never acked: sent this many times, back to back (Crazyswarm2's ``num_repeats``)."""
 
 Send = Callable[[], None]
 
@@ -109,8 +111,9 @@ class Broadcaster:
         self._ids = ids
         self._cond = threading.Condition()
         self._fresh: dict[int, tuple[list[float], list[float]]] = {}
+        self._urgent: deque[bytes] = deque()
         self._closing = False
-        self.frames = self.packets = self.left_out = 0
+        self.frames = self.packets = self.left_out = self.urgent_sent = 0
         self._thread = threading.Thread(target=self._run, name=f"broadcast-{devid}", daemon=True)
         self._thread.start()
 
@@ -121,6 +124,22 @@ class Broadcaster:
                 if i in self._ids:
                     self._fresh[i] = (p, q)
             self._cond.notify()
+
+    def emergency_stop(self) -> None:
+        """Every drone on the channel stops its motors: broadcast ``ESTOP_BROADCAST_REPEATS`` times, before
+        any pose waiting."""
+        with self._cond:
+            self._urgent.extend([emergency_stop_packet()] * ESTOP_BROADCAST_REPEATS)
+            self._cond.notify()
+
+    def _send_urgent(self) -> None:
+        while True:
+            with self._cond:
+                if not self._urgent:
+                    return
+                packet = self._urgent.popleft()
+            self._radio.send_packet(array.array("B", packet))
+            self.urgent_sent += 1
 
     def _packed(self, fresh: dict[int, tuple[list[float], list[float]]]) -> Packed:
         ids = [self._ids[i] for i in fresh]
@@ -133,9 +152,15 @@ class Broadcaster:
         due = time.monotonic()
         while True:
             with self._cond:
-                self._cond.wait_for(lambda: self._fresh or self._closing)
+                self._cond.wait_for(lambda: self._fresh or self._urgent or self._closing)
+                urgent = bool(self._urgent)
+            if urgent:
+                self._send_urgent()
+            with self._cond:
                 if self._closing:
                     return
+                if not self._fresh:
+                    continue
                 fresh, self._fresh = self._fresh, {}
             packed = self._packed(fresh)
             self.left_out += packed.left_out
@@ -147,8 +172,11 @@ class Broadcaster:
             time.sleep(max(0.0, due - time.monotonic()))
 
     def close(self) -> None:
+        """An emergency stop still queued goes out first."""
         with self._cond:
             self._closing = True
             self._cond.notify()
         self._thread.join(timeout=CLOSE_TIMEOUT_S)
+        if not self._thread.is_alive():  # never two senders on the dongle's instance
+            self._send_urgent()
         self._radio.close()

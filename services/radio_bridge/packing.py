@@ -23,6 +23,9 @@ LOCALIZATION_PORT = 6
 GENERIC_CHANNEL, POSITION_PACKED_CHANNEL = 1, 2
 EXT_POSE_PACKED = 9
 """The generic channel's type byte for packed poses."""
+EMERGENCY_STOP = 3
+"""The generic channel's type byte for an emergency stop (what Crazyswarm broadcasts: every drone that hears
+it stops its motors)."""
 POSITION_ITEM = struct.Struct("<Bhhh")
 POSE_ITEM = struct.Struct("<BhhhI")
 POSITIONS_PER_PACKET, POSES_PER_PACKET = 4, 2
@@ -37,6 +40,11 @@ SMALLEST_THREE_MAX = 1.0 / math.sqrt(2.0)
 def crtp_header(port: int, channel: int) -> int:
     """A CRTP header byte (the two link bits set, as cflib sets them)."""
     return (port & 0x0F) << 4 | 0x0C | (channel & 0x03)
+
+
+def emergency_stop_packet() -> bytes:
+    """The localization service's emergency stop, for a broadcast."""
+    return bytes([crtp_header(LOCALIZATION_PORT, GENERIC_CHANNEL), EMERGENCY_STOP])
 
 
 def quat_compress(q: Sequence[float]) -> int:

@@ -53,6 +53,8 @@ from swarmpath.secure.certificates import role_files_problem
 log = logging.getLogger("swarmpath.live.run")
 
 EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED, EXIT_DEGRADED = 0, 1, 2, 3, 4
+INTERRUPTED = threading.Event()
+"""Set by the first SIGINT or SIGTERM: the mission loop stops at its next look round (see ``watch_once``)."""
 SURVIVABLE = ("follower", "mocap")  # once airborne, the radio bridge's safety rules cover these
 READY_TIMEOUT_S = 30.0
 REASON_QUERY_TIMEOUT_S = 2.0
@@ -251,7 +253,11 @@ class Mission:
             raise RunError(f"lost sight of {name}: its liveliness token is gone", EXIT_PROCESS_FAILED)
 
     def watch_once(self, watch: MissionWatch) -> None:
-        """Wait briefly for news; fail the run if a process died or a service went out of reach."""
+        """Wait briefly for news; fail the run if a process died or a service went out of reach, and stop it
+        if it was interrupted (a KeyboardInterrupt raised where Python swallows it, in a finalizer, is lost:
+        the flag is not)."""
+        if INTERRUPTED.is_set():
+            raise KeyboardInterrupt
         watch.refresh(WATCH_PERIOD_S)
         self._check_processes()
         self._check_presence(watch)
@@ -497,9 +503,11 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_USAGE
 
     def interrupted(signum: int, _frame: object) -> None:
+        INTERRUPTED.set()
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, interrupted)
+    signal.signal(signal.SIGINT, interrupted)
     record = recording_path(args, scenario)
     console = RunConsole(record.with_suffix(".log"), verbose=args.verbose)
     logging.basicConfig(level=args.log_level, handlers=console.log_handler(args.log_level), force=True)

@@ -289,6 +289,9 @@ class FakeFleet:
                          now_s)
         elif port == LOCALIZATION and channel == 1 and data[:1] == bytes([firmware_layouts.EXT_POSE_PACKED_TYPE]):
             self._packed(drone, firmware_layouts.pose_items(data), data, data[1:], 11, now_s)
+        elif port == LOCALIZATION and channel == 1 and data[:1] == bytes([firmware_layouts.EMERGENCY_STOP_TYPE]):
+            drone.received["estop_localization"] += 1  # what a broadcast emergency stop is
+            self.sim.command("estop", [drone.drone_id], "emergency stop")
         elif port == LOCALIZATION and channel == 1 and data[:1] == bytes([8]):
             drone.received["extpose"] += 1
             drone.arrivals["extpose"].append(now_s)

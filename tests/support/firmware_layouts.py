@@ -10,6 +10,8 @@ import struct
 POSITION_PACKED_ITEM = struct.Struct("<Bhhh")  # uint8 id; int16 x, y, z [mm]
 POSE_PACKED_ITEM = struct.Struct("<BhhhI")  # uint8 id; int16 x, y, z [mm]; uint32 quat
 EXT_POSE_PACKED_TYPE = 9
+EMERGENCY_STOP_TYPE = 3
+"""The localization service's generic channel: type 3 stops the motors."""
 CRTP_MAX_DATA = 30
 """Bytes after the CRTP header a packet may carry."""
 
