@@ -421,7 +421,9 @@ class CflibBackend:
                              link.drone.id, link.writer.sent, link.writer.replaced)
         for broadcaster, plan in self.broadcasters:
             broadcaster.close()
-            log.info("%s: %d broadcast frames, %d packets", plan.dongle, broadcaster.frames, broadcaster.packets)
+            log.info("%s: %d broadcast frames, %d packets%s", plan.dongle, broadcaster.frames, broadcaster.packets,
+                     f"; {broadcaster.left_out} positions out of int16 mm range left out" if broadcaster.left_out
+                     else "")
         for link in self.links:
             try:
                 link.cf.close_link()

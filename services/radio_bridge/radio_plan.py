@@ -17,6 +17,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 from services.radio_bridge.fleet_schema import RADIO_URI
+from services.radio_bridge.packing import POSES_PER_PACKET, POSITIONS_PER_PACKET
 
 TRANSFER_S = 0.001
 """One packet and its ack on a Crazyradio PA [s] (about 1000 a second)."""
@@ -39,7 +40,6 @@ SETPOINT_HZ = 50.0
 100 Hz to four drones on one dongle arrived at 75-82 Hz (docs/speed.md, "The radio budget"); full-state
 setpoints carry velocity, and 50 Hz flies well."""
 POSE_RATES_HZ = (100.0, 50.0)
-POSITIONS_PER_PACKET, POSES_PER_PACKET = 4, 2
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,9 @@ class DonglePlan:
     setpoint_hz: float
     pose_hz: float
     with_orientation: bool
+    link_hz: float
+    """Each link's packets a second (what cflib's ``rate_limit`` is set for)."""
+    broadcasts_per_s: float
     packets_per_s: float
     switches_per_s: float
     busy: float
@@ -61,9 +64,6 @@ class DonglePlan:
     @property
     def fits(self) -> bool:
         return self.busy <= BUSY_LIMIT
-
-    link_hz: float
-    """Each link's packets a second (what cflib's ``rate_limit`` is set for)."""
 
     @property
     def rate_limit_hz(self) -> float:
@@ -76,11 +76,6 @@ class DonglePlan:
         turn = service * (1.0 + busy / (2.0 * (1.0 - busy)))
         return 1.0 / max(1.0 / self.link_hz - turn, 1e-3)
 
-    @property
-    def broadcasts_per_s(self) -> float:
-        per_packet = POSES_PER_PACKET if self.with_orientation else POSITIONS_PER_PACKET
-        return math.ceil(len(self.drones) / per_packet) * self.pose_hz
-
 
 def _plan(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], setpoint_hz: float, pose_hz: float,
           with_orientation: bool) -> DonglePlan:
@@ -91,8 +86,8 @@ def _plan(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], set
     spare = (FILL_TO / service - broadcasts) / max(len(drones), 1)  # what each link may have of the rest
     link_hz = max(setpoint_hz + LINK_HEADROOM_HZ, min(LINK_AT_MOST * setpoint_hz, spare))
     packets = len(drones) * link_hz + broadcasts
-    return DonglePlan(dongle, channel, datarate, drones, setpoint_hz, pose_hz, with_orientation, packets,
-                      packets if switching else 0.0, packets * service, link_hz)
+    return DonglePlan(dongle, channel, datarate, drones, setpoint_hz, pose_hz, with_orientation, link_hz,
+                      broadcasts, packets, packets if switching else 0.0, packets * service)
 
 
 def plan_dongle(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], mocap_hz: float = 100.0,

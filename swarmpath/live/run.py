@@ -11,6 +11,7 @@ terminal shows and the log file beside the recording: :mod:`swarmpath.live.conso
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import logging
 import os
@@ -301,7 +302,7 @@ class Mission:
         token = os.environ.get("SWARMPATH_TOKEN") or secrets.token_urlsafe(16)
         services: list[tuple[str, str, str, list[str]]] = [
             ("planner", "main", "services.planner", []),
-            *(("radio", instance, "services.radio_bridge", extra) for instance, extra in self._radio_bridges()),
+            *(("radio", instance, "services.radio_bridge", extra) for instance, extra in self.radio_bridges),
             ("mocap", "main", "services.mocap_bridge", self._mocap_args()),
             ("dashboard", "main", "services.dashboard", ["--port", str(port), "--record", str(self.record)]),
         ]
@@ -345,7 +346,8 @@ class Mission:
         config = self.config_file(role)
         return ["--zenoh-config", config] if config else []
 
-    def _radio_bridges(self) -> list[tuple[str, list[str]]]:
+    @functools.cached_property
+    def radio_bridges(self) -> list[tuple[str, list[str]]]:
         """Each radio bridge's instance and flags: one per Crazyradio of the fleet (each dongle at its own pace,
         and in a process of its own: one interpreter's threads could not keep three busy), else one."""
         if self.args.backend != "cflib":
@@ -360,9 +362,6 @@ class Mission:
         return [(f"dongle{d.removeprefix('radio://')}", [*fleet_args, "--dongle", d, "--instance",
                                                          f"dongle{d.removeprefix('radio://')}"]) for d in dongles]
 
-    @property
-    def radio_instances(self) -> list[str]:
-        return [instance for instance, _ in self._radio_bridges()]
 
     def _mocap_args(self) -> list[str]:
         if self.args.mocap in (None, "sim"):
@@ -376,7 +375,7 @@ class Mission:
         config = zenoh_config(connect=connect, mode="client", config_file=self.config_file("operator"))
         with zenoh.open(config) as session:
             watch = MissionWatch(session, self.keys, self.scenario)
-            timing = TimingWatch(session, self.keys, tuple(self.radio_instances))
+            timing = TimingWatch(session, self.keys, tuple(instance for instance, _ in self.radio_bridges))
             cmd = session.declare_publisher(self.keys.cmd)
             seq = 0
 

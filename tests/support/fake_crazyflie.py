@@ -44,6 +44,7 @@ from shared.keys import Keys
 from shared.scenario import load_scenario
 from shared.zenoh_config import zenoh_config
 from tests.support import firmware_layouts
+from tests.support.fake_crazyradio import DATAGRAM as AIR_HEAD  # what each packet from a fake dongle starts with
 
 PROTOCOL_VERSION = 12
 TICK_S = 0.01
@@ -73,9 +74,6 @@ DOWNLINK_QUEUE = 100
 BROADCAST_ADDRESS = bytes([0xFF, 0xE7, 0xE7, 0xE7, 0xE7])
 ACKED = bytes([0x01])
 AIR_SWITCH_INTERVAL_S = 0.0002
-AIR_HEAD = struct.Struct("<BBBB5sIIQ")
-"""From a fake dongle: dongle, channel, data rate, ack enabled, address, its transfers and vendor requests, the
-time it was busy so far [us]."""
 
 
 @dataclass
