@@ -8,7 +8,14 @@ import pytest
 import yaml
 
 from services.radio_bridge.crazyflies import FleetError, load_fleet
-from services.radio_bridge.radio_plan import BUSY_LIMIT, format_plans, plan_dongle, plan_radios
+from services.radio_bridge.radio_plan import (
+    ADDRESS_SWITCH_S,
+    BUSY_LIMIT,
+    TRANSFER_S,
+    format_plans,
+    plan_dongle,
+    plan_radios,
+)
 from tests.conftest import SCENARIOS, gate_scenario, run_cli
 
 GATE = gate_scenario()
@@ -80,6 +87,9 @@ def test_the_plan_slows_a_full_dongle_s_poses_to_50_hz_and_refuses_only_what_doe
     assert four.packets_per_s == 4 * four.link_hz + 100  # four links, one packed broadcast a frame
     assert (eight.setpoint_hz, eight.pose_hz, eight.fits) == (50, 50, True)
     assert eight.broadcasts_per_s == 2 * 50 and eight.busy <= BUSY_LIMIT
+    # an address switch before each packet, and each frame's retries turned off and on again
+    assert eight.requests_per_s == eight.packets_per_s + 2 * 50
+    assert eight.busy == pytest.approx(eight.packets_per_s * TRANSFER_S + eight.requests_per_s * ADDRESS_SWITCH_S)
     assert (ten.setpoint_hz, ten.pose_hz, ten.fits) == (50, 50, False)
     assert "OVER BUDGET" in format_plans([ten]) and "OVER BUDGET" not in format_plans([four, eight])
     alone = plan_dongle("radio://0", 80, "2M", ("cf1",), mocap_hz=30)

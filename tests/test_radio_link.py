@@ -29,12 +29,10 @@ GATE = SCENARIOS / "gate.yaml"
 FAKE_USB = ROOT / "tests" / "support" / "fake_usb"
 CHANNELS = (80, 60, 40)
 """Each dongle's channel (dongle k on CHANNELS[k])."""
-AT_LEAST = 0.6
-"""What these tests hold each drone to, of its planned rates: a gross loss (before the radio plan the gate's
-drones got 37% of their 100 Hz poses and setpoints) fails them; how close to the 95% issue 27 asks they come is a
-speed figure, printed here and kept in docs/speed.md ("The radio budget"): on this 2-core machine it moves
-from run to run with what the dongle's packets cost (1.7 to 3.4 ms of a nominal 1.5, the whole stack
-sharing two cores)."""
+DELIVERED = 0.95
+"""What each drone must receive of its planned rates (issue 27), counted by the fake drones. Measured
+(docs/speed.md, "The radio budget"): the gate 99.9% of 100 Hz positions and 100% of 50 Hz setpoints; 8 on one
+dongle and 24 on three 96-98% of 50 Hz setpoints, 100% of 50 Hz positions."""
 
 
 def fleet_file(scenario: Path, dongles: int, out: Path) -> list[str]:
@@ -122,7 +120,7 @@ def test_the_gate_flies_over_radio_on_one_dongle_every_drone_getting_its_poses_a
     flight, report, rates, log = fly(radio_flight, GATE, 1)
     assert "radio://0 (channel 80, 2M): 4 drone(s)" in log and "setpoints 50 Hz, positions 100 Hz" in log
     for drone, r in rates.items():
-        assert r["extpose"] >= AT_LEAST * 100 and r["full_state"] >= AT_LEAST * 50, (drone, r)
+        assert r["extpose"] >= DELIVERED * 100 and r["full_state"] >= DELIVERED * 50, (drone, r)
         seen = report[drone]
         assert seen["packed_position"] > 1000 and seen.get("extpose", 0) == 0, "poses come packed, not one by one"
         # one packet carries all four (a frame missing a drone's fresh pose would carry fewer)
@@ -134,6 +132,11 @@ def test_the_gate_flies_over_radio_on_one_dongle_every_drone_getting_its_poses_a
         assert seen.get("arm", 0) == 0, "a drone that arms itself is not sent an arming request"
     dongle = report["_dongles"]["0"]
     assert dongle["broadcasts"] > 1000 and dongle.get("unheard", 0) == 0, dongle
+    # a broadcast goes with the dongle's retries off (a PA would retry each 3 times, ~2 ms), and they are back on
+    # after it: a link's packet goes without them only if it was queued meanwhile (16% of them measured)
+    unicast = dongle["packets"] - dongle["broadcasts"]
+    assert dongle.get("broadcasts_retried", 0) == 0 and dongle.get("unicast_without_retries", 0) < 0.5 * unicast, \
+        dongle
     latencies = [m.decode(m.DroneStatus, r.data).link_latency_s for r in read_records(flight.record)
                  if r.topic == "swarm/drone/cf1/status"]
     assert 0.0 < max(latencies) < 0.5, "cflib's pings, answered in acks, give the link's round trip"
@@ -182,6 +185,7 @@ def test_an_emergency_stop_of_every_drone_on_a_dongle_is_broadcast_too(tmp_path:
         seen = report[drone]
         assert seen["estop_localization"] == 15 and seen["estop"] == 3, (drone, seen)
         assert seen["final_state"] == "emergency", seen
+    assert report["_dongles"]["0"].get("broadcasts_retried", 0) == 0, "no retries for an unacked broadcast"
 
 
 def _many(radio_flight, tmp_path: Path, drones: int, dongles: int, delivered: float) -> str:
@@ -199,13 +203,11 @@ def _many(radio_flight, tmp_path: Path, drones: int, dongles: int, delivered: fl
 
 @pytest.mark.skipif(not FULL, reason="the campaign's (SWARMPATH_CAMPAIGN=full): 8 fake Crazyflies, ~40 s")
 def test_eight_drones_on_one_dongle_get_50_hz_poses_and_setpoints(radio_flight, tmp_path: Path) -> None:
-    _many(radio_flight, tmp_path, 8, 1, AT_LEAST)
+    _many(radio_flight, tmp_path, 8, 1, DELIVERED)
 
 
 @pytest.mark.skipif(not FULL, reason="the campaign's (SWARMPATH_CAMPAIGN=full): 24 fake Crazyflies, ~1 min")
 def test_twenty_four_drones_on_three_dongles_get_50_hz_poses_and_setpoints(radio_flight, tmp_path: Path) -> None:
-    """A radio bridge per dongle (run starts one each). Measured: positions 41-43 Hz, setpoints 31-34 Hz of 50
-    (issue 27 asks 95%), as with one bridge for all three (42 and 33 Hz): this 2-core machine runs out of CPU
-    with 24 fake Crazyflies, their cflib links and the stack (each packet took 2.2 ms of the dongle's 1.5)."""
-    log = _many(radio_flight, tmp_path, 24, 3, AT_LEAST)
+    """A radio bridge per dongle (run starts one each), each dongle at its own pace."""
+    log = _many(radio_flight, tmp_path, 24, 3, DELIVERED)
     assert all(f"radio/dongle{k}" in log for k in range(3)), "a bridge per dongle"

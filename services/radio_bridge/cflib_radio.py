@@ -28,6 +28,8 @@ BROADCAST_ADDRESS = (0xFF, 0xE7, 0xE7, 0xE7, 0xE7)
 """The Crazyflie's broadcast address: every drone on the channel hears it, none acks."""
 CLOSE_TIMEOUT_S = 2.0
 ESTOP_BROADCAST_REPEATS = 15
+LINK_ARC = 3
+"""The dongle's retries of an unacked packet for its links: cflib's (and the firmware's) default."""
 """A broadcast is never acked: sent this many times, back to back (Crazyswarm2's ``num_repeats``)."""
 
 Send = Callable[[], None]
@@ -132,14 +134,25 @@ class Broadcaster:
             self._urgent.extend([emergency_stop_packet()] * ESTOP_BROADCAST_REPEATS)
             self._cond.notify()
 
+    def _send_unacked(self, packets: list[bytes]) -> None:
+        """``packets`` to the broadcast address with the dongle's retries off for them: no drone acks a
+        broadcast, so a Crazyradio PA would send each ``LINK_ARC`` more times, waiting for an ack each time
+        (about 2 ms a packet); two ARC requests cost 1 ms a frame. cflib's shared dongle serves its queue in
+        order, so only a link packet queued meanwhile goes without the dongle's retries (the gate: 16% of them);
+        if it is lost, cflib's link thread sends it again at once."""
+        self._radio.set_arc(0)
+        try:
+            for packet in packets:
+                self._radio.send_packet(array.array("B", packet))  # cflib's dongle thread: one in its queue
+        finally:
+            self._radio.set_arc(LINK_ARC)
+
     def _send_urgent(self) -> None:
-        while True:
-            with self._cond:
-                if not self._urgent:
-                    return
-                packet = self._urgent.popleft()
-            self._radio.send_packet(array.array("B", packet))
-            self.urgent_sent += 1
+        with self._cond:
+            packets, self._urgent = list(self._urgent), deque()
+        if packets:
+            self._send_unacked(packets)
+            self.urgent_sent += len(packets)
 
     def _packed(self, fresh: dict[int, tuple[list[float], list[float]]]) -> Packed:
         ids = [self._ids[i] for i in fresh]
@@ -164,8 +177,7 @@ class Broadcaster:
                 fresh, self._fresh = self._fresh, {}
             packed = self._packed(fresh)
             self.left_out += packed.left_out
-            for packet in packed.packets:
-                self._radio.send_packet(array.array("B", packet))  # cflib's dongle thread: one in its queue
+            self._send_unacked(packed.packets)
             self.frames += 1
             self.packets += len(packed.packets)
             due = max(due + self.period_s, time.monotonic() - self.period_s)  # no burst after a stall

@@ -4,9 +4,10 @@ Per dongle, every second: each link's packets (cflib's link thread sends one pac
 poll, and the ack brings the downlink: log blocks, parameter replies, pings), limited to ``link_hz`` by cflib's
 ``rate_limit``; the broadcasts of packed poses (``ceil(N / 4)`` a frame, positions; ``ceil(N / 2)``, poses);
 and before nearly every packet a vendor request, since the next packet goes to another address (cflib
-switches the dongle's address per packet, Crazyradio PA firmware has no per-packet address). The dongle's
-time: ``TRANSFER_S`` a packet and ``ADDRESS_SWITCH_S`` a switch (docs/speed.md, "The radio budget", has what
-was measured). Setpoints go at 50 Hz; each dongle's poses at the mocap rate if that keeps it under
+switches the dongle's address per packet, Crazyradio PA firmware has no per-packet address); and two more a
+frame, which turn the dongle's retries off for the broadcasts and back on (services/radio_bridge/cflib_radio.py).
+The dongle's time: ``TRANSFER_S`` a packet and ``ADDRESS_SWITCH_S`` a vendor request (docs/speed.md, "The radio
+budget", has what was measured). Setpoints go at 50 Hz; each dongle's poses at the mocap rate if that keeps it under
 ``BUSY_LIMIT``, else at 50 Hz; a dongle whose drones do not fit at 50 Hz is refused. Pure: no cflib.
 """
 
@@ -22,23 +23,27 @@ from services.radio_bridge.packing import POSES_PER_PACKET, POSITIONS_PER_PACKET
 TRANSFER_S = 0.001
 """One packet and its ack on a Crazyradio PA [s] (about 1000 a second)."""
 ADDRESS_SWITCH_S = 0.0005
-"""The vendor request that sets the dongle's address for the next packet [s]."""
-BUSY_LIMIT = 0.85
-"""The fraction of a dongle's time a plan may fill: links queue for it, and a full dongle slows every one."""
-LINK_HEADROOM_HZ = 5.0
+"""A vendor request: the one that sets the dongle's address for the next packet, or its retries [s]."""
+ARC_REQUESTS_PER_FRAME = 2
+"""Retries off before a frame's broadcasts, back on after."""
+BUSY_LIMIT = 0.90
+"""The fraction of a dongle's time a plan may fill: links queue for it, and a full dongle slows every one. Eight
+drones at 50 Hz plan 89.6% (87% measured) and got 97-100% of their setpoints; nine would need 106%."""
+LINK_HEADROOM_HZ = 8.0
 """A link's packets a second beyond its setpoints, at least: the polls that bring its downlink (a 10 Hz log
-block rides on every ack, setpoints' included)."""
+block rides on every ack, setpoints' included), and turns to spare for a setpoint that just missed one (eight
+drones' links at 55 packets/s got 94% of their 50 Hz setpoints, at 58 97-100%)."""
 FILL_TO = 0.75
-"""Spare time on the dongle goes to its links up to this fraction of its time (a fuller dongle queues every
-link and the broadcasts behind the others: 8 drones at 86% got 90% of their setpoints, at 80% 96%)."""
+"""Spare time on the dongle goes to its links up to this fraction of its time: a fuller dongle queues every
+link and the broadcasts behind the others."""
 LINK_AT_MOST = 1.6
 """A link's packets a second at most, over its setpoint rate: a link's thread sends on its turn, so a setpoint
-that just missed one waits for the next (at 55 packets/s four drones got 87% of their 50 Hz setpoints, at 80
-packets/s 99.9%)."""
+that just missed one waits for the next; beyond this the turns are polls that bring nothing (the gate's links
+at 80 packets/s: every drone 100% of its 50 Hz setpoints)."""
 SETPOINT_HZ = 50.0
-"""Setpoints to a drone on a Crazyradio: a link's thread takes a setpoint only on its turn at the dongle, and
-100 Hz to four drones on one dongle arrived at 75-82 Hz (docs/speed.md, "The radio budget"); full-state
-setpoints carry velocity, and 50 Hz flies well."""
+"""Setpoints to a drone on a Crazyradio. Full-state setpoints carry velocity, and 50 Hz flies well; 100 Hz to
+the gate's four drones arrived at 97.6 Hz but filled 95% of the dongle, with no room for a fifth drone
+(docs/speed.md, "The radio budget")."""
 POSE_RATES_HZ = (100.0, 50.0)
 
 
@@ -59,6 +64,9 @@ class DonglePlan:
     broadcasts_per_s: float
     packets_per_s: float
     switches_per_s: float
+    """Address switches a second (the retries' requests are in ``requests_per_s``)."""
+    requests_per_s: float
+    """Vendor requests a second: address switches and the broadcasts' retries off and on."""
     busy: float
 
     @property
@@ -83,11 +91,14 @@ def _plan(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], set
     broadcasts = math.ceil(len(drones) / per_packet) * pose_hz
     switching = len(drones) + (broadcasts > 0) > 1  # one address only: never switched
     service = TRANSFER_S + (ADDRESS_SWITCH_S if switching else 0.0)
-    spare = (FILL_TO / service - broadcasts) / max(len(drones), 1)  # what each link may have of the rest
+    frames_s = ARC_REQUESTS_PER_FRAME * pose_hz * ADDRESS_SWITCH_S if broadcasts else 0.0
+    spare = ((FILL_TO - frames_s) / service - broadcasts) / max(len(drones), 1)  # what each link may have
     link_hz = max(setpoint_hz + LINK_HEADROOM_HZ, min(LINK_AT_MOST * setpoint_hz, spare))
     packets = len(drones) * link_hz + broadcasts
+    switches = packets if switching else 0.0
+    requests = switches + (ARC_REQUESTS_PER_FRAME * pose_hz if broadcasts else 0.0)
     return DonglePlan(dongle, channel, datarate, drones, setpoint_hz, pose_hz, with_orientation, link_hz,
-                      broadcasts, packets, packets if switching else 0.0, packets * service)
+                      broadcasts, packets, switches, requests, packets * TRANSFER_S + requests * ADDRESS_SWITCH_S)
 
 
 def plan_dongle(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], mocap_hz: float = 100.0,
@@ -119,6 +130,6 @@ def format_plans(plans: list[DonglePlan]) -> str:
         lines.append(f"{p.dongle} (channel {p.channel}, {p.datarate}): {len(p.drones)} drone(s) "
                      f"({', '.join(p.drones)}): setpoints {p.setpoint_hz:.0f} Hz, {kind} {p.pose_hz:.0f} Hz "
                      f"broadcast ({p.broadcasts_per_s:.0f} packets/s); {p.packets_per_s:.0f} packets/s and "
-                     f"{p.switches_per_s:.0f} address switches/s: {100 * p.busy:.0f}% of the dongle"
+                     f"{p.requests_per_s:.0f} vendor requests/s: {100 * p.busy:.0f}% of the dongle"
                      + ("" if p.fits else f" OVER BUDGET (at most {100 * BUSY_LIMIT:.0f}%)"))
     return "\n".join(lines)

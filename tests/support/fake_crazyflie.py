@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import os
 import select
 import signal
 import socket
@@ -41,6 +42,7 @@ import zenoh
 from services.radio_bridge.sim_backend import EMERGENCY, FLYING, LANDED, SimDrones
 from shared import messages as m
 from shared.keys import Keys
+from shared.realtime import MAX_PRIORITY
 from shared.scenario import load_scenario
 from shared.zenoh_config import zenoh_config
 from tests.support import firmware_layouts
@@ -74,6 +76,10 @@ DOWNLINK_QUEUE = 100
 BROADCAST_ADDRESS = bytes([0xFF, 0xE7, 0xE7, 0xE7, 0xE7])
 ACKED = bytes([0x01])
 AIR_SWITCH_INTERVAL_S = 0.0002
+AIR_PRIORITY = MAX_PRIORITY + 10
+"""SCHED_FIFO priority of the drones on the air, above every service's: they stand for hardware (a Crazyflie's
+radio acks in microseconds whatever the host is doing). Below the services, the air answered a dongle in
+0.36 ms at the median but 5.4 ms at p90 while the stack was busy, and the drones got 90% of their poses."""
 
 
 @dataclass
@@ -168,7 +174,7 @@ class FakeFleet:
         """One packet a dongle sent, with its head: the ack the drone it reached answers (or no ack)."""
         if len(packet) < AIR_HEAD.size + 1:
             return bytes([0])
-        dongle, channel, datarate, _acks, address, transfers, vendor, busy_us = AIR_HEAD.unpack_from(packet)
+        dongle, channel, datarate, acks, arc, address, transfers, vendor, busy_us = AIR_HEAD.unpack_from(packet)
         payload = packet[AIR_HEAD.size:]
         seen = self.dongles.setdefault(dongle, collections.Counter())
         seen["transfers"], seen["vendor_requests"], seen["busy_ms"] = transfers, vendor, busy_us // 1000
@@ -179,10 +185,12 @@ class FakeFleet:
                  and d.radio.channel == channel and d.radio.datarate == datarate]
         if address == BROADCAST_ADDRESS:
             seen["broadcasts"] += 1
+            seen["broadcasts_retried"] += bool(acks and arc)  # the dongle would send it ARC more times
             for drone in tuned:
                 drone.received["broadcast_packets"] += 1
                 self.handle(drone, payload[0] & ~SAFELINK_BITS, payload[1:], now_s)
             return bytes([0])  # nobody acks a broadcast
+        seen["unicast_without_retries"] += not (acks and arc)
         drone = next((d for d in tuned if d.radio is not None and d.radio.address == address), None)
         if drone is None:
             seen["unheard"] += 1
@@ -427,6 +435,15 @@ class FakeFleet:
                              "final_state": self.sim.state(self.sim.index[d.drone_id])} for d in self.drones}
 
 
+def _above_the_services() -> None:
+    """This process and every thread it starts later (the air's, Zenoh's) at :data:`AIR_PRIORITY`, if permitted;
+    else says so (the rates the drones get then measure this process's wait for a core, not the radio's)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(AIR_PRIORITY))
+    except OSError as exc:
+        print(f"fake crazyflies: normal priority, below the services ({exc.strerror})", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="fake Crazyflies on loopback UDP for cflib")
     parser.add_argument("--scenario", required=True)
@@ -443,6 +460,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.air:  # the air answers each packet as a radio would, at once: hand the GIL over in 0.2 ms, not 5
         sys.setswitchinterval(AIR_SWITCH_INTERVAL_S)
+        _above_the_services()
     fleet = FakeFleet(args.scenario, [int(p) for p in args.ports.split(",") if p], args.namespace,
                       [float(v) for v in args.battery.split(",") if v], args.brushless, args.refuse_arming,
                       [u for u in args.uris.split(",") if u] if args.air else None)

@@ -30,13 +30,21 @@ TRANSFER_S = 0.001
 """One bulk packet out and its ack back [s]."""
 VENDOR_REQUEST_S = 0.0005
 """One control transfer (set channel, address, data rate, ARC, ...) [s]."""
+RETRY_S = 0.00065
+"""One automatic retry of a packet that got no ack, with acks enabled [s]: the wait for an ack of up to 32 bytes
+(ARD; the firmware's default, which cflib sets, and at 2 Mbit/s the nRF24's at least 500 us for such an ack)
+and the packet sent again (~150 us on air). A broadcast is never acked: the dongle retries it ARC times."""
+DEFAULT_ARC = 3
+"""Retries of an unacked packet, the firmware's default (cflib sets it too)."""
 AIR_TIMEOUT_S = 0.5
 """No answer from the air this long: the packet was lost (a real dongle reports no ack)."""
 SET_RADIO_CHANNEL, SET_RADIO_ADDRESS, SET_DATA_RATE, SET_RADIO_ARC, ACK_ENABLE = 0x01, 0x02, 0x03, 0x06, 0x10
-DATAGRAM = struct.Struct("<BBBB5sIIQ")
-"""To the air: dongle, channel, data rate, ack enabled, address, transfers, vendor requests, time the dongle
-was busy so far [us] (transfers and requests, as they really took here); then the packet."""
+DATAGRAM = struct.Struct("<BBBBB5sIIQ")
+"""To the air: dongle, channel, data rate, ack enabled, retries (ARC), address, transfers, vendor requests, time
+the dongle was busy so far [us] (transfers and requests, as they really took here); then the packet."""
 NO_ACK = bytes([0])
+ACKED_BIT = 0x01
+"""Bit 0 of the status byte the dongle answers with: the packet was acked."""
 
 
 class _Context:
@@ -54,6 +62,7 @@ class FakeDongle:
         self.idVendor, self.idProduct = VENDOR_ID, PRODUCT_ID
         self._ctx = _Context()
         self.channel, self.datarate, self.address, self.ack_enabled = 2, 2, bytes([0xE7] * 5), True
+        self.arc = DEFAULT_ARC
         self.transfers = self.vendor_requests = 0
         self.busy_us = 0
         self._busy_until = 0.0
@@ -89,6 +98,8 @@ class FakeDongle:
                 self.datarate = wValue
             elif bRequest == ACK_ENABLE:
                 self.ack_enabled = bool(wValue)
+            elif bRequest == SET_RADIO_ARC:
+                self.arc = wValue
             self._spend(VENDOR_REQUEST_S)
             self.busy_us += round((time.perf_counter() - started) * 1e6)
         if bmRequestType & 0x80:  # a read (the firmware's channel scan): nothing found
@@ -100,14 +111,15 @@ class FakeDongle:
         with self._lock:
             self.transfers += 1
             started = time.perf_counter()
-            head = DATAGRAM.pack(self.index, self.channel, self.datarate, self.ack_enabled, self.address,
+            head = DATAGRAM.pack(self.index, self.channel, self.datarate, self.ack_enabled, self.arc, self.address,
                                  self.transfers, self.vendor_requests, self.busy_us)
             self._sock.sendto(head + packet, self.air)
             try:
                 self._ack = self._sock.recv(64)
             except TimeoutError:
                 self._ack = NO_ACK
-            self._spend(max(0.0, TRANSFER_S - (time.perf_counter() - started)))
+            retries = self.arc if self.ack_enabled and not self._ack[0] & ACKED_BIT else 0
+            self._spend(max(0.0, TRANSFER_S + retries * RETRY_S - (time.perf_counter() - started)))
             self.busy_us += round((time.perf_counter() - started) * 1e6)
         return len(packet)
 
