@@ -15,6 +15,7 @@ from services.radio_bridge.radio_plan import (
     format_plans,
     plan_dongle,
     plan_radios,
+    whole_dongles,
 )
 from tests.conftest import SCENARIOS, gate_scenario, run_cli
 
@@ -94,6 +95,16 @@ def test_the_plan_slows_a_full_dongle_s_poses_to_50_hz_and_refuses_only_what_doe
     assert "OVER BUDGET" in format_plans([ten]) and "OVER BUDGET" not in format_plans([four, eight])
     alone = plan_dongle("radio://0", 80, "2M", ("cf1",), mocap_hz=30)
     assert alone.pose_hz == 30, "never faster than mocap"
+
+
+def test_a_command_is_broadcast_only_on_a_dongle_all_of_whose_drones_it_is_for_on_a_channel_of_its_own() -> None:
+    plans = plan_radios({"cf1": "radio://0/80/2M/E7E7E7E701", "cf2": "radio://0/80/2M/E7E7E7E702",
+                         "cf3": "radio://1/60/2M/E7E7E7E703", "cf4": "radio://2/60/2M/E7E7E7E704"})
+    assert [p.dongle for p in whole_dongles(plans, {"cf1", "cf2", "cf3", "cf4"}, frozenset())] == [
+        "radio://0", "radio://1", "radio://2"]
+    assert whole_dongles(plans, {"cf1", "cf3"}, frozenset()) == [plans[1]], "cf2 refused: not on radio://0"
+    assert [p.dongle for p in whole_dongles(plans, {"cf1", "cf2", "cf3", "cf4"}, frozenset({60}))] == [
+        "radio://0"], "channel 60's drones would hear another dongle's broadcast"
 
 
 EVERY_KEY = Path(__file__).parent / "fleets" / "crazyswarm2_every_key.yaml"

@@ -127,6 +127,9 @@ def test_the_gate_flies_over_radio_on_one_dongle_every_drone_getting_its_poses_a
         assert seen["packed_items_for_others"] >= 2.9 * seen["broadcast_packets"], seen
         assert seen.get("packed_malformed", 0) == 0 and seen["takeoff"] == 1 and seen["land"] == 1, seen
         assert seen["notify_setpoint_stop"] >= 1 and seen["hl_while_streaming"] == 0, (drone, seen)
+        # the whole dongle takes off and lands: broadcast 15 times too, a landing after a notify-stop
+        assert (seen["takeoff_broadcast"], seen["notify_setpoint_stop_broadcast"], seen["land_broadcast"]) == (
+            15, 15, 15), seen
         assert seen["param stabilizer.estimator"] >= 1 and seen["param kalman.resetEstimation"] == 2
         assert seen["final_state"] == "landed" and seen["final_z"] < 0.02, (drone, seen)
         assert seen.get("arm", 0) == 0, "a drone that arms itself is not sent an arming request"

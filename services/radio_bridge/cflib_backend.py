@@ -8,12 +8,14 @@ configured and has live mocap. Take-off and landing use the high-level commander
 setpoints stream as full-state setpoints (rates in rad/s), and a held drone keeps receiving its hold point
 so the firmware's streaming watchdog never trips. Before any high-level command after streaming, a notify-
 stop (without it the supervisor locks: crazyflie-firmware #1297). An emergency stop goes through the
-supervisor, repeated. Each fresh mocap pose is forwarded as the drone's external pose: on a Crazyradio, packed
-with its dongle's other drones' into broadcasts (services/radio_bridge/cflib_radio.py), elsewhere (udp://) one
-packet each. Every send leaves the bridge's loop at once: each link has a writer thread. Each dongle's rates come
-from its plan (services/radio_bridge/radio_plan.py): setpoints at 50 Hz, positions at the mocap rate or
-50 Hz, each link's packets limited by cflib's ``rate_limit``. Take-off is refused
-below the fleet file's warning voltage; a drone below its critical voltage for 2 s lands. A lost link is
+supervisor, repeated. A take-off, landing or emergency stop of every drone of a Crazyradio is broadcast too,
+15 times (a landing after a notify-stop), on top of each drone's own. Each fresh mocap pose is forwarded as
+the drone's external pose: on a Crazyradio, packed with its dongle's other drones' into broadcasts
+(services/radio_bridge/cflib_radio.py), elsewhere (udp://) one packet each. Every send leaves the bridge's
+loop at once: each link has a writer thread. Each dongle's rates come from its plan
+(services/radio_bridge/radio_plan.py): setpoints at 50 Hz, positions at the mocap rate or 50 Hz, each link's
+packets limited by cflib's ``rate_limit``. Take-off is refused below the fleet file's warning voltage; a
+drone below its critical voltage for 2 s lands. A lost link is
 that drone's ``safety: link lost``; the others fly on.
 
 Arming: a drone whose supervisor does not say it is armed (a Brushless Crazyflie; a Crazyflie 2.1 arms
@@ -37,9 +39,9 @@ from pathlib import Path
 import numpy as np
 
 from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflight
-from services.radio_bridge.cflib_radio import Broadcaster, LinkWriter
+from services.radio_bridge.cflib_radio import Broadcaster, LinkWriter, landing_packets, takeoff_packets
 from services.radio_bridge.crazyflies import Drone, Fleet, load_fleet, merge_params
-from services.radio_bridge.radio_plan import DonglePlan, format_plans, plan_radios
+from services.radio_bridge.radio_plan import DonglePlan, format_plans, plan_radios, whole_dongles
 from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX, DroneState, MissionCommand
 from shared.scenario import Scenario
 
@@ -237,6 +239,8 @@ class CflibBackend:
         link.reference = None
 
     def command(self, name: str, idx: Sequence[int], reason: str = "") -> None:
+        """Each drone's own command on its link; for every drone of a Crazyradio at once, broadcast too."""
+        now: set[str] = set()  # the drones this command takes off or lands now
         for link in (self.links[int(i)] for i in idx):
             if not self._usable(link):
                 continue
@@ -251,6 +255,7 @@ class CflibBackend:
                     continue
                 if link.armed:
                     self._take_off(link, reason)
+                    now.add(link.drone.id)
                 elif link.arm_deadline_s is None:  # a drone that must be armed first: take off once it is
                     self._send(link, lambda cf=link.cf: cf.supervisor.send_arming_request(True))
                     link.arm_deadline_s, link.takeoff_reason = self.now_s + ARM_TIMEOUT_S, reason
@@ -259,27 +264,46 @@ class CflibBackend:
                 link.arm_deadline_s = None  # the take-off waiting for arming is called off
             elif name == MissionCommand.LAND and link.state in (TAKING_OFF, FLYING):
                 self._stop_streaming(link)
-                duration = max(1.5 * self.altitude / LAND_SPEED_MPS, 1.0)
+                duration = self._landing_s
                 self._send(link, lambda cf=link.cf, d=duration: cf.high_level_commander.land(0.0, d))
                 link.state, link.reason, link.phase_ends_s = LANDING, reason, self.now_s + duration + 0.5
+                now.add(link.drone.id)
             elif name == MissionCommand.ESTOP:
                 for _ in range(ESTOP_REPEATS):
                     self._send(link, link.cf.supervisor.send_emergency_stop)
                 link.state, link.reason, link.streaming = EMERGENCY, reason or "emergency stop", False
                 link.arm_deadline_s = None
         if name == MissionCommand.ESTOP:
-            self._broadcast_estop({self.links[int(i)].drone.id for i in idx})
+            self._broadcast({self.links[int(i)].drone.id for i in idx}, Broadcaster.emergency_stop, "emergency stop")
+        elif name == MissionCommand.TAKEOFF:
+            packets = takeoff_packets(self.altitude, self._takeoff_s)
+            self._broadcast(now, lambda b: b.command(packets), "take-off")
+        elif name == MissionCommand.LAND:
+            packets = landing_packets(self._landing_s)
+            self._broadcast(now, lambda b: b.command(packets), "landing")
 
-    def _broadcast_estop(self, stopped: set[str]) -> None:
-        """An emergency stop of every drone on a Crazyradio is broadcast too, repeated, ahead of its poses:
-        it reaches them however busy their links are. Never on a channel another dongle's drones share."""
+    def _broadcast(self, drones: set[str], send: Callable[[Broadcaster], None], what: str) -> None:
+        """``send`` on each Crazyradio all of whose drones are in ``drones``, repeated, ahead of its poses: it
+        reaches them however busy their links are, and at once. Never on a channel another dongle's drones
+        share (they would hear it too). Each drone's own command goes on its link all the same: a broadcast is
+        never acked, and one that missed a drone must not leave it behind."""
+        whole = whole_dongles([plan for _, plan in self.broadcasters], drones, self.shared_channels)
         for broadcaster, plan in self.broadcasters:
-            if set(plan.drones) <= stopped and plan.channel not in self.shared_channels:
-                broadcaster.emergency_stop()
-                log.warning("%s: emergency stop broadcast to its %d drones", plan.dongle, len(plan.drones))
+            if plan in whole:
+                send(broadcaster)
+                log.log(logging.WARNING if what == "emergency stop" else logging.INFO,
+                        "%s: %s broadcast to its %d drones", plan.dongle, what, len(plan.drones))
+
+    @property
+    def _takeoff_s(self) -> float:
+        return max(1.5 * self.altitude / TAKEOFF_SPEED_MPS, 1.0)  # as the simulator climbs
+
+    @property
+    def _landing_s(self) -> float:
+        return max(1.5 * self.altitude / LAND_SPEED_MPS, 1.0)
 
     def _take_off(self, link: _Link, reason: str) -> None:
-        duration = max(1.5 * self.altitude / TAKEOFF_SPEED_MPS, 1.0)  # as the simulator climbs
+        duration = self._takeoff_s
         self._send(link, lambda cf=link.cf, z=self.altitude, d=duration: cf.high_level_commander.takeoff(z, d))
         link.state, link.reason, link.phase_ends_s = TAKING_OFF, reason, self.now_s + duration + 0.5
 

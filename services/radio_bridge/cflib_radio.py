@@ -27,12 +27,43 @@ log = logging.getLogger("swarmpath.radio.cflib")
 BROADCAST_ADDRESS = (0xFF, 0xE7, 0xE7, 0xE7, 0xE7)
 """The Crazyflie's broadcast address: every drone on the channel hears it, none acks."""
 CLOSE_TIMEOUT_S = 2.0
-ESTOP_BROADCAST_REPEATS = 15
+BROADCAST_REPEATS = 15
+"""A broadcast command is never acked: sent this many times, back to back (Crazyswarm2's ``num_repeats``)."""
 LINK_ARC = 3
 """The dongle's retries of an unacked packet for its links: cflib's (and the firmware's) default."""
-"""A broadcast is never acked: sent this many times, back to back (Crazyswarm2's ``num_repeats``)."""
 
 Send = Callable[[], None]
+
+
+class _Captured:
+    """Stands in for a ``Crazyflie`` to cflib's commanders: keeps each packet they make (header byte, data)."""
+
+    def __init__(self) -> None:
+        self.packets: list[bytes] = []
+
+    def send_packet(self, packet: object) -> None:
+        self.packets.append(bytes([packet.header]) + bytes(packet.data))  # type: ignore[attr-defined]
+
+
+def takeoff_packets(height_m: float, duration_s: float) -> list[bytes]:
+    """cflib's own high-level take-off to ``height_m`` [m, world] in ``duration_s`` [s], every group."""
+    from cflib.crazyflie.high_level_commander import HighLevelCommander
+
+    captured = _Captured()
+    HighLevelCommander(captured).takeoff(height_m, duration_s)
+    return captured.packets
+
+
+def landing_packets(duration_s: float) -> list[bytes]:
+    """cflib's notify-stop (streamed setpoints give way to the high-level commander: crazyflie-firmware
+    #1297), then its high-level landing to the floor in ``duration_s`` [s]."""
+    from cflib.crazyflie.commander import Commander
+    from cflib.crazyflie.high_level_commander import HighLevelCommander
+
+    captured = _Captured()
+    Commander(captured).send_notify_setpoint_stop()
+    HighLevelCommander(captured).land(0.0, duration_s)
+    return captured.packets
 
 
 class LinkWriter:
@@ -127,12 +158,17 @@ class Broadcaster:
                     self._fresh[i] = (p, q)
             self._cond.notify()
 
-    def emergency_stop(self) -> None:
-        """Every drone on the channel stops its motors: broadcast ``ESTOP_BROADCAST_REPEATS`` times, before
-        any pose waiting."""
+    def command(self, packets: list[bytes]) -> None:
+        """Every drone on the channel hears ``packets``: each broadcast ``BROADCAST_REPEATS`` times, in order,
+        before any pose waiting."""
         with self._cond:
-            self._urgent.extend([emergency_stop_packet()] * ESTOP_BROADCAST_REPEATS)
+            for packet in packets:
+                self._urgent.extend([packet] * BROADCAST_REPEATS)
             self._cond.notify()
+
+    def emergency_stop(self) -> None:
+        """Every drone on the channel stops its motors (the localization service's stop)."""
+        self.command([emergency_stop_packet()])
 
     def _send_unacked(self, packets: list[bytes]) -> None:
         """``packets`` to the broadcast address with the dongle's retries off for them: no drone acks a

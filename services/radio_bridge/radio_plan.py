@@ -122,6 +122,12 @@ def plan_radios(uris: dict[str, str], mocap_hz: float = 100.0, with_orientation:
             for (dongle, channel, rate), ids in sorted(groups.items())]
 
 
+def whole_dongles(plans: list[DonglePlan], drones: set[str], shared_channels: frozenset[int]) -> list[DonglePlan]:
+    """The dongles a broadcast for ``drones`` may go out on: all of whose drones are among them, on a channel
+    no other dongle of the fleet uses (its drones would hear it too)."""
+    return [p for p in plans if set(p.drones) <= drones and p.channel not in shared_channels]
+
+
 def format_plans(plans: list[DonglePlan]) -> str:
     """One line per dongle, as the bridge prints it at start and ``swarmpath check`` shows it."""
     lines = []

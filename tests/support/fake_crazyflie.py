@@ -188,7 +188,7 @@ class FakeFleet:
             seen["broadcasts_retried"] += bool(acks and arc)  # the dongle would send it ARC more times
             for drone in tuned:
                 drone.received["broadcast_packets"] += 1
-                self.handle(drone, payload[0] & ~SAFELINK_BITS, payload[1:], now_s)
+                self.handle(drone, payload[0] & ~SAFELINK_BITS, payload[1:], now_s, broadcast=True)
             return bytes([0])  # nobody acks a broadcast
         seen["unicast_without_retries"] += not (acks and arc)
         drone = next((d for d in tuned if d.radio is not None and d.radio.address == address), None)
@@ -256,7 +256,8 @@ class FakeFleet:
                 drone.client = addr
                 self.handle(drone, datagram[0], datagram[1:], now_s)
 
-    def handle(self, drone: FakeDrone, header: int, data: bytes, now_s: float) -> None:
+    def handle(self, drone: FakeDrone, header: int, data: bytes, now_s: float, broadcast: bool = False) -> None:
+        """One CRTP packet for ``drone``; what came in a broadcast is counted apart (``..._broadcast``)."""
         port, channel = (header & 0xF0) >> 4, header & 0x03
         if header == 0xFF and drone.sock is not None:  # a scan's null probe
             drone.sock.sendto(b"\xff", drone.client)
@@ -286,10 +287,10 @@ class FakeFleet:
         elif port == GENERIC and channel == 0 and data[:1] == bytes([6]):
             self._full_state(drone, data, now_s)
         elif port == GENERIC and channel == 1 and data[:1] == b"\x00":
-            drone.received["notify_setpoint_stop"] += 1
+            drone.received["notify_setpoint_stop" + ("_broadcast" if broadcast else "")] += 1
             drone.streaming = False
         elif port == HIGH_LEVEL:
-            self._high_level(drone, data)
+            self._high_level(drone, data, "_broadcast" if broadcast else "")
         elif port == LOCALIZATION and channel == 2:
             self._packed(drone, [(i, p, None) for i, p in firmware_layouts.position_items(data)], data, data, 7,
                          now_s)
@@ -361,12 +362,15 @@ class FakeFleet:
         drone.streaming, drone.last_setpoint_s = True, now_s
         self.sim.set_setpoint(drone.drone_id, position, velocity)
 
-    def _high_level(self, drone: FakeDrone, data: bytes) -> None:
-        if drone.streaming:
+    def _high_level(self, drone: FakeDrone, data: bytes, via: str) -> None:
+        """``via``: "" on the drone's link, "_broadcast" in a broadcast (the counts' suffix)."""
+        if drone.streaming and via:
+            drone.received["hl_while_streaming" + via] += 1
+        elif drone.streaming:
             drone.hl_while_streaming += 1
         if data[0] == 7:  # takeoff 2: group mask, height, yaw, use current yaw, duration
             _, _, height, _, _, _ = struct.unpack("<BBff?f", data)
-            drone.received["takeoff"] += 1
+            drone.received["takeoff" + via] += 1
             i = self.sim.index[drone.drone_id]
             if not drone.armed:
                 drone.received["takeoff_unarmed"] += 1  # the motors do not spin
@@ -374,10 +378,10 @@ class FakeFleet:
                 self.sim.altitude[i] = height
                 self.sim.command("takeoff", [drone.drone_id])
         elif data[0] == 8:  # land 2
-            drone.received["land"] += 1
+            drone.received["land" + via] += 1
             self.sim.command("land", [drone.drone_id])
         elif data[0] == 3:
-            drone.received["hl_stop"] += 1
+            drone.received["hl_stop" + via] += 1
 
     # ---- the drones ----
 
