@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -54,17 +55,17 @@ def fleet_file(scenario: Path, dongles: int, out: Path) -> list[str]:
 class RadioFleet:
     """``scenario``'s fake Crazyflies on the air, ``dongles`` fake Crazyradios for the radio bridge."""
 
-    def __init__(self, tmp: Path, router: str, scenario: Path, dongles: int) -> None:
+    def __init__(self, tmp: Path, router: str, scenario: Path, dongles: int, crash: str | None = None) -> None:
         self.file = tmp / "crazyflies.yaml"
         self.uris = fleet_file(scenario, dongles, self.file)
         self.air, self.dongles = free_port(), dongles
         self.report_path = tmp / "fake.json"
         self.procs = ProcessGroup()
-        child = self.procs.start("fake", [sys.executable, "-m", "tests.support.fake_crazyflie", "--scenario",
-                                          str(scenario), "--air", str(self.air), "--uris", ",".join(self.uris),
-                                          "--connect", router, "--report", str(self.report_path)],
-                                 ready_prefix="fake crazyflies ready")
-        self.procs.wait_ready_line(child, 20)
+        self.child = self.procs.start("fake", [
+            sys.executable, "-m", "tests.support.fake_crazyflie", "--scenario", str(scenario), "--air",
+            str(self.air), "--uris", ",".join(self.uris), "--connect", router, "--report", str(self.report_path),
+            *(["--crash", crash] if crash else [])], ready_prefix="fake crazyflies ready")
+        self.procs.wait_ready_line(self.child, 20)
 
     @property
     def env(self) -> dict[str, str]:
@@ -189,6 +190,51 @@ def test_an_emergency_stop_of_every_drone_on_a_dongle_is_broadcast_too(tmp_path:
         assert seen["estop_localization"] == 15 and seen["estop"] == 3, (drone, seen)
         assert seen["final_state"] == "emergency", seen
     assert report["_dongles"]["0"].get("broadcasts_retried", 0) == 0, "no retries for an unacked broadcast"
+
+
+LOSE_ONE = """
+import json, sys, time
+from services.radio_bridge.backend import BackendOptions
+from services.radio_bridge.cflib_backend import make_cflib_backend
+from shared.scenario import load_scenario
+backend = make_cflib_backend(load_scenario(sys.argv[1]), BackendOptions(crazyflies=sys.argv[2]))
+print("connected", flush=True)
+sys.stdin.readline()  # the test has silenced a drone's radio
+lost_at = time.monotonic()
+while time.monotonic() - lost_at < 10 and backend.states()[1][0] != "emergency":
+    backend.step(0.02)
+    time.sleep(0.02)
+print(json.dumps({"after_s": time.monotonic() - lost_at, "states": backend.states()}), flush=True)
+backend.close()
+"""
+
+
+def test_a_drone_whose_radio_goes_silent_is_lost_and_its_dongle_s_others_are_not(tmp_path: Path,
+                                                                                   router: str) -> None:
+    """The backend over cflib and a fake dongle, in a process of its own: cf2 stops answering (no acks, no
+    log blocks); it is reported lost within about ``LINK_SILENT_S``, its three dongle-mates stay connected."""
+    fleet = RadioFleet(tmp_path, router, GATE, 1, crash="cf2")
+    backend = subprocess.Popen([sys.executable, "-c", LOSE_ONE, str(GATE), str(fleet.file)], cwd=ROOT, text=True,
+                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               env={**os.environ, **fleet.env})
+    try:
+        assert backend.stdout is not None and backend.stdin is not None
+        assert backend.stdout.readline().strip() == "connected", backend.stderr.read()[-2000:] if backend.stderr \
+            else ""
+        os.kill(fleet.child.proc.pid, signal.SIGUSR1)
+        backend.stdin.write("\n")
+        backend.stdin.flush()
+        result = json.loads(backend.stdout.readline())
+        assert backend.wait(timeout=30) == 0
+    finally:
+        if backend.poll() is None:
+            backend.kill()
+        report = fleet.report()
+    states = result["states"]
+    print(f"cf2 lost {result['after_s']:.2f} s after its radio went silent")
+    assert states[1] == ["emergency", "safety: link lost"] and result["after_s"] < 3.0, result
+    assert all(state == "landed" for state, _ in states[:1] + states[2:]), states
+    assert report["cf2"]["crashed"] and not report["cf1"]["crashed"], "only cf2's radio went silent"
 
 
 def _many(radio_flight, tmp_path: Path, drones: int, dongles: int, delivered: float) -> str:
