@@ -178,8 +178,8 @@ def test_a_crazyswarm2_fleet_file_with_every_key_passes_check_and_each_drone_get
     assert json.loads(result.stdout)["ready"] is True
     unused = [line for line in result.stderr.splitlines() if "not used by SwarmPath" in line]
     assert len(unused) == 1 and unused[0].endswith(
-        "not used by SwarmPath: role, firmware_logging, reference_frame, motion_capture, big_quad, broadcasts, "
-        "relative"), result.stderr
+        "not used by SwarmPath: role, firmware_logging, reference_frame, big_quad, broadcasts, relative"), \
+        result.stderr
     params = {drone: seen["params"] for drone, seen in report.items()}
     # all, then the robot's type, then the robot: parameter by parameter (values as the firmware holds them)
     for drone in ("cf1", "cf3"):

@@ -44,7 +44,7 @@ def test_the_shipped_fleet_file_flies_the_gate() -> None:
     assert [d.id for d in fleet.drones] == ["cf1", "cf2", "cf3", "cf4"]
     assert {d.dongle for d in fleet.drones} == {"radio://0"}
     assert fleet.drones[0].voltage_critical == 3.7 and fleet.drones[0].firmware_params["stabilizer"]["estimator"] == 2
-    assert fleet.unused == ("motion_capture",)
+    assert fleet.unused == () and fleet.posed == frozenset(), "a single marker: positions alone"
 
 
 @pytest.mark.parametrize(("data", "problem"), [
@@ -97,6 +97,26 @@ def test_the_plan_slows_a_full_dongle_s_poses_to_50_hz_and_refuses_only_what_doe
     assert alone.pose_hz == 30, "never faster than mocap"
 
 
+@pytest.mark.parametrize(("motion_capture", "orientation"), [
+    ({"marker": "default_single_marker"}, False), ({}, False), ({"marker": "mocap_deck"}, True),
+    ({"tracking": "vendor"}, True), ({"enabled": False, "marker": "mocap_deck"}, False)])
+def test_a_drone_s_poses_carry_its_orientation_when_its_mocap_tracks_one(tmp_path: Path, motion_capture: dict,
+                                                                        orientation: bool) -> None:
+    data = robots()
+    data["robot_types"]["cf21"]["motion_capture"] = motion_capture
+    fleet = load_fleet(write(tmp_path, data), GATE)
+    ids = tuple(d.id for d in fleet.drones)
+    assert fleet.posed == (frozenset(ids) if orientation else frozenset())
+    plan = plan_dongle("radio://0", 80, "2M", ids, posed=fleet.posed)
+    assert plan.broadcasts_per_s == (2 if orientation else 1) * 100  # poses two a packet, positions four
+
+
+def test_a_dongle_with_both_kinds_broadcasts_poses_and_positions() -> None:
+    plan = plan_dongle("radio://0", 80, "2M", ("cf1", "cf2", "cf3", "cf4", "cf5"), posed=frozenset({"cf2", "cf9"}))
+    assert plan.posed == ("cf2",) and plan.broadcasts_per_s == (1 + 1) * plan.pose_hz
+    assert "poses (cf2) and positions" in format_plans([plan])
+
+
 def test_a_command_is_broadcast_only_on_a_dongle_all_of_whose_drones_it_is_for_on_a_channel_of_its_own() -> None:
     plans = plan_radios({"cf1": "radio://0/80/2M/E7E7E7E701", "cf2": "radio://0/80/2M/E7E7E7E702",
                          "cf3": "radio://1/60/2M/E7E7E7E703", "cf4": "radio://2/60/2M/E7E7E7E704"})
@@ -115,7 +135,7 @@ def test_crazyswarm2s_file_with_every_key_loads_and_names_what_swarmpath_does_no
         tmp_path: Path, top_level: dict) -> None:
     fleet = load_fleet(write(tmp_path, {**yaml.safe_load(EVERY_KEY.read_text()), **top_level}), GATE)
     assert [d.id for d in fleet.drones] == ["cf1", "cf2", "cf3", "cf4"]
-    assert fleet.unused_line() == ("not used by SwarmPath: role, firmware_logging, reference_frame, motion_capture, "
+    assert fleet.unused_line() == ("not used by SwarmPath: role, firmware_logging, reference_frame, "
                                    "big_quad, broadcasts, relative")
     by_id = {d.id: d for d in fleet.drones}
     assert by_id["cf4"].voltage_warning == 3.6 and by_id["cf1"].voltage_critical == 3.7  # each its type's
@@ -130,7 +150,7 @@ def test_the_readme_shape_with_crazyswarm2s_extra_keys_loads(tmp_path: Path) -> 
     data["robot_types"]["cf21"]["big_quad"] = False
     data["all"]["firmware_logging"] = {"enabled": True, "default_topics": {"pose": {"frequency": 10}}}
     fleet = load_fleet(write(tmp_path, data), GATE)
-    assert fleet.unused == ("motion_capture", "big_quad", "firmware_logging")
+    assert fleet.unused == ("big_quad", "firmware_logging")
 
 
 @pytest.mark.parametrize(("change", "problem"), [

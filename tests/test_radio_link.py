@@ -8,6 +8,7 @@ The gate on one dongle runs in the suite; 8 drones on one dongle and 24 on three
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -36,28 +37,31 @@ DELIVERED = 0.95
 dongle and 24 on three 96-98% of 50 Hz setpoints, 100% of 50 Hz positions."""
 
 
-def fleet_file(scenario: Path, dongles: int, out: Path) -> list[str]:
-    """A Crazyswarm2 fleet file for ``scenario``'s drones dealt over ``dongles`` Crazyradios in turn; the URIs."""
+def fleet_file(scenario: Path, dongles: int, out: Path, posed: frozenset[str] = frozenset()) -> list[str]:
+    """A Crazyswarm2 fleet file for ``scenario``'s drones dealt over ``dongles`` Crazyradios in turn, those
+    ``posed`` on a mocap deck (mocap gives their orientation), the others with a single marker; the URIs."""
     sc = load_scenario(scenario)
     robots, uris = {}, []
     for k, (drone, slot) in enumerate(zip(sc.drone_ids, sc.start_slots(), strict=True)):
         dongle = k % dongles
         uri = f"radio://{dongle}/{CHANNELS[dongle]}/2M/E7E7E7E7{k + 1:02X}"
         robots[drone] = {"enabled": True, "uri": uri, "initial_position": [float(slot[0]), float(slot[1]), 0.0],
-                         "type": "cf21"}
+                         "type": "deck" if drone in posed else "cf21"}
         uris.append(uri)
-    out.write_text(yaml.safe_dump({"fileversion": 3, "robots": robots, "robot_types": {"cf21": {
-        "motion_capture": {"marker": "default_single_marker", "dynamics": "default"},
-        "battery": {"voltage_warning": 3.8, "voltage_critical": 3.7}}}}))
+    battery = {"voltage_warning": 3.8, "voltage_critical": 3.7}
+    out.write_text(yaml.safe_dump({"fileversion": 3, "robots": robots, "robot_types": {
+        "cf21": {"motion_capture": {"marker": "default_single_marker", "dynamics": "default"}, "battery": battery},
+        "deck": {"motion_capture": {"marker": "mocap_deck", "dynamics": "default"}, "battery": battery}}}))
     return uris
 
 
 class RadioFleet:
     """``scenario``'s fake Crazyflies on the air, ``dongles`` fake Crazyradios for the radio bridge."""
 
-    def __init__(self, tmp: Path, router: str, scenario: Path, dongles: int, crash: str | None = None) -> None:
+    def __init__(self, tmp: Path, router: str, scenario: Path, dongles: int, crash: str | None = None,
+                 posed: frozenset[str] = frozenset()) -> None:
         self.file = tmp / "crazyflies.yaml"
-        self.uris = fleet_file(scenario, dongles, self.file)
+        self.uris = fleet_file(scenario, dongles, self.file, posed)
         self.air, self.dongles = free_port(), dongles
         self.report_path = tmp / "fake.json"
         self.procs = ProcessGroup()
@@ -190,6 +194,50 @@ def test_an_emergency_stop_of_every_drone_on_a_dongle_is_broadcast_too(tmp_path:
         assert seen["estop_localization"] == 15 and seen["estop"] == 3, (drone, seen)
         assert seen["final_state"] == "emergency", seen
     assert report["_dongles"]["0"].get("broadcasts_retried", 0) == 0, "no retries for an unacked broadcast"
+
+
+POSES = """
+import math, sys, time
+import numpy as np
+from services.radio_bridge.backend import BackendOptions
+from services.radio_bridge.cflib_backend import make_cflib_backend
+from shared.scenario import load_scenario
+from services.radio_bridge.radio_plan import format_plans
+backend = make_cflib_backend(load_scenario(sys.argv[1]), BackendOptions(crazyflies=sys.argv[2]))
+print(format_plans(backend.plans))
+yaw = 0.6  # [rad]: a quaternion (x, y, z, w) about z
+q = np.array([[0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]] * 4)
+p = np.array([[0.5, -1.25, 0.75], [1.0, -1.0, 0.5], [1.5, -0.5, 0.25], [2.0, 0.0, 1.0]])
+for _ in range(50):
+    backend.forward_poses(np.arange(4), p, q)
+    time.sleep(0.01)
+backend.close()
+print("sent")
+"""
+
+
+def test_a_drone_whose_mocap_gives_its_orientation_gets_packed_poses_the_others_positions(
+        tmp_path: Path, router: str) -> None:
+    """cf1 and cf2 on a mocap deck (fleet file), cf3 and cf4 with a single marker: one dongle broadcasts the
+    first two's poses with their orientation and the others' positions, each as the firmware decodes it."""
+    fleet = RadioFleet(tmp_path, router, GATE, 1, posed=frozenset({"cf1", "cf2"}))
+    try:
+        result = subprocess.run([sys.executable, "-c", POSES, str(GATE), str(fleet.file)], cwd=ROOT,
+                                capture_output=True, text=True, timeout=60, env={**os.environ, **fleet.env})
+    finally:
+        report = fleet.report()
+    assert result.returncode == 0 and "sent" in result.stdout, result.stderr[-2000:]
+    assert "poses (cf1, cf2) and positions 100 Hz broadcast (200 packets/s)" in result.stdout, result.stdout
+    expected = {"cf1": [0.5, -1.25, 0.75], "cf2": [1.0, -1.0, 0.5], "cf3": [1.5, -0.5, 0.25], "cf4": [2.0, 0.0, 1.0]}
+    for drone, position in expected.items():
+        seen = report[drone]
+        got_position, got_q = seen["last_packed"]
+        assert got_position == pytest.approx(position, abs=1e-3), (drone, seen["last_packed"])
+        if drone in ("cf1", "cf2"):
+            assert seen["packed_pose"] > 10 and seen.get("packed_position", 0) == 0, (drone, seen)
+            assert got_q == pytest.approx([0.0, 0.0, math.sin(0.3), math.cos(0.3)], abs=2e-3), got_q
+        else:
+            assert seen["packed_position"] > 10 and seen.get("packed_pose", 0) == 0 and got_q is None, (drone, seen)
 
 
 LOSE_ONE = """

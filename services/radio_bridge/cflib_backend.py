@@ -138,7 +138,7 @@ class CflibBackend:
         self.ids = [d.id for d in fleet.drones]
         self.index = {d: i for i, d in enumerate(self.ids)}
         self.links = [_Link(d, Crazyflie(rw_cache=str(TOC_CACHE))) for d in fleet.drones]
-        self.plans = plans if plans is not None else plan_radios({d.id: d.uri for d in fleet.drones})
+        self.plans = plans if plans is not None else fleet_plans(fleet)
         self.broadcasters: list[tuple[Broadcaster, DonglePlan]] = []
         self.shared_channels = shared_channels
         self.now_s = 0.0
@@ -170,8 +170,8 @@ class CflibBackend:
             members = [i for i, k in enumerate(self.links) if k.plan is plan]
             devid, channel, datarate, _, _ = RadioDriver.parse_uri(self.links[members[0]].drone.uri)
             ids = {i: RadioDriver.parse_uri(self.links[i].drone.uri)[3][-1] for i in members}
-            self.broadcasters.append((Broadcaster(devid, channel, datarate, ids, plan.pose_hz,
-                                                  plan.with_orientation), plan))
+            posed = {i for i in members if self.links[i].drone.id in plan.posed}
+            self.broadcasters.append((Broadcaster(devid, channel, datarate, ids, plan.pose_hz, posed), plan))
 
     def _wire(self, link: _Link) -> None:
         cf = link.cf
@@ -455,6 +455,11 @@ class CflibBackend:
                 pass
 
 
+def fleet_plans(fleet: Fleet) -> list[DonglePlan]:
+    """Each Crazyradio's plan for ``fleet``'s drones."""
+    return plan_radios({d.id: d.uri for d in fleet.drones}, posed=fleet.posed)
+
+
 def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBackend:
     """``--backend cflib --crazyflies FILE [--force]``: the fleet file checked, the radio budget printed."""
     if not options.crazyflies:
@@ -462,12 +467,12 @@ def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBack
     fleet = load_fleet(options.crazyflies, scenario)
     if fleet.unused:
         log.warning("%s: %s", options.crazyflies, fleet.unused_line())
-    every_plan = plan_radios({d.id: d.uri for d in fleet.drones})
+    every_plan = fleet_plans(fleet)
     channels = Counter(p.channel for p in every_plan)
     shared = frozenset(channel for channel, dongles in channels.items() if dongles > 1)
     if options.dongle:
         fleet = fleet.on_dongle(options.dongle)
-    plans = plan_radios({d.id: d.uri for d in fleet.drones})
+    plans = fleet_plans(fleet)
     if plans:
         log.info("radio budget:\n%s", format_plans(plans))
     over = [p for p in plans if not p.fits]

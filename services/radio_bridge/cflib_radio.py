@@ -129,14 +129,16 @@ class LinkWriter:
 
 
 class Broadcaster:
-    """One Crazyradio's drones' poses, packed and broadcast at most ``rate_hz``, the newest of each drone's."""
+    """One Crazyradio's drones' poses, packed and broadcast at most ``rate_hz``, the newest of each drone's
+    (with its orientation where mocap gives it, else its position alone)."""
 
     def __init__(self, devid: int, channel: int, datarate: int, ids: dict[int, int], rate_hz: float,
-                 with_orientation: bool) -> None:
-        """``ids``: the backend's drone index -> its packed id (its address's last byte)."""
+                 posed: set[int]) -> None:
+        """``ids``: the backend's drone index -> its packed id (its address's last byte); ``posed``: the
+        indices whose poses go with their orientation (mocap gives it), the others' positions alone."""
         from cflib.crtp.radiodriver import RadioManager
 
-        self.devid, self.period_s, self.with_orientation = devid, 1.0 / rate_hz, with_orientation
+        self.devid, self.period_s, self.posed = devid, 1.0 / rate_hz, posed
         self._radio = RadioManager.open(devid)
         self._radio.set_channel(channel)
         self._radio.set_data_rate(datarate)
@@ -191,11 +193,15 @@ class Broadcaster:
             self.urgent_sent += len(packets)
 
     def _packed(self, fresh: dict[int, tuple[list[float], list[float]]]) -> Packed:
-        ids = [self._ids[i] for i in fresh]
-        positions = np.array([p for p, _ in fresh.values()], dtype=float).reshape(-1, 3)
-        if self.with_orientation:
-            return pack_poses(ids, positions, np.array([q for _, q in fresh.values()], dtype=float).reshape(-1, 4))
-        return pack_positions(ids, positions)
+        """Poses for the drones ``posed``, then positions for the others."""
+        with_q = [i for i in fresh if i in self.posed]
+        alone = [i for i in fresh if i not in self.posed]
+        poses = pack_poses([self._ids[i] for i in with_q],
+                           np.array([fresh[i][0] for i in with_q], dtype=float).reshape(-1, 3),
+                           np.array([fresh[i][1] for i in with_q], dtype=float).reshape(-1, 4))
+        positions = pack_positions([self._ids[i] for i in alone],
+                                   np.array([fresh[i][0] for i in alone], dtype=float).reshape(-1, 3))
+        return Packed(poses.packets + positions.packets, poses.left_out + positions.left_out)
 
     def _run(self) -> None:
         due = time.monotonic()

@@ -58,6 +58,9 @@ class Drone:
     voltage_warning: float
     voltage_critical: float
     firmware_params: FirmwareParams
+    mocap_orientation: bool = False
+    """Whether mocap gives its orientation (its type's ``motion_capture``): its poses go with it, not its
+    position alone (its yaw then comes from mocap, not its own estimator)."""
 
     @property
     def dongle(self) -> str:
@@ -71,6 +74,11 @@ class Fleet:
     drones: tuple[Drone, ...]
     unused: tuple[str, ...] = ()
     """Keys the file sets that Crazyswarm2 defines and SwarmPath does not act on."""
+
+    @property
+    def posed(self) -> frozenset[str]:
+        """The drones whose mocap gives their orientation."""
+        return frozenset(d.id for d in self.drones if d.mocap_orientation)
 
     def on_dongle(self, dongle: str) -> Fleet:
         """The drones ``dongle`` (``radio://N``) carries; none is an error naming the dongles there are."""
@@ -143,7 +151,8 @@ def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
                              f"({slots[drone_id][0]:.2f}, {slots[drone_id][1]:.2f}); at most {MAX_START_OFFSET_M} m")
         params = merge_params(parsed.all.firmware_params, kind.firmware_params, robot.firmware_params)
         drones.append(Drone(drone_id, robot.uri, robot.initial_position, kind.battery.voltage_warning,
-                            kind.battery.voltage_critical, params))
+                            kind.battery.voltage_critical, params,
+                            kind.motion_capture is not None and kind.motion_capture.gives_orientation))
     _check_links(drones, source)
     return Fleet(tuple(drones), unused_keys_set(parsed))
 

@@ -75,11 +75,21 @@ class FirmwareLogging(_Strict):
     custom_topics: dict[str, CustomLogTopic] | None = None
 
 
+SINGLE_MARKER = "default_single_marker"
+"""Crazyswarm2's marker configuration of one marker a drone: its mocap gives a position, no orientation."""
+
+
 class MotionCapture(_Strict):
     enabled: bool = True
     tracking: str = "librigidbodytracker"
     marker: str = ""
     dynamics: str = ""
+
+    @property
+    def gives_orientation(self) -> bool:
+        """Whether mocap tracks the drone's orientation: a rigid body the mocap system's own software tracks
+        (``tracking: vendor``) or one of several markers (any ``marker`` but the single one)."""
+        return self.enabled and (self.tracking == "vendor" or self.marker not in ("", SINGLE_MARKER))
 
 
 class Battery(_Strict):
@@ -145,11 +155,12 @@ class FleetFile(_Strict):
 UNUSED_KEYS: dict[type[BaseModel], tuple[str, ...]] = {
     FleetFile: ("relative",),
     Robot: ("role", "firmware_logging", "reference_frame"),
-    RobotType: ("motion_capture", "big_quad", "firmware_logging", "reference_frame"),
+    RobotType: ("big_quad", "firmware_logging", "reference_frame"),
     AllRobots: ("firmware_logging", "broadcasts", "reference_frame"),
 }
 """Keys Crazyswarm2 defines that SwarmPath reads but does not act on (its own logging, broadcasts and
-frames are its own; the mocap system is ``--mocap``'s)."""
+frames are its own; the mocap system is ``--mocap``'s, and of ``motion_capture`` only whether it gives a
+drone's orientation counts: then its poses are broadcast with it)."""
 
 
 def unused_keys_set(parsed: FleetFile) -> tuple[str, ...]:

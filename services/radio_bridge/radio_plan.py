@@ -2,7 +2,8 @@
 
 Per dongle, every second: each link's packets (cflib's link thread sends one packet per turn, a setpoint or a
 poll, and the ack brings the downlink: log blocks, parameter replies, pings), limited to ``link_hz`` by cflib's
-``rate_limit``; the broadcasts of packed poses (``ceil(N / 4)`` a frame, positions; ``ceil(N / 2)``, poses);
+``rate_limit``; the broadcasts of packed poses (``ceil(N / 4)`` a frame for positions, ``ceil(N / 2)`` for poses with
+their orientation, for the drones whose mocap gives it);
 and before nearly every packet a vendor request, since the next packet goes to another address (cflib
 switches the dongle's address per packet, Crazyradio PA firmware has no per-packet address); and two more a
 frame, which turn the dongle's retries off for the broadcasts and back on (services/radio_bridge/cflib_radio.py).
@@ -58,7 +59,8 @@ class DonglePlan:
     drones: tuple[str, ...]
     setpoint_hz: float
     pose_hz: float
-    with_orientation: bool
+    posed: tuple[str, ...]
+    """The drones whose mocap gives their orientation: broadcast as poses, the others as positions."""
     link_hz: float
     """Each link's packets a second (what cflib's ``rate_limit`` is set for)."""
     broadcasts_per_s: float
@@ -85,10 +87,14 @@ class DonglePlan:
         return 1.0 / max(1.0 / self.link_hz - turn, 1e-3)
 
 
+def broadcasts_per_frame(drones: int, posed: int) -> int:
+    """Packets a frame for ``drones``, ``posed`` of them with their orientation."""
+    return math.ceil(posed / POSES_PER_PACKET) + math.ceil((drones - posed) / POSITIONS_PER_PACKET)
+
+
 def _plan(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], setpoint_hz: float, pose_hz: float,
-          with_orientation: bool) -> DonglePlan:
-    per_packet = POSES_PER_PACKET if with_orientation else POSITIONS_PER_PACKET
-    broadcasts = math.ceil(len(drones) / per_packet) * pose_hz
+          posed: tuple[str, ...]) -> DonglePlan:
+    broadcasts = broadcasts_per_frame(len(drones), len(posed)) * pose_hz
     switching = len(drones) + (broadcasts > 0) > 1  # one address only: never switched
     service = TRANSFER_S + (ADDRESS_SWITCH_S if switching else 0.0)
     frames_s = ARC_REQUESTS_PER_FRAME * pose_hz * ADDRESS_SWITCH_S if broadcasts else 0.0
@@ -97,28 +103,31 @@ def _plan(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], set
     packets = len(drones) * link_hz + broadcasts
     switches = packets if switching else 0.0
     requests = switches + (ARC_REQUESTS_PER_FRAME * pose_hz if broadcasts else 0.0)
-    return DonglePlan(dongle, channel, datarate, drones, setpoint_hz, pose_hz, with_orientation, link_hz,
+    return DonglePlan(dongle, channel, datarate, drones, setpoint_hz, pose_hz, posed, link_hz,
                       broadcasts, packets, switches, requests, packets * TRANSFER_S + requests * ADDRESS_SWITCH_S)
 
 
 def plan_dongle(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], mocap_hz: float = 100.0,
-                with_orientation: bool = False) -> DonglePlan:
+                posed: frozenset[str] = frozenset()) -> DonglePlan:
     """Setpoints at ``SETPOINT_HZ``; poses at the first of 100 and 50 Hz that fits, else at 50 Hz (which does
-    not fit: its ``fits`` is False). Poses never faster than mocap sends them."""
+    not fit: its ``fits`` is False). Poses never faster than mocap sends them; ``posed``: the drones whose
+    mocap gives their orientation."""
     choices = [(SETPOINT_HZ, min(p, mocap_hz)) for p in POSE_RATES_HZ]
-    plans = [_plan(dongle, channel, datarate, drones, s, p, with_orientation) for s, p in choices]
+    with_q = tuple(d for d in drones if d in posed)
+    plans = [_plan(dongle, channel, datarate, drones, s, p, with_q) for s, p in choices]
     return next((p for p in plans if p.fits), plans[-1])
 
 
-def plan_radios(uris: dict[str, str], mocap_hz: float = 100.0, with_orientation: bool = False) -> list[DonglePlan]:
+def plan_radios(uris: dict[str, str], mocap_hz: float = 100.0, posed: frozenset[str] = frozenset()
+                ) -> list[DonglePlan]:
     """Each Crazyradio's plan for drones ``uris`` (drone id -> URI; links that are not ``radio://`` have no
-    dongle to share and are left out)."""
+    dongle to share and are left out), ``posed`` those whose mocap gives their orientation."""
     groups: dict[tuple[str, int, str], list[str]] = defaultdict(list)
     for drone, uri in uris.items():
         match = RADIO_URI.fullmatch(uri)
         if match:
             groups[(f"radio://{match.group(1)}", int(match.group(2)), match.group(3) or "2M")].append(drone)
-    return [plan_dongle(dongle, channel, rate, tuple(ids), mocap_hz, with_orientation)
+    return [plan_dongle(dongle, channel, rate, tuple(ids), mocap_hz, posed)
             for (dongle, channel, rate), ids in sorted(groups.items())]
 
 
@@ -132,7 +141,8 @@ def format_plans(plans: list[DonglePlan]) -> str:
     """One line per dongle, as the bridge prints it at start and ``swarmpath check`` shows it."""
     lines = []
     for p in plans:
-        kind = "poses" if p.with_orientation else "positions"
+        kind = ("positions" if not p.posed else "poses" if len(p.posed) == len(p.drones)
+                else f"poses ({', '.join(p.posed)}) and positions")
         lines.append(f"{p.dongle} (channel {p.channel}, {p.datarate}): {len(p.drones)} drone(s) "
                      f"({', '.join(p.drones)}): setpoints {p.setpoint_hz:.0f} Hz, {kind} {p.pose_hz:.0f} Hz "
                      f"broadcast ({p.broadcasts_per_s:.0f} packets/s); {p.packets_per_s:.0f} packets/s and "

@@ -432,6 +432,7 @@ class FakeFleet:
 
     def _drone_reports(self) -> dict:
         return {d.drone_id: {**d.received, "hl_while_streaming": d.hl_while_streaming, "crashed": d.crashed,
+                             "last_packed": d.last_packed,
                              "rates_hz": self.rates(d),
                              "armed": d.armed,
                              "params": {f"{group}.{name}": d.params[i] for i, (_, group, name) in enumerate(PARAM_TOC)},
