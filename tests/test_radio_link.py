@@ -80,6 +80,16 @@ class RadioFleet:
         self.procs.stop()
         return json.loads(self.report_path.read_text())
 
+    def run_backend(self, script: str, scenario: Path = GATE) -> tuple[subprocess.CompletedProcess[str], dict]:
+        """``script`` (given the scenario and the fleet file) in a process of its own, with these fake dongles;
+        its result, then what the drones received."""
+        try:
+            result = subprocess.run([sys.executable, "-c", script, str(scenario), str(self.file)], cwd=ROOT,
+                                    capture_output=True, text=True, timeout=60, env={**os.environ, **self.env})
+        finally:
+            report = self.report()
+        return result, report
+
 
 @pytest.fixture
 def radio_flight(tmp_path: Path):
@@ -182,12 +192,7 @@ print("stopped", [str(state) for state, _ in backend.states()])
 def test_an_emergency_stop_of_every_drone_on_a_dongle_is_broadcast_too(tmp_path: Path, router: str) -> None:
     """The backend over cflib and a fake dongle, in a process of its own: each drone gets the broadcast stop
     (Crazyswarm's, on the localization channel) 15 times and its own supervisor's stop 3 times."""
-    fleet = RadioFleet(tmp_path, router, GATE, 1)
-    try:
-        result = subprocess.run([sys.executable, "-c", ESTOP_ALL, str(GATE), str(fleet.file)], cwd=ROOT,
-                                capture_output=True, text=True, timeout=60, env={**os.environ, **fleet.env})
-    finally:
-        report = fleet.report()
+    result, report = RadioFleet(tmp_path, router, GATE, 1).run_backend(ESTOP_ALL)
     assert result.returncode == 0 and "stopped ['emergency', 'emergency'" in result.stdout, result.stderr[-2000:]
     for drone in ("cf1", "cf2", "cf3", "cf4"):
         seen = report[drone]
@@ -220,12 +225,7 @@ def test_a_drone_whose_mocap_gives_its_orientation_gets_packed_poses_the_others_
         tmp_path: Path, router: str) -> None:
     """cf1 and cf2 on a mocap deck (fleet file), cf3 and cf4 with a single marker: one dongle broadcasts the
     first two's poses with their orientation and the others' positions, each as the firmware decodes it."""
-    fleet = RadioFleet(tmp_path, router, GATE, 1, posed=frozenset({"cf1", "cf2"}))
-    try:
-        result = subprocess.run([sys.executable, "-c", POSES, str(GATE), str(fleet.file)], cwd=ROOT,
-                                capture_output=True, text=True, timeout=60, env={**os.environ, **fleet.env})
-    finally:
-        report = fleet.report()
+    result, report = RadioFleet(tmp_path, router, GATE, 1, posed=frozenset({"cf1", "cf2"})).run_backend(POSES)
     assert result.returncode == 0 and "sent" in result.stdout, result.stderr[-2000:]
     assert "poses (cf1, cf2) and positions 100 Hz broadcast (200 packets/s)" in result.stdout, result.stdout
     expected = {"cf1": [0.5, -1.25, 0.75], "cf2": [1.0, -1.0, 0.5], "cf3": [1.5, -0.5, 0.25], "cf4": [2.0, 0.0, 1.0]}
