@@ -169,7 +169,10 @@ class Broadcaster:
             self._cond.notify()
 
     def emergency_stop(self) -> None:
-        """Every drone on the channel stops its motors (the localization service's stop)."""
+        """Every drone on the channel stops its motors (the localization service's stop); a take-off or
+        landing not yet broadcast is dropped."""
+        with self._cond:
+            self._urgent.clear()
         self.command([emergency_stop_packet()])
 
     def _send_unacked(self, packets: list[bytes]) -> None:
