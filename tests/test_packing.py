@@ -1,13 +1,16 @@
 """Packed broadcast poses (services/radio_bridge/packing.py) read back through the firmware's own layouts
-(tests/support/firmware_layouts.py): byte for byte, positions in mm, quaternions within their resolution."""
+(tests/support/firmware_layouts.py): byte for byte, positions in mm, quaternions within their resolution; and
+how a frame of them goes into cflib's queue to its dongle (services/radio_bridge/cflib_radio.py)."""
 
 from __future__ import annotations
 
 import math
+import queue
 
 import numpy as np
 import pytest
 
+from services.radio_bridge.cflib_radio import BROADCAST_ADDRESS, LINK_ARC, enqueue_together
 from services.radio_bridge.packing import pack_poses, pack_positions, quat_compress
 from tests.support.firmware_layouts import (
     CRTP_MAX_DATA,
@@ -66,3 +69,34 @@ def test_the_compression_is_the_firmware_s_on_known_quaternions() -> None:
     packed = quat_compress((0.0, 0.0, half, half))
     assert packed >> 30 == 2 and packed & 0x3FF == 511  # w: full magnitude, positive
     assert quat_decompress(packed) == pytest.approx((0.0, 0.0, half, half), abs=RESOLUTION)
+
+
+class _SharedInstance:
+    """What ``enqueue_together`` reads of cflib's shared instance of a dongle: its queue to the dongle's
+    thread, its queue of answers, its id and where it sends."""
+
+    def __init__(self, answers: int) -> None:
+        self._cmd_queue: queue.Queue = queue.Queue()
+        self._rsp_queue: queue.Queue = queue.Queue()
+        for _ in range(answers):
+            self._rsp_queue.put("ack")
+        self._instance_id, self._channel, self._address, self._datarate = 7, 80, BROADCAST_ADDRESS, 2
+
+
+def test_a_frame_goes_into_cflib_s_queue_with_the_retries_off_around_it_and_nothing_between() -> None:
+    from cflib.crtp.radiodriver import _RadioCommands
+
+    radio = _SharedInstance(answers=2)
+    assert enqueue_together(radio, [b"\x6e\x01", b"\x6e\x02"])
+    queued = list(radio._cmd_queue.queue)
+    assert [(who, what) for who, what, _ in queued] == [
+        (7, _RadioCommands.SET_ARC), (7, _RadioCommands.SEND_PACKET), (7, _RadioCommands.SEND_PACKET),
+        (7, _RadioCommands.SET_ARC)]
+    assert (queued[0][2], queued[-1][2]) == (0, LINK_ARC)
+    assert [(ch, addr, rate, bytes(data)) for ch, addr, rate, data in (q[2] for q in queued[1:3])] == [
+        (80, BROADCAST_ADDRESS, 2, b"\x6e\x01"), (80, BROADCAST_ADDRESS, 2, b"\x6e\x02")]
+    assert radio._rsp_queue.empty(), "each packet's answer awaited"
+
+
+def test_without_cflib_s_queues_a_frame_is_not_queued_that_way() -> None:
+    assert not enqueue_together(object(), [b"\x6e\x01"])

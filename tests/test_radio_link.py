@@ -154,10 +154,11 @@ def test_the_gate_flies_over_radio_on_one_dongle_every_drone_getting_its_poses_a
         assert seen.get("arm", 0) == 0, "a drone that arms itself is not sent an arming request"
     dongle = report["_dongles"]["0"]
     assert dongle["broadcasts"] > 1000 and dongle.get("unheard", 0) == 0, dongle
-    # a broadcast goes with the dongle's retries off (a PA would retry each 3 times, ~2 ms), and they are back on
-    # after it: a link's packet goes without them only if it was queued meanwhile (16% of them measured)
+    # a broadcast goes with the dongle's retries off (a PA would retry each 3 times, ~2 ms), and its links' packets
+    # with them on: the retries' requests and a frame's packets go into cflib's queue together (one by one,
+    # 16% of the links' packets went without them)
     unicast = dongle["packets"] - dongle["broadcasts"]
-    assert dongle.get("broadcasts_retried", 0) == 0 and dongle.get("unicast_without_retries", 0) < 0.5 * unicast, \
+    assert dongle.get("broadcasts_retried", 0) == 0 and dongle.get("unicast_without_retries", 0) < 0.02 * unicast, \
         dongle
     latencies = [m.decode(m.DroneStatus, r.data).link_latency_s for r in read_records(flight.record)
                  if r.topic == "swarm/drone/cf1/status"]

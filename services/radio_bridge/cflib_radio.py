@@ -66,6 +66,30 @@ def landing_packets(duration_s: float) -> list[bytes]:
     return captured.packets
 
 
+def enqueue_together(radio: object, packets: list[bytes]) -> bool:
+    """ARC 0, ``packets``, ARC ``LINK_ARC``: put into the dongle thread's queue of cflib's shared instance
+    ``radio`` back to back, then each packet's answer awaited. Its own ``send_packet`` waits for the answer
+    before the next can be queued, and while the broadcaster waited its turn every link's next packet would
+    join the queue at ARC 0 (16% of the gate's link packets, 67% of eight drones'; cflib's link quality then
+    counts a lost one as never retried). The instance's queues are cflib's (0.1.34), not its API: False, and
+    nothing queued, where they are not there."""
+    try:
+        from cflib.crtp.radiodriver import _RadioCommands
+
+        set_arc, send = _RadioCommands.SET_ARC, _RadioCommands.SEND_PACKET
+        queue, answers, me = radio._cmd_queue, radio._rsp_queue, radio._instance_id  # type: ignore[attr-defined]
+        where = (radio._channel, radio._address, radio._datarate)  # type: ignore[attr-defined]
+    except (ImportError, AttributeError):
+        return False
+    queue.put((me, set_arc, 0))
+    for packet in packets:
+        queue.put((me, send, (*where, array.array("B", packet))))
+    queue.put((me, set_arc, LINK_ARC))
+    for _ in packets:
+        answers.get()
+    return True
+
+
 class LinkWriter:
     """One link's sends on a thread of its own: commands first and in order, then the newest setpoint."""
 
@@ -178,15 +202,16 @@ class Broadcaster:
     def _send_unacked(self, packets: list[bytes]) -> None:
         """``packets`` to the broadcast address with the dongle's retries off for them: no drone acks a
         broadcast, so a Crazyradio PA would send each ``LINK_ARC`` more times, waiting for an ack each time
-        (about 2 ms a packet); two ARC requests cost 1 ms a frame. cflib's shared dongle serves its queue in
-        order, so only a link packet queued meanwhile goes without the dongle's retries (the gate: 16% of them);
-        if it is lost, cflib's link thread sends it again at once."""
-        self._radio.set_arc(0)
-        try:
-            for packet in packets:
-                self._radio.send_packet(array.array("B", packet))  # cflib's dongle thread: one in its queue
-        finally:
-            self._radio.set_arc(LINK_ARC)
+        (about 2 ms a packet); two ARC requests cost 1 ms a frame. cflib's dongle thread serves one queue in
+        order, so the requests and the packets go into it together (:func:`enqueue_together`): a link's
+        packet queued meanwhile would go without the dongle's retries."""
+        if not enqueue_together(self._radio, packets):
+            self._radio.set_arc(0)  # not that cflib: one at a time, as its instance allows
+            try:
+                for packet in packets:
+                    self._radio.send_packet(array.array("B", packet))
+            finally:
+                self._radio.set_arc(LINK_ARC)
 
     def _send_urgent(self) -> None:
         with self._cond:
