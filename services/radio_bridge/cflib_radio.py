@@ -31,6 +31,9 @@ BROADCAST_REPEATS = 15
 """A broadcast command is never acked: sent this many times, back to back (Crazyswarm2's ``num_repeats``)."""
 LINK_ARC = 3
 """The dongle's retries of an unacked packet for its links: cflib's (and the firmware's) default."""
+FRAME_BURST = 2.0
+"""Frames a broadcaster may send back to back after a late one: at most ``rate_hz`` on average, but mocap's
+jitter is not cut (paced to exactly one frame a period, two frames in one period kept only the newer)."""
 
 Send = Callable[[], None]
 
@@ -232,7 +235,7 @@ class Broadcaster:
         return Packed(poses.packets + positions.packets, poses.left_out + positions.left_out)
 
     def _run(self) -> None:
-        due = time.monotonic()
+        allowance, last = FRAME_BURST, time.monotonic()
         while True:
             with self._cond:
                 self._cond.wait_for(lambda: self._fresh or self._urgent or self._closing)
@@ -250,8 +253,11 @@ class Broadcaster:
             self._send_unacked(packed.packets)
             self.frames += 1
             self.packets += len(packed.packets)
-            due = max(due + self.period_s, time.monotonic() - self.period_s)  # no burst after a stall
-            time.sleep(max(0.0, due - time.monotonic()))
+            now = time.monotonic()
+            allowance = min(FRAME_BURST, allowance + (now - last) / self.period_s) - 1.0
+            last = now
+            if allowance < 0.0:  # ahead of the plan's rate: the next frame waits its turn
+                time.sleep(-allowance * self.period_s)
 
     def close(self) -> None:
         """An emergency stop still queued goes out first."""
