@@ -33,11 +33,11 @@ CHANNELS = (80, 60, 40)
 """Each dongle's channel (dongle k on CHANNELS[k])."""
 DELIVERED = 0.95
 """What each drone must receive of its planned rates (issue 27), counted by the fake drones. Measured
-(docs/speed.md, "The radio budget"): the gate 97-100% of 100 Hz positions and 100% of 50 Hz setpoints; 8 on one
-dongle 97-100% of 50 Hz setpoints, 100% of 50 Hz positions."""
+(docs/speed.md, "The radio budget"): the gate 99.7-100% of 100 Hz positions and 100% of 50 Hz setpoints; 8 on
+one dongle 99-100% of 50 Hz setpoints and positions."""
 DELIVERED_CPU_BOUND = 0.85
 """24 drones on three dongles: this 2-core machine is saturated (no idle time: three radio bridges 0.24 cores
-each, the fake drones 0.18, the follower 0.18), and the drones got 89-99% of their 50 Hz setpoints over seven
+each, the fake drones 0.18, the follower 0.18), and the drones got 89-99% of their 50 Hz setpoints over eleven
 runs (96-100% of their positions): 95% holds in some runs only. Held to this, a gross loss still fails."""
 
 
