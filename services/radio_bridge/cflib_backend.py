@@ -240,7 +240,7 @@ class CflibBackend:
 
     def command(self, name: str, idx: Sequence[int], reason: str = "") -> None:
         """Each drone's own command on its link; for every drone of a Crazyradio at once, broadcast too."""
-        now: set[str] = set()  # the drones this command takes off or lands now
+        moved: set[str] = set()  # the drones this command takes off or lands now
         for link in (self.links[int(i)] for i in idx):
             if not self._usable(link):
                 continue
@@ -255,7 +255,7 @@ class CflibBackend:
                     continue
                 if link.armed:
                     self._take_off(link, reason)
-                    now.add(link.drone.id)
+                    moved.add(link.drone.id)
                 elif link.arm_deadline_s is None:  # a drone that must be armed first: take off once it is
                     self._send(link, lambda cf=link.cf: cf.supervisor.send_arming_request(True))
                     link.arm_deadline_s, link.takeoff_reason = self.now_s + ARM_TIMEOUT_S, reason
@@ -267,7 +267,7 @@ class CflibBackend:
                 duration = self._landing_s
                 self._send(link, lambda cf=link.cf, d=duration: cf.high_level_commander.land(0.0, d))
                 link.state, link.reason, link.phase_ends_s = LANDING, reason, self.now_s + duration + 0.5
-                now.add(link.drone.id)
+                moved.add(link.drone.id)
             elif name == MissionCommand.ESTOP:
                 for _ in range(ESTOP_REPEATS):
                     self._send(link, link.cf.supervisor.send_emergency_stop)
@@ -277,10 +277,10 @@ class CflibBackend:
             self._broadcast({self.links[int(i)].drone.id for i in idx}, Broadcaster.emergency_stop, "emergency stop")
         elif name == MissionCommand.TAKEOFF:
             packets = takeoff_packets(self.altitude, self._takeoff_s)
-            self._broadcast(now, lambda b: b.command(packets), "take-off")
+            self._broadcast(moved, lambda b: b.command(packets), "take-off")
         elif name == MissionCommand.LAND:
             packets = landing_packets(self._landing_s)
-            self._broadcast(now, lambda b: b.command(packets), "landing")
+            self._broadcast(moved, lambda b: b.command(packets), "landing")
 
     def _broadcast(self, drones: set[str], send: Callable[[Broadcaster], None], what: str) -> None:
         """``send`` on each Crazyradio all of whose drones are in ``drones``, repeated, ahead of its poses: it
@@ -470,9 +470,10 @@ def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBack
     every_plan = fleet_plans(fleet)
     channels = Counter(p.channel for p in every_plan)
     shared = frozenset(channel for channel, dongles in channels.items() if dongles > 1)
-    if options.dongle:
+    plans = every_plan
+    if options.dongle:  # each dongle's plan is its own drones' alone
         fleet = fleet.on_dongle(options.dongle)
-    plans = fleet_plans(fleet)
+        plans = [p for p in every_plan if p.dongle == options.dongle]
     if plans:
         log.info("radio budget:\n%s", format_plans(plans))
     over = [p for p in plans if not p.fits]

@@ -97,12 +97,12 @@ def _plan(dongle: str, channel: int, datarate: str, drones: tuple[str, ...], set
     broadcasts = broadcasts_per_frame(len(drones), len(posed)) * pose_hz
     switching = len(drones) + (broadcasts > 0) > 1  # one address only: never switched
     service = TRANSFER_S + (ADDRESS_SWITCH_S if switching else 0.0)
-    frames_s = ARC_REQUESTS_PER_FRAME * pose_hz * ADDRESS_SWITCH_S if broadcasts else 0.0
-    spare = ((FILL_TO - frames_s) / service - broadcasts) / max(len(drones), 1)  # what each link may have
+    arc_requests = ARC_REQUESTS_PER_FRAME * pose_hz if broadcasts else 0.0
+    spare = ((FILL_TO - arc_requests * ADDRESS_SWITCH_S) / service - broadcasts) / max(len(drones), 1)
     link_hz = max(setpoint_hz + LINK_HEADROOM_HZ, min(LINK_AT_MOST * setpoint_hz, spare))
     packets = len(drones) * link_hz + broadcasts
     switches = packets if switching else 0.0
-    requests = switches + (ARC_REQUESTS_PER_FRAME * pose_hz if broadcasts else 0.0)
+    requests = switches + arc_requests
     return DonglePlan(dongle, channel, datarate, drones, setpoint_hz, pose_hz, posed, link_hz,
                       broadcasts, packets, switches, requests, packets * TRANSFER_S + requests * ADDRESS_SWITCH_S)
 

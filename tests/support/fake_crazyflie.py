@@ -118,8 +118,6 @@ class FakeDrone:
     """When each external pose and each full-state setpoint arrived [s, monotonic]: their rates."""
     last_packed: tuple | None = None
     """The last packed position (and quaternion) this drone took as its own [m, (x, y, z, w)]."""
-    hl_while_streaming: int = 0
-    """High-level commands that came while streaming without a notify-stop first (firmware #1297)."""
 
 
 def radio_side(uri: str) -> RadioSide:
@@ -364,10 +362,8 @@ class FakeFleet:
 
     def _high_level(self, drone: FakeDrone, data: bytes, via: str) -> None:
         """``via``: "" on the drone's link, "_broadcast" in a broadcast (the counts' suffix)."""
-        if drone.streaming and via:
+        if drone.streaming:  # without a notify-stop first (crazyflie-firmware #1297)
             drone.received["hl_while_streaming" + via] += 1
-        elif drone.streaming:
-            drone.hl_while_streaming += 1
         if data[0] == 7:  # takeoff 2: group mask, height, yaw, use current yaw, duration
             _, _, height, _, _, _ = struct.unpack("<BBff?f", data)
             drone.received["takeoff" + via] += 1
@@ -431,7 +427,7 @@ class FakeFleet:
         return {**drones, "_dongles": self.dongles} if self.dongles else drones
 
     def _drone_reports(self) -> dict:
-        return {d.drone_id: {**d.received, "hl_while_streaming": d.hl_while_streaming, "crashed": d.crashed,
+        return {d.drone_id: {**d.received, "hl_while_streaming": d.received["hl_while_streaming"], "crashed": d.crashed,
                              "last_packed": d.last_packed,
                              "rates_hz": self.rates(d),
                              "armed": d.armed,
