@@ -456,8 +456,9 @@ def run_service(name: str, args: argparse.Namespace, make_node: Callable[[Servic
         ctx = ServiceContext(name, args.instance, session, keys, scenario, stop)
         try:
             node = make_node(ctx)
-        except ValueError as exc:
-            print(f"swarmpath-{name}: {exc}", file=sys.stderr)
+        except ValueError as exc:  # what it was given cannot be run: one line per problem
+            for line in str(exc).splitlines() or [type(exc).__name__]:
+                print(f"swarmpath-{name}: {line}", file=sys.stderr)
             return 2
         status_thread = _serve_status(ctx)
         if not getattr(node, "defers_ready", False):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from swarmpath.live.processes import ProcessGroup, free_port
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.support.campaign import Flight, flight_facts
 from tests.support.courses import short_course
+from tests.test_run import processes_mentioning
 
 GATE = SCENARIOS / "gate.yaml"
 
@@ -237,3 +239,89 @@ def test_swarmpath_status_shows_why_the_radio_bridge_is_not_ready(tmp_path: Path
     finally:
         procs.stop()
         fake.report()
+
+
+SHIPPED = ROOT / "tests" / "fleets" / "crazyswarm2_shipped_params.yaml"
+"""Crazyswarm2's shipped ``all.firmware_params`` (15 parameters) on the gate's drones."""
+
+
+def _shipped_with(tmp: Path, *replacements: tuple[str, str]) -> Path:
+    text = SHIPPED.read_text()
+    for old, new in replacements:
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp / "shipped.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_a_misspelt_fleet_parameter_is_named_by_check_and_refused_by_run_before_any_take_off(
+        tmp_path: Path, router: str) -> None:
+    """Crazyswarm2's shipped parameters with ``pitch_kd`` misspelt: cflib's ``KeyError`` was a traceback in both."""
+    misspelt = _shipped_with(tmp_path, ("      pitch_kd: 0.0", "      ptch_kd: 0.0"))
+    fake = FakeFleet(tmp_path, router, fleet_file=misspelt)
+    try:
+        checked = run_cli("check", str(GATE), "--crazyflies", str(fake.file), "--json", timeout=90)
+        scenario = tmp_path / "gate.yaml"  # its path names this run's processes alone
+        shutil.copy(GATE, scenario)
+        started = time.monotonic()
+        flown = run_cli("run", str(scenario), "--backend", "cflib", "--crazyflies", str(fake.file), "--mocap", "sim",
+                        "--connect", router, "--record", str(tmp_path / "refused.mcap"), timeout=90)
+        took_s = time.monotonic() - started
+    finally:
+        report = fake.report()
+    assert checked.returncode == 1 and "Traceback" not in checked.stderr, checked.stderr[-2000:]
+    result = json.loads(checked.stdout)
+    assert result["ready"] is False
+    for drone in result["drones"].values():
+        assert drone["problems"] == ["all.firmware_params.pid_attitude.ptch_kd: the firmware has no such parameter "
+                                     "(nearest: pid_attitude.pitch_kd, pid_attitude.pitch_kp, pid_attitude.pitch_ki)"]
+    assert flown.returncode == 2 and took_s < 60, (flown.returncode, took_s, flown.stderr[-2000:])
+    assert "Traceback" not in flown.stderr + flown.stdout
+    shown = [line for line in flown.stderr.splitlines() if line.strip() and not line.startswith(
+        ("starting:", "stopping:"))]  # the progress lines (one a phase when stderr is no terminal)
+    assert len(shown) <= 3, shown
+    assert shown[0].endswith("/crazyflies.yaml: all.firmware_params.pid_attitude.ptch_kd: cf1, cf2, cf3, cf4: the "
+                             "firmware has no such parameter (nearest: pid_attitude.pitch_kd, pid_attitude.pitch_kp, "
+                             "pid_attitude.pitch_ki)"), shown
+    assert shown[-1] == "swarmpath run: radio refused to start (its reason above)", shown
+    assert all(seen.get("takeoff", 0) == 0 and not any(k.startswith("param ") for k in seen)
+               for seen in report.values()), report  # nothing written to any drone, none took off
+    assert processes_mentioning(str(scenario)) == []
+
+
+def test_check_names_what_each_drones_firmware_cannot_take_and_a_drone_never_heard(tmp_path: Path,
+                                                                                    router: str) -> None:
+    """One preflight of four faults, one per drone, on a firmware of CRTP protocol 7: cf1 is fine; cf2's log block
+    never delivers; cf3 keeps its old parameters whatever is written; cf4's own parameters are a read-only one,
+    300 for a uint8 and a fraction for a uint16. Each is named within 5 s of connecting, the others unaffected."""
+    mixed = _shipped_with(tmp_path, (
+        "initial_position: [-3.0, 0.9, 0.0], type: cf21}",
+        "initial_position: [-3.0, 0.9, 0.0], type: cf21, firmware_params: {ring: {effect: 300, fadeTime: 0.5}, "
+        "firmware: {revision0: 1}}}"))
+    fake = FakeFleet(tmp_path, router, fleet_file=mixed,
+                     extra=("--silent-log", "cf2", "--keeps-params", "cf3", "--protocol", "7"))
+    started = time.monotonic()
+    try:
+        checked = run_cli("check", str(GATE), "--crazyflies", str(fake.file), "--json", timeout=90)
+    finally:
+        report = fake.report()
+    took_s = time.monotonic() - started
+    assert checked.returncode == 1 and "Traceback" not in checked.stderr, checked.stderr[-2000:]
+    drones = json.loads(checked.stdout)["drones"]
+    assert drones["cf1"]["problems"] == [] and drones["cf1"]["battery_v"] == pytest.approx(4.1)
+    assert drones["cf2"]["problems"] == ["no status reading in 2.0 s after its log block started (radio busy, or the "
+                                         "firmware lacks pm.vbat?)"] and drones["cf2"]["connected"]
+    assert drones["cf3"]["problems"][0].startswith("12 parameter(s) read back different from what was written: "
+                                                   "stabilizer.estimator: wrote 2, reads 0;"), drones["cf3"]
+    assert drones["cf4"]["problems"] == [
+        "robots.cf4.firmware_params.firmware.revision0: read-only in this firmware",
+        "robots.cf4.firmware_params.ring.effect: 300 is outside uint8_t's 0..255",
+        "robots.cf4.firmware_params.ring.fadeTime: 0.5 is not a whole number, and the firmware's uint16_t holds "
+        "only those"], drones["cf4"]
+    assert report["cf4"].get("param ring.effect", 0) == 0  # refused before anything was written to it
+    assert report["cf1"]["param pid_attitude.yaw_kd"] == 1 and report["cf1"]["params"]["pid_attitude.yaw_kd"] == \
+        pytest.approx(0.35)
+    protocol = [line for line in checked.stderr.splitlines() if "CRTP protocol 7" in line]
+    assert len(protocol) == 1 and protocol[0].startswith("cf1, cf2, cf3, cf4: firmware speaks"), checked.stderr
+    assert took_s < 15, took_s  # connecting over UDP takes 1-3 s; then 2 s for the silent drone

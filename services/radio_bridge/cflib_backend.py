@@ -28,19 +28,31 @@ trip (cflib's ping, 95th percentile) is in each snapshot.
 from __future__ import annotations
 
 import logging
-import math
-import threading
+import os
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflight
+from services.radio_bridge.cflib_link import (
+    FIRST_READING_TIMEOUT_S,
+    PARAMS_CONFIRM_TIMEOUT_S,
+    Link,
+    firmware_problems,
+    param_table,
+    read_back_problems,
+    request_estimator_reset,
+    start_status_log,
+    waiting_for,
+    watch_toc_cache,
+    write_params,
+)
 from services.radio_bridge.cflib_radio import Broadcaster, LinkWriter, landing_packets, takeoff_packets
-from services.radio_bridge.crazyflies import Drone, Fleet, load_fleet, merge_params
+from services.radio_bridge.crazyflies import Fleet, FleetError, load_fleet, merge_params
+from services.radio_bridge.firmware import grouped_lines, protocol_notes
 from services.radio_bridge.radio_plan import DonglePlan, format_plans, plan_radios, whole_dongles
 from shared.messages import IDENTITY_QUATERNION, SAFETY_REASON_PREFIX, DroneState, MissionCommand
 from shared.scenario import Scenario
@@ -52,65 +64,24 @@ TAKEOFF_SPEED_MPS = 0.5
 LAND_SPEED_MPS = 0.4
 CRITICAL_FOR_S = 2.0
 LINK_SILENT_S = 1.0
-"""A drone whose 10 Hz log block has not arrived for this long has lost its link [s]."""
+"""A drone whose 10 Hz log block has not arrived for this long has lost its link [s] (after its first reading:
+before it, ``FIRST_READING_TIMEOUT_S`` applies)."""
 ESTOP_REPEATS = 3
 SETPOINT_SLACK = 0.25
 """A setpoint is due a quarter period early: the bridge's loop jitters, and at the loop's own rate a step
 0.1 ms early would skip a setpoint."""
 ARM_TIMEOUT_S = 2.0
 """How long a take-off waits for the supervisor to report the drone armed [s]."""
-ARMED_BIT = 1
-"""``supervisor.info`` bit: the drone is armed (bit 0: can be armed; bit 3: can fly)."""
 SUPERVISOR_BITS = {0: "can be armed", 1: "armed", 2: "auto-arm", 3: "can fly", 4: "flying", 5: "tumbled",
                    6: "locked", 7: "crashed"}
 BAD_SUPERVISOR_BITS = (5, 6, 7)
 """Supervisor states a drone must not take off in."""
 BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
                "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
-TOC_CACHE = Path.home() / ".cache" / "swarmpath" / "cflib-toc"
-"""cflib's cache of log and parameter tables (a reconnect skips downloading them)."""
+TOC_CACHE = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "swarmpath" / "cflib-toc"
+"""cflib's cache of log and parameter tables (a reconnect skips downloading them), keyed by each table's CRC."""
 LANDED, TAKING_OFF, FLYING, LANDING, EMERGENCY = (DroneState.LANDED, DroneState.TAKING_OFF, DroneState.FLYING,
                                                   DroneState.LANDING, DroneState.EMERGENCY)
-
-
-@dataclass
-class _Link:
-    """One Crazyflie: its cflib object, its state as we command it, and what its log says."""
-
-    drone: Drone
-    cf: object
-    state: str = LANDED
-    reason: str = ""
-    battery_v: float = float("nan")
-    connected: threading.Event = field(default_factory=threading.Event)
-    failed: str | None = None
-    lost: bool = False
-    streaming: bool = False
-    reference: tuple[np.ndarray, np.ndarray] | None = None
-    fresh_setpoint: bool = False
-    phase_ends_s: float = 0.0
-    low_since_s: float | None = None
-    estimator_reset: bool = False
-    quality: float = 1.0
-    """The radio's link quality [0..1] from cflib's link statistics (stays 1 on links without acks)."""
-    supervisor: int | None = None
-    """The supervisor's state bits (``supervisor.info``: can be armed, is armed, ..., tumbled, locked)."""
-    last_heard_s: float | None = None
-    """When its log block last arrived [s, monotonic]: the link's heartbeat (UDP and broadcast have no acks)."""
-    latency_s: float = 0.0
-    """The link's round trip, 95th percentile of cflib's pings [s] (0 until the first answer)."""
-    writer: LinkWriter | None = None
-    """Sends this link's packets off the bridge's loop."""
-    plan: DonglePlan | None = None
-    """Its Crazyradio's plan (None off the radio: setpoints at every step, poses one packet each)."""
-    next_setpoint_s: float = 0.0
-    arm_deadline_s: float | None = None
-    """Set while a take-off waits for the drone to be armed: when it gives up [s, backend clock]."""
-    takeoff_reason: str = ""
-
-    @property
-    def armed(self) -> bool:
-        return self.supervisor is not None and bool(self.supervisor >> ARMED_BIT & 1)
 
 
 class CflibBackend:
@@ -137,7 +108,7 @@ class CflibBackend:
         self.fleet, self.altitude = fleet, altitude
         self.ids = [d.id for d in fleet.drones]
         self.index = {d: i for i, d in enumerate(self.ids)}
-        self.links = [_Link(d, Crazyflie(rw_cache=str(TOC_CACHE))) for d in fleet.drones]
+        self.links = [Link(d, Crazyflie(rw_cache=str(TOC_CACHE))) for d in fleet.drones]
         self.plans = plans if plans is not None else fleet_plans(fleet)
         self.broadcasters: list[tuple[Broadcaster, DonglePlan]] = []
         self.shared_channels = shared_channels
@@ -146,6 +117,8 @@ class CflibBackend:
             link.plan = next((p for p in self.plans if link.drone.id in p.drones), None)
             link.writer = LinkWriter(link.drone.id)
             self._wire(link)
+            watch_toc_cache(link)
+            link.timeline.opened_s = time.monotonic()
             link.cf.open_link(_rate_limited(link.drone.uri, link.plan))
         deadline = time.monotonic() + connect_timeout_s
         for link in self.links:
@@ -155,12 +128,58 @@ class CflibBackend:
         if problems and require_all:
             self.close()
             raise ValueError("cannot connect to " + "; ".join(problems))
+        up = [k for k in self.links if k.connected.is_set() and not k.failed]
         for link in self.links:
-            if link.connected.is_set() and not link.failed:
-                self._configure(link)
-            else:
+            if link not in up:
                 link.lost, link.failed = True, link.failed or "no answer"
+        try:
+            self._bring_up(up, require_all)
+        except FleetError:
+            self.close()
+            raise
         self._start_broadcasts()
+
+    def _bring_up(self, up: list[Link], require_all: bool) -> None:
+        """Check every connected drone's firmware against what it will be sent, then write its parameters and read
+        them back (every drone at once), then start its status log. For a flight (``require_all``) any problem
+        refuses the whole fleet before anything is written, as a :class:`FleetError` of one line per problem."""
+        wanted = {link.drone.id: _flat(merge_params(BASE_PARAMS, link.drone.firmware_params)) for link in up}
+        found = []
+        for link in up:
+            link.protocol = int(link.cf.platform.get_protocol_version())
+            link.timeline.connected_s = link.timeline.connected_s or time.monotonic()
+            here = firmware_problems(link, wanted[link.drone.id])
+            link.problems = [p.line().partition(": ")[2] for p in here]
+            found += here
+        self._say_protocols(up)
+        if found and require_all:
+            raise FleetError("\n".join(grouped_lines(self.fleet.source or "the fleet file", found)))
+        ok = [link for link in up if not link.problems]
+        for link in ok:
+            write_params(link, wanted[link.drone.id])
+        deadline = time.monotonic() + PARAMS_CONFIRM_TIMEOUT_S
+        for link in ok:
+            link.confirmed.wait(max(0.0, deadline - time.monotonic()))
+            link.problems = read_back_problems(link, param_table(link.cf))
+        unconfirmed = [f"{k.drone.id}: {p}" for k in ok for p in k.problems]
+        if unconfirmed and require_all:
+            raise FleetError(f"{self.fleet.source or 'the fleet file'}: " + "; ".join(unconfirmed))
+        for link in up:  # a preflight reads the battery of a drone whose parameters it could not write, too
+            start_status_log(link)
+
+    @staticmethod
+    def _say_protocols(up: list[Link]) -> None:
+        """What an older firmware cannot do, one line for the drones that share it."""
+        by_protocol: dict[int, list[str]] = {}
+        for link in up:
+            by_protocol.setdefault(link.protocol or 0, []).append(link.drone.id)
+        for protocol, ids in by_protocol.items():
+            for note in protocol_notes(", ".join(ids), protocol):
+                log.warning("%s", note)
+        missing = [k.drone.id for k in up if not k.has_supervisor]
+        if missing:
+            log.warning("%s: the firmware has no log variable supervisor.info: arming and lock state unknown, "
+                        "take-off without waiting to be armed", ", ".join(missing))
 
     def _start_broadcasts(self) -> None:
         """A broadcaster per Crazyradio, on its links' channel and rate (cflib's instance of that dongle)."""
@@ -173,10 +192,11 @@ class CflibBackend:
             posed = {i for i in members if self.links[i].drone.id in plan.posed}
             self.broadcasters.append((Broadcaster(devid, channel, datarate, ids, plan.pose_hz, posed), plan))
 
-    def _wire(self, link: _Link) -> None:
+    def _wire(self, link: Link) -> None:
         cf = link.cf
 
         def connected(_uri: str) -> None:
+            link.timeline.connected_s = time.monotonic()
             link.connected.set()
 
         def failed(_uri: str, message: str) -> None:
@@ -199,40 +219,19 @@ class CflibBackend:
         cf.connection_failed.add_callback(failed)
         cf.connection_lost.add_callback(lost)
 
-    def _configure(self, link: _Link) -> None:
-        from cflib.crazyflie.log import LogConfig
-
-        cf = link.cf
-        for group, values in merge_params(BASE_PARAMS, link.drone.firmware_params).items():
-            for name, value in values.items():
-                cf.param.set_value(f"{group}.{name}", value)
-        conf = LogConfig(name="status", period_in_ms=100)
-        conf.add_variable("pm.vbat", "float")
-        conf.add_variable("supervisor.info", "uint16_t")
-
-        def on_log(_timestamp: int, data: dict, _conf: object) -> None:
-            link.battery_v = float(data["pm.vbat"])
-            link.supervisor = int(data["supervisor.info"])
-            link.last_heard_s = time.monotonic()
-
-        conf.data_received_cb.add_callback(on_log)
-        cf.log.add_config(conf)
-        conf.start()
-        link.last_heard_s = time.monotonic()
-
     # ---- DroneBackend ----
 
 
-    def _usable(self, link: _Link) -> bool:
+    def _usable(self, link: Link) -> bool:
         return not link.lost and link.state != EMERGENCY
 
     @staticmethod
-    def _send(link: _Link, send: Callable[[], object]) -> None:
+    def _send(link: Link, send: Callable[[], object]) -> None:
         """A command for ``link``: queued in order on its writer, never waiting on the radio here."""
         assert link.writer is not None
         link.writer.command(send)
 
-    def _stop_streaming(self, link: _Link) -> None:
+    def _stop_streaming(self, link: Link) -> None:
         if link.streaming:
             self._send(link, link.cf.commander.send_notify_setpoint_stop)
             link.streaming = False
@@ -245,13 +244,9 @@ class CflibBackend:
             if not self._usable(link):
                 continue
             if name == MissionCommand.TAKEOFF and link.state == LANDED:
-                if not link.estimator_reset:
-                    link.reason = f"{SAFETY_REASON_PREFIX}no mocap pose yet, take-off refused"
-                    continue
-                warning = link.drone.voltage_warning
-                if not link.battery_v >= warning:
-                    link.reason = (f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below {warning:.2f} V, "
-                                   "take-off refused")
+                refusal = self._takeoff_refusal(link)
+                if refusal:
+                    link.reason = f"{SAFETY_REASON_PREFIX}{refusal}, take-off refused"
                     continue
                 if link.armed:
                     self._take_off(link, reason)
@@ -282,6 +277,22 @@ class CflibBackend:
             packets = landing_packets(self._landing_s)
             self._broadcast(moved, lambda b: b.command(packets), "landing")
 
+    def _takeoff_refusal(self, link: Link) -> str:
+        """Why ``link``'s drone may not take off now (empty: it may): an unknown battery is not a low one."""
+        if link.unheard:
+            return link.unheard
+        if not link.estimator_reset:
+            return "no mocap pose yet"
+        now = time.monotonic()
+        if link.reading_s is None:
+            return "battery not read yet"
+        if not link.battery_fresh(now):
+            return f"battery reading {link.reading_age_s(now):.1f} s old (link late)"
+        warning = link.drone.voltage_warning
+        if not link.battery_v >= warning:
+            return f"battery {link.battery_v:.2f} V below {warning:.2f} V"
+        return ""
+
     def _broadcast(self, drones: set[str], send: Callable[[Broadcaster], None], what: str) -> None:
         """``send`` on each Crazyradio all of whose drones are in ``drones``, repeated, ahead of its poses: it
         reaches them however busy their links are, and at once. Never on a channel another dongle's drones
@@ -302,12 +313,12 @@ class CflibBackend:
     def _landing_s(self) -> float:
         return max(1.5 * self.altitude / LAND_SPEED_MPS, 1.0)
 
-    def _take_off(self, link: _Link, reason: str) -> None:
+    def _take_off(self, link: Link, reason: str) -> None:
         duration = self._takeoff_s
         self._send(link, lambda cf=link.cf, z=self.altitude, d=duration: cf.high_level_commander.takeoff(z, d))
         link.state, link.reason, link.phase_ends_s = TAKING_OFF, reason, self.now_s + duration + 0.5
 
-    def _watch_arming(self, link: _Link) -> None:
+    def _watch_arming(self, link: Link) -> None:
         if link.arm_deadline_s is None:
             return
         if link.armed and link.state == LANDED:
@@ -345,10 +356,8 @@ class CflibBackend:
                 continue
             if link.plan is None:  # no broadcast off the radio: one packet each (UDP never waits)
                 link.cf.extpos.send_extpose(*position, *orientation)
-            if not link.estimator_reset and link.state == LANDED:
-                link.cf.param.set_value("kalman.resetEstimation", 1)
-                link.cf.param.set_value("kalman.resetEstimation", 0)
-                link.estimator_reset = True
+            if not link.estimator_reset and link.state == LANDED and link.written:
+                request_estimator_reset(link)
                 log.info("%s: mocap live, estimator reset", link.drone.id)
 
     def set_reason(self, i: int, reason: str) -> None:
@@ -361,9 +370,9 @@ class CflibBackend:
         self.now_s += dt
         now = time.monotonic()
         for link in self.links:
-            if not link.lost and link.last_heard_s is not None and now - link.last_heard_s > LINK_SILENT_S:
+            if not link.lost and link.reading_s is not None and now - link.reading_s > LINK_SILENT_S:
                 link.lost = True
-                log.warning("%s: link lost (no log data for %.1f s)", link.drone.id, now - link.last_heard_s)
+                log.warning("%s: link lost (no status reading for %.1f s)", link.drone.id, now - link.reading_s)
             if link.lost:
                 if link.state != EMERGENCY:
                     link.state, link.reason = EMERGENCY, f"{SAFETY_REASON_PREFIX}link lost"
@@ -380,9 +389,9 @@ class CflibBackend:
                                      cf.commander.send_full_state_setpoint(p, v, (0.0, 0.0, 0.0),
                                                                            IDENTITY_QUATERNION, 0.0, 0.0, 0.0))
                 link.streaming, link.fresh_setpoint = True, False
-            self._watch_battery(link)
+            self._watch_battery(link, now)
 
-    def _setpoint_due(self, link: _Link) -> bool:
+    def _setpoint_due(self, link: Link) -> bool:
         """At its dongle's setpoint rate (every step off the radio)."""
         if link.plan is None:
             return True
@@ -392,8 +401,21 @@ class CflibBackend:
         link.next_setpoint_s = max(link.next_setpoint_s + period, self.now_s - period)
         return True
 
-    def _watch_battery(self, link: _Link) -> None:
-        if link.state not in (TAKING_OFF, FLYING) or not link.battery_v < link.drone.voltage_critical:
+    def _watch_battery(self, link: Link, now: float) -> None:
+        """In the air: a fresh reading below the critical voltage for ``CRITICAL_FOR_S`` lands the drone; a reading
+        gone stale is a late link (said once), never counted as low or as fine."""
+        if link.state not in (TAKING_OFF, FLYING):
+            link.low_since_s, link.stale_said = None, False
+            return
+        if not link.battery_fresh(now):
+            if not link.stale_said:
+                link.stale_said = True
+                link.reason = (f"{SAFETY_REASON_PREFIX}no status reading for {link.reading_age_s(now):.1f} s (link "
+                               "late): battery unknown")
+                log.warning("%s: %s", link.drone.id, link.reason)
+            return
+        link.stale_said = False
+        if not link.battery_v < link.drone.voltage_critical:
             link.low_since_s = None
             return
         link.low_since_s = self.now_s if link.low_since_s is None else link.low_since_s
@@ -403,8 +425,9 @@ class CflibBackend:
                          f"{link.drone.voltage_critical:.2f} V for 2 s, landing")
 
     def snapshot(self, i: int) -> DroneSnapshot:
+        """Its battery is 0 V while there is no fresh reading (none yet, or stale: see ``DroneStatus``)."""
         link = self.links[i]
-        battery = link.battery_v if np.isfinite(link.battery_v) else 0.0
+        battery = link.battery_v if link.battery_fresh(time.monotonic()) else 0.0
         return DroneSnapshot(link.state, min(max(battery, 0.0), 20.0), 0.0 if link.lost else link.quality, link.reason,
                              link.latency_s)
 
@@ -412,24 +435,54 @@ class CflibBackend:
         return [(link.state, link.reason) for link in self.links]
 
     def not_ready(self) -> list[str]:
-        """A connected drone whose mocap is not live yet (no pose forwarded, estimator not reset)."""
-        return [f"{k.drone.id}: no mocap pose yet" for k in self.links if not k.lost and not k.estimator_reset]
+        """What each connected drone still waits for (:func:`~services.radio_bridge.cflib_link.waiting_for`); a
+        drone whose first reading is overdue is named once, its take-off refused, and no longer waited for."""
+        now = time.monotonic()
+        waiting = []
+        for link in self.links:
+            was_unheard = link.unheard
+            why = waiting_for(link, now)
+            if why:
+                waiting.append(f"{link.drone.id}: {why}")
+            elif link.unheard and not was_unheard:
+                link.reason = f"{SAFETY_REASON_PREFIX}{link.unheard}"
+                log.warning("%s: %s", link.drone.id, link.unheard)
+        return waiting
+
+    def wait_first_readings(self) -> None:
+        """Wait until every drone's status log has delivered its first reading, each up to
+        ``FIRST_READING_TIMEOUT_S`` after its block started, all at once (``swarmpath check``)."""
+        for link in self.links:
+            started = link.timeline.log_started_s
+            if started is not None:
+                link.heard.wait(max(0.0, started + FIRST_READING_TIMEOUT_S - time.monotonic()))
+        self.not_ready()
 
     def preflight(self) -> list[Preflight]:
-        """Per drone, what its link says before a flight (``swarmpath check``): connected, battery against its
-        warning voltage, link, supervisor state, and what is wrong with them."""
+        """Per drone, what its link says before a flight (``swarmpath check``): connected, what its firmware
+        cannot take, its first status reading, battery against its warning voltage, link, supervisor state."""
+        self.wait_first_readings()
         self.step(0.0)  # notices links silent since they connected
+        now = time.monotonic()
         report = []
         for i, link in enumerate(self.links):
             d, snap = link.drone, self.snapshot(i)
             bits = link.supervisor
             problems = [f"not connected ({link.failed or 'link silent'})"] if link.lost else []
-            if not link.lost and not link.battery_v >= d.voltage_warning:
-                problems.append(f"battery {link.battery_v:.2f} V below {d.voltage_warning:.2f} V")
+            problems += link.problems
+            if link.unheard:
+                problems.append(link.unheard)
+            elif not link.lost and not link.problems:
+                if not link.battery_fresh(now):
+                    problems.append("battery not read" if link.reading_s is None else
+                                    f"battery reading {link.reading_age_s(now):.1f} s old (link late)")
+                elif not link.battery_v >= d.voltage_warning:
+                    problems.append(f"battery {link.battery_v:.2f} V below {d.voltage_warning:.2f} V")
             problems += [f"supervisor: {SUPERVISOR_BITS[b]}" for b in BAD_SUPERVISOR_BITS
                          if bits is not None and bits >> b & 1]
+            fresh = link.battery_fresh(now)
             report.append(Preflight(
-                d.id, d.uri, not link.lost, round(link.battery_v, 3) if math.isfinite(link.battery_v) else None,
+                d.id, d.uri, not link.lost, round(link.battery_v, 3) if fresh else None,
                 snap.link_quality, round(snap.link_latency_s, 4),
                 tuple(name for bit, name in SUPERVISOR_BITS.items() if bits is not None and bits >> bit & 1),
                 tuple(problems)))
@@ -481,6 +534,11 @@ def make_cflib_backend(scenario: Scenario, options: BackendOptions) -> CflibBack
         raise ValueError(f"{', '.join(p.dongle for p in over)} over its radio budget "
                          f"({format_plans(over).splitlines()[0]}); add a Crazyradio or pass --force")
     return CflibBackend(fleet, scenario.altitude, plans=plans, shared_channels=shared)
+
+
+def _flat(params: dict[str, dict[str, float]]) -> dict[str, float]:
+    """``{group: {name: value}}`` as ``{"group.name": value}``, as cflib names parameters."""
+    return {f"{group}.{name}": value for group, values in params.items() for name, value in values.items()}
 
 
 def _rate_limited(uri: str, plan: DonglePlan | None) -> str:

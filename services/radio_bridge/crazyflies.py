@@ -20,7 +20,8 @@ and the field. What each dongle carries is services/radio_bridge/radio_plan.py.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -61,6 +62,9 @@ class Drone:
     mocap_orientation: bool = False
     """Whether mocap gives its orientation (its type's ``motion_capture``): its poses go with it, not its
     position alone (its yaw then comes from mocap, not its own estimator)."""
+    param_origins: Mapping[str, str] = field(default_factory=dict)
+    """Where in the fleet file each of its parameters was set, ``group.name``: ``all.firmware_params.group.name``
+    (or its type's, or its own robot entry's, whichever won the merge)."""
 
     @property
     def dongle(self) -> str:
@@ -74,6 +78,8 @@ class Fleet:
     drones: tuple[Drone, ...]
     unused: tuple[str, ...] = ()
     """Keys the file sets that Crazyswarm2 defines and SwarmPath does not act on."""
+    source: str = ""
+    """The file it was read from (what a problem with one of its parameters names)."""
 
     @property
     def posed(self) -> frozenset[str]:
@@ -87,7 +93,7 @@ class Fleet:
             known = sorted({d.dongle for d in self.drones if d.dongle.startswith("radio://")})
             raise FleetError(f"--dongle {dongle}: no drone of the fleet is on it (its Crazyradios: "
                              f"{', '.join(known) or 'none'})")
-        return Fleet(drones, self.unused)
+        return Fleet(drones, self.unused, self.source)
 
     def dongles(self) -> list[str]:
         """The Crazyradios the fleet's drones are on (``radio://N``), in order."""
@@ -127,6 +133,16 @@ def merge_params(*levels: FirmwareParams) -> FirmwareParams:
     return merged
 
 
+def param_origins(*levels: tuple[str, FirmwareParams]) -> dict[str, str]:
+    """``group.name``: where it was set (``all.firmware_params.group.name``), of levels (prefix, params) merged
+    as :func:`merge_params` merges them (the later level wins)."""
+    origins: dict[str, str] = {}
+    for prefix, params in levels:
+        for group, values in params.items():
+            origins.update({f"{group}.{name}": f"{prefix}.{group}.{name}" for name in values})
+    return origins
+
+
 def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
     slots = dict(zip(scenario.drone_ids, scenario.start_slots(), strict=True))
     drones = []
@@ -150,11 +166,14 @@ def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
             raise FleetError(f"{source}: robots.{drone_id}.initial_position: {offset:.2f} m from its start slot "
                              f"({slots[drone_id][0]:.2f}, {slots[drone_id][1]:.2f}); at most {MAX_START_OFFSET_M} m")
         params = merge_params(parsed.all.firmware_params, kind.firmware_params, robot.firmware_params)
+        origins = param_origins(("all.firmware_params", parsed.all.firmware_params),
+                                (f"robot_types.{robot.type}.firmware_params", kind.firmware_params),
+                                (f"robots.{drone_id}.firmware_params", robot.firmware_params))
         drones.append(Drone(drone_id, robot.uri, robot.initial_position, kind.battery.voltage_warning,
                             kind.battery.voltage_critical, params,
-                            kind.motion_capture is not None and kind.motion_capture.gives_orientation))
+                            kind.motion_capture is not None and kind.motion_capture.gives_orientation, origins))
     _check_links(drones, source)
-    return Fleet(tuple(drones), unused_keys_set(parsed))
+    return Fleet(tuple(drones), unused_keys_set(parsed), source)
 
 
 def _check_links(drones: list[Drone], source: str) -> None:

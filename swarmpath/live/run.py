@@ -216,6 +216,8 @@ class Mission:
         self.ready = False
         self._missing_since: dict[str, float] = {}  # liveliness key -> when its token was first missing
         self.lost: list[str] = []  # processes that died (or went out of reach) mid-flight
+        self.failed: set[str] = set()
+        """Processes whose exit ended the run (its last line names them)."""
         self.without: set[str] = set()
         """Services neither started nor waited for (the live benchmark leaves out the dashboard)."""
         self._safety_seen: set[tuple[str, str]] = set()
@@ -232,6 +234,9 @@ class Mission:
                             "safety rules, the others carry on", name, code)
                 self.lost.append(name)
                 continue
+            self.failed.add(name)  # reported by the run's last line: not again as it stops
+            if code == EXIT_USAGE and not self.airborne:  # a service refuses what it was given: its lines say why
+                raise RunError(f"{name} refused to start (its reason above)", EXIT_USAGE)
             raise RunError(f"{name} exited unexpectedly with code {code}", EXIT_PROCESS_FAILED)
 
     def _check_presence(self, watch: MissionWatch) -> None:
@@ -440,7 +445,7 @@ class Mission:
         self.console.flight_over = True
         radios = {c.name for c in self.procs.children if c.name.split("/")[0] == "radio"}
         codes = self.procs.stop(radios, timeout_s=STOP_LANDING_TIMEOUT_S + 5.0)
-        for name in sorted(radios):
+        for name in sorted(radios - self.failed):
             if codes.get(name, 0) not in (0, None):
                 log.warning("%s exited with %s", "radio bridge" if name == "radio" else name, codes[name])
         others = {c.name for c in self.procs.children} - {"dashboard", "router"} - radios

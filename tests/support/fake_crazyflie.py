@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import math
 import os
 import select
 import signal
@@ -33,6 +34,7 @@ import struct
 import sys
 import threading
 import time
+import zlib
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -55,12 +57,24 @@ PARAM, MEM, LOG, LOCALIZATION, GENERIC, HIGH_LEVEL, SUPERVISOR, PLATFORM, LINKCT
 TOC_CHANNEL = 0
 LOG_TOC = [(0x07, "pm", "vbat"), (0x01, "pm", "state"), (0x02, "supervisor", "info"),
            (0x07, "stateEstimate", "x"), (0x07, "stateEstimate", "y"), (0x07, "stateEstimate", "z")]
+READ_ONLY = 0x40
+"""A parameter table entry's access bit: read-only."""
 PARAM_TOC = [(0x08, "stabilizer", "estimator"), (0x08, "commander", "enHighLevel"),
              (0x06, "locSrv", "extPosStdDev"), (0x06, "locSrv", "extQuatStdDev"),
              (0x08, "kalman", "resetEstimation"), (0x08, "supervisor", "infdmp"),
-             (0x08, "stabilizer", "controller"), (0x06, "kalman", "pNAcc_xy"), (0x08, "ring", "effect")]
-PARAM_FORMATS = {0x08: "<B", 0x06: "<f"}
+             (0x08, "stabilizer", "controller"), (0x06, "kalman", "pNAcc_xy"), (0x08, "ring", "effect"),
+             *((0x06, "pid_attitude", f"{axis}_{gain}") for axis in ("roll", "pitch", "yaw")
+               for gain in ("kp", "ki", "kd")),
+             (0x06, "posCtlPid", "xKp"), (0x06, "posCtlPid", "yKp"), (0x06, "posCtlPid", "zKp"),
+             (0x09, "ring", "fadeTime"), (READ_ONLY | 0x0A, "firmware", "revision0")]
+"""The parameters of a recent Crazyflie firmware that the tests use, with their real types (float, uint8,
+uint16, a read-only uint32): the firmware's names, not ours."""
+PARAM_FORMATS = {0x08: "<B", 0x09: "<H", 0x0A: "<L", 0x06: "<f"}
 LOG_FORMATS = {0x01: "<B", 0x02: "<H", 0x07: "<f"}
+
+
+def param_format(kind: int) -> str:
+    return PARAM_FORMATS[kind & 0x0F]
 
 
 def _header(port: int, channel: int) -> int:
@@ -105,8 +119,14 @@ class FakeDrone:
     battery_v: float
     radio: RadioSide | None = None
     client: tuple[str, int] | None = None
-    params: dict[int, float] = field(default_factory=lambda: {i: 0.0 if kind == 0x06 else 0
-                                                             for i, (kind, _, _) in enumerate(PARAM_TOC)})
+    params: dict[int, float] = field(default_factory=dict)
+    """Its parameters' values by table index (all 0 at power-on)."""
+    first_reading_delay_s: float = 0.0
+    """Beyond a period, how late its log blocks' first packets come (inf: never: a log block that never
+    delivers)."""
+    keeps_params: bool = False
+    """Echoes each parameter write but keeps its old value (a firmware that clamps or ignores it): a read-back
+    shows it."""
     blocks: dict[int, tuple[list[int], float, float]] = field(default_factory=dict)  # id: vars, period, next
     received: Counter[str] = field(default_factory=Counter)
     last_setpoint_s: float | None = None
@@ -128,9 +148,37 @@ def radio_side(uri: str) -> RadioSide:
     return RadioSide(channel, datarate, bytes(address))
 
 
+@dataclass(frozen=True)
+class Firmware:
+    """What the fake drones' firmware is like: its CRTP protocol version, the parameters, log variables or log
+    groups it lacks (an older or a custom build), each drone's first log packet later than a period, and drones
+    that keep their parameters whatever is written."""
+
+    protocol: int = PROTOCOL_VERSION
+    lacks: frozenset[str] = frozenset()
+    first_reading_delay_s: dict[str, float] = field(default_factory=dict)
+    keeps_params: frozenset[str] = frozenset()
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> Firmware:
+        delays = {}
+        for item in filter(None, args.first_reading_delay.split(",")):
+            drone_id, _, seconds = item.partition("=")
+            delays[drone_id] = float(seconds)
+        delays.update({d: math.inf for d in filter(None, args.silent_log.split(","))})
+        return cls(args.protocol, frozenset(filter(None, args.lacks.split(","))), delays,
+                   frozenset(filter(None, args.keeps_params.split(","))))
+
+
 class FakeFleet:
     def __init__(self, scenario_path: str, ports: list[int], ns: str, battery_v: list[float],
-                 brushless: bool = False, refuse_arming: str | None = None, uris: list[str] | None = None) -> None:
+                 brushless: bool = False, refuse_arming: str | None = None, uris: list[str] | None = None,
+                 firmware: Firmware | None = None) -> None:
+        firmware = firmware or Firmware()
+        self.param_toc = [e for e in PARAM_TOC if f"{e[1]}.{e[2]}" not in firmware.lacks]
+        self.log_toc = [e for e in LOG_TOC if f"{e[1]}.{e[2]}" not in firmware.lacks
+                        and e[1] not in firmware.lacks]
+        self.protocol = firmware.protocol
         self.scenario = load_scenario(scenario_path)
         count = len(uris) if uris else len(ports)
         ids = list(self.scenario.drone_ids)[:count]
@@ -144,7 +192,10 @@ class FakeFleet:
                 sock.setblocking(False)
             self.drones.append(FakeDrone(drone_id, sock, battery_v[i] if i < len(battery_v) else 4.1,
                                          radio_side(uris[i]) if uris else None,
-                                         armed=not brushless, arms_on_request=drone_id != refuse_arming))
+                                         armed=not brushless, arms_on_request=drone_id != refuse_arming,
+                                         first_reading_delay_s=firmware.first_reading_delay_s.get(drone_id, 0.0),
+                                         keeps_params=drone_id in firmware.keeps_params,
+                                         params={k: 0 for k in range(len(self.param_toc))}))
         self.keys = Keys(ns)
         self.started = time.monotonic()
         self.lock = threading.Lock()
@@ -264,7 +315,7 @@ class FakeFleet:
         elif port == LINKCTRL and channel == 1:
             self.send(drone, LINKCTRL, 1, b"Bitcraze Crazyflie" + bytes(12))
         elif port == PLATFORM and channel == 1 and data[:1] == b"\x00":
-            self.send(drone, PLATFORM, 1, bytes([0, PROTOCOL_VERSION]))
+            self.send(drone, PLATFORM, 1, bytes([0, self.protocol]))
         elif port == PLATFORM and channel == 0 and data[:1] == b"\x01":  # arming request
             drone.received["arm"] += 1
         elif port == MEM and channel == 0 and data[:1] == b"\x01":
@@ -275,12 +326,15 @@ class FakeFleet:
             self._log_control(drone, data, now_s)
         elif port == PARAM and channel == 1:  # read: id, status, value
             ident = struct.unpack("<H", data[:2])[0]
-            fmt = PARAM_FORMATS[PARAM_TOC[ident][0]]
+            fmt = param_format(self.param_toc[ident][0])
+            drone.received["param_reads"] += 1
             self.send(drone, PARAM, 1, data[:2] + b"\x00" + struct.pack(fmt, drone.params[ident]))
         elif port == PARAM and channel == 2:  # write: id, value (echoed)
             ident = struct.unpack("<H", data[:2])[0]
-            drone.params[ident] = struct.unpack(PARAM_FORMATS[PARAM_TOC[ident][0]], data[2:])[0]
-            drone.received[f"param {PARAM_TOC[ident][1]}.{PARAM_TOC[ident][2]}"] += 1
+            kind, group, name = self.param_toc[ident]
+            if not drone.keeps_params and not kind & READ_ONLY:
+                drone.params[ident] = struct.unpack(param_format(kind), data[2:])[0]
+            drone.received[f"param {group}.{name}"] += 1
             self.send(drone, PARAM, 2, data)
         elif port == GENERIC and channel == 0 and data[:1] == bytes([6]):
             self._full_state(drone, data, now_s)
@@ -323,10 +377,10 @@ class FakeFleet:
             drone.last_packed = (position, quaternion)
 
     def _toc(self, drone: FakeDrone, port: int, data: bytes) -> None:
-        toc = LOG_TOC if port == LOG else PARAM_TOC
-        if data[:1] == b"\x03":  # info v2: count, crc
-            self.send(drone, port, 0, struct.pack("<BHI", 3, len(toc), 0x5A5A0000 + port * 16 + len(toc))
-                      + bytes([8, 8]))
+        toc = self.log_toc if port == LOG else self.param_toc
+        if data[:1] == b"\x03":  # info v2: count, crc (of the table's content, as the firmware's: a cache key)
+            crc = zlib.crc32(repr(toc).encode())
+            self.send(drone, port, 0, struct.pack("<BHI", 3, len(toc), crc) + bytes([8, 8]))
         elif data[:1] == b"\x02":  # item v2
             ident = struct.unpack("<H", data[1:3])[0]
             kind, group, name = toc[ident]
@@ -341,12 +395,13 @@ class FakeFleet:
         elif cmd == 6:  # create block v2: id, then (storage/fetch, id lo, id hi) per variable
             block = data[1]
             variables = [struct.unpack("<H", data[3 + 3 * k:5 + 3 * k])[0] for k in range((len(data) - 2) // 3)]
-            drone.blocks[block] = (variables, 0.1, now_s)
+            drone.blocks[block] = (variables, 0.1, math.inf)  # nothing until it is started
             self.send(drone, LOG, 1, bytes([6, block, 0]))
         elif cmd == 3:  # start: id, period in 10 ms
             block, period = data[1], data[2] * 0.01
             variables, _, _ = drone.blocks.get(block, ([], 0.1, now_s))
-            drone.blocks[block] = (variables, max(period, 0.01), now_s)
+            period = max(period, 0.01)  # its first packet a period after it starts, as the firmware's timer does
+            drone.blocks[block] = (variables, period, now_s + period + drone.first_reading_delay_s)
             self.send(drone, LOG, 1, bytes([3, block, 0]))
         elif cmd in (2, 4):  # delete, stop
             drone.blocks.pop(data[1], None)
@@ -386,9 +441,11 @@ class FakeFleet:
         mode = int(self.sim.mode[i])
         flying_bits = (1 << 4) if mode not in (LANDED, EMERGENCY) else 0
         armed_bits = 0b1010 if drone.armed else 0  # armed, can fly
-        values = {0: drone.battery_v, 1: 0, 2: 0b0001 | armed_bits | flying_bits,
-                  3: self.sim.position[i, 0], 4: self.sim.position[i, 1], 5: self.sim.position[i, 2]}
-        return b"".join(struct.pack(LOG_FORMATS[LOG_TOC[v][0]], values[v]) for v in variables)
+        values = {"pm.vbat": drone.battery_v, "pm.state": 0, "supervisor.info": 0b0001 | armed_bits | flying_bits,
+                  "stateEstimate.x": self.sim.position[i, 0], "stateEstimate.y": self.sim.position[i, 1],
+                  "stateEstimate.z": self.sim.position[i, 2]}
+        entries = [self.log_toc[v] for v in variables]
+        return b"".join(struct.pack(LOG_FORMATS[kind], values[f"{group}.{name}"]) for kind, group, name in entries)
 
     def tick(self, now_s: float) -> None:
         for drone in self.drones:
@@ -431,7 +488,8 @@ class FakeFleet:
                              "last_packed": d.last_packed,
                              "rates_hz": self.rates(d),
                              "armed": d.armed,
-                             "params": {f"{group}.{name}": d.params[i] for i, (_, group, name) in enumerate(PARAM_TOC)},
+                             "params": {f"{group}.{name}": d.params[i]
+                                        for i, (_, group, name) in enumerate(self.param_toc)},
                              "final_z": float(self.sim.position[self.sim.index[d.drone_id], 2]),
                              "final_state": self.sim.state(self.sim.index[d.drone_id])} for d in self.drones}
 
@@ -457,6 +515,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--crash", help="drone that SIGUSR1 crashes")
     parser.add_argument("--brushless", action="store_true", help="drones must be armed before they fly")
     parser.add_argument("--refuse-arming", metavar="ID", help="a drone that never arms")
+    parser.add_argument("--protocol", type=int, default=PROTOCOL_VERSION, help="CRTP protocol version reported")
+    parser.add_argument("--lacks", default="", help="parameters, log variables or log groups the firmware lacks, "
+                                                    "comma-separated (pm.vbat, pm, pid_attitude.pitch_kd)")
+    parser.add_argument("--first-reading-delay", default="", metavar="ID=S,...",
+                        help="a drone's first log packet this much later than a period after its block starts")
+    parser.add_argument("--silent-log", default="", metavar="ID,...", help="drones whose log blocks never deliver")
+    parser.add_argument("--keeps-params", default="", metavar="ID,...",
+                        help="drones that echo parameter writes but keep their old values")
     parser.add_argument("--report", required=True)
     args = parser.parse_args(argv)
     if args.air:  # the air answers each packet as a radio would, at once: hand the GIL over in 0.2 ms, not 5
@@ -464,7 +530,7 @@ def main(argv: list[str] | None = None) -> int:
         _above_the_services()
     fleet = FakeFleet(args.scenario, [int(p) for p in args.ports.split(",") if p], args.namespace,
                       [float(v) for v in args.battery.split(",") if v], args.brushless, args.refuse_arming,
-                      [u for u in args.uris.split(",") if u] if args.air else None)
+                      [u for u in args.uris.split(",") if u] if args.air else None, Firmware.from_args(args))
     stop = threading.Event()
     if args.air:
         air = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
