@@ -237,7 +237,8 @@ class DroneStatus(Message):
     """Onboard state of one drone, published by the radio bridge."""
 
     state: str = _spec("enum", "flight state", choices=DRONE_STATES)
-    battery_v: float = _spec("float", "battery voltage [V]", 20.0)
+    battery_v: float = _spec("float", "battery voltage [V]; 0 while there is no fresh reading (none yet, or the "
+                                      "link is late): unknown, not low", 20.0)
     link_quality: float = _spec("float", "radio link quality [0..1]", 1.0)
     link_latency_s: float = _spec("float", "radio round trip, 95th percentile of recent pings [s]; 0 if unknown "
                                            "(a simulated drone)", 10.0)

@@ -5,8 +5,10 @@ from __future__ import annotations
 import inspect
 import multiprocessing.process
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -101,6 +103,33 @@ def _kind(item: pytest.Item) -> str:
     if item.path.name in CAMPAIGN_FILES:
         return "campaign"
     return "process" if _starts_processes(item) else "unit"
+
+
+SESSION_HOME_ENV = "SWARMPATH_TEST_CACHES"
+"""The folder of this test session's caches (set by the session that made it; its pytest-xdist workers inherit it)."""
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The suite's caches in a folder of its own, whatever earlier runs left in the home folder: matplotlib's font
+    cache (``MPLCONFIGDIR``) and cflib's tables (``XDG_CACHE_HOME``). The font cache is built here, once, before
+    any test: building it runs ``fc-list``, a process no unit test may start. On a new user's machine the first
+    ``make test`` failed a plot test that way."""
+    if os.environ.get(SESSION_HOME_ENV):
+        return  # a pytest-xdist worker: its session's folder is set up
+    caches = tempfile.mkdtemp(prefix="swarmpath-test-caches-")
+    config.stash[_CACHES] = caches
+    os.environ.update({SESSION_HOME_ENV: caches, "MPLCONFIGDIR": os.path.join(caches, "matplotlib"),
+                       "XDG_CACHE_HOME": os.path.join(caches, "cache")})
+    subprocess.run([sys.executable, "-c", "import matplotlib.font_manager"], check=True, timeout=120)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    caches = config.stash.get(_CACHES, None)
+    if caches:
+        shutil.rmtree(caches, ignore_errors=True)
+
+
+_CACHES = pytest.StashKey[str]()
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

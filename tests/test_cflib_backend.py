@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -325,3 +326,34 @@ def test_check_names_what_each_drones_firmware_cannot_take_and_a_drone_never_hea
     protocol = [line for line in checked.stderr.splitlines() if "CRTP protocol 7" in line]
     assert len(protocol) == 1 and protocol[0].startswith("cf1, cf2, cf3, cf4: firmware speaks"), checked.stderr
     assert took_s < 15, took_s  # connecting over UDP takes 1-3 s; then 2 s for the silent drone
+
+
+def test_a_drone_whose_log_never_delivers_is_named_within_5_s_and_stays_down_while_the_others_fly(
+        flight_over_cflib) -> None:
+    flight, fake = flight_over_cflib(extra=("--silent-log", "cf3"), short=True)
+    try:
+        code, summary = flight.finish()
+    finally:
+        flight.stop()
+    report = fake.report()
+    log = flight.log()
+    connected = _clock_of(log, "4 of 4 drone(s) connected")
+    named = _clock_of(log, "cf3: no status reading in 2.0 s after its log block started (radio busy, or the "
+                           "firmware lacks pm.vbat?)")
+    assert 0 < named - connected < 5.0, (connected, named)
+    assert report["cf3"].get("takeoff", 0) == 0, report["cf3"]
+    for drone in ("cf1", "cf2", "cf4"):
+        assert report[drone]["takeoff"] == 1 and report[drone]["final_state"] == "landed", report[drone]
+        assert not summary["safety_events"][drone], summary["safety_events"]
+    reasons = [e["reason"] for e in summary["safety_events"]["cf3"]]
+    assert reasons and all(r.startswith("no status reading in 2.0 s") for r in reasons), reasons
+    assert code == 4, log[-3000:]  # degraded: cf3 kept down by a safety rule
+
+
+def _clock_of(log: str, text: str) -> float:
+    """When the first log line holding ``text`` was written [s of its day]."""
+    line = next(line for line in log.splitlines() if text in line)
+    clock = re.search(r"(\d\d):(\d\d):(\d\d),(\d{3})", line)
+    assert clock is not None, line
+    hours, minutes, seconds, millis = (int(g) for g in clock.groups())
+    return hours * 3600 + minutes * 60 + seconds + millis / 1000

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -25,6 +26,7 @@ from swarmpath.bench.live import bench_scenario
 from swarmpath.live.processes import ProcessGroup, free_port
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.support.campaign import FULL, Flight
+from tests.support.courses import short_course
 from tests.support.fake_crazyradio import ENV
 
 GATE = SCENARIOS / "gate.yaml"
@@ -63,7 +65,7 @@ class RadioFleet:
     """``scenario``'s fake Crazyflies on the air, ``dongles`` fake Crazyradios for the radio bridge."""
 
     def __init__(self, tmp: Path, router: str, scenario: Path, dongles: int, crash: str | None = None,
-                 posed: frozenset[str] = frozenset()) -> None:
+                 posed: frozenset[str] = frozenset(), fake_args: tuple[str, ...] = ()) -> None:
         self.file = tmp / "crazyflies.yaml"
         self.uris = fleet_file(scenario, dongles, self.file, posed)
         self.air, self.dongles = free_port(), dongles
@@ -72,7 +74,7 @@ class RadioFleet:
         self.child = self.procs.start("fake", [
             sys.executable, "-m", "tests.support.fake_crazyflie", "--scenario", str(scenario), "--air",
             str(self.air), "--uris", ",".join(self.uris), "--connect", router, "--report", str(self.report_path),
-            *(["--crash", crash] if crash else [])], ready_prefix="fake crazyflies ready")
+            *(["--crash", crash] if crash else []), *fake_args], ready_prefix="fake crazyflies ready")
         self.procs.wait_ready_line(self.child, 20)
 
     @property
@@ -99,12 +101,13 @@ class RadioFleet:
 def radio_flight(tmp_path: Path):
     started: list[tuple[Flight, dict]] = []
 
-    def start(scenario: Path, dongles: int = 1, *extra: str) -> tuple[Flight, RadioFleet]:
+    def start(scenario: Path, dongles: int = 1, *extra: str, fake_args: tuple[str, ...] = ()
+              ) -> tuple[Flight, RadioFleet]:
         flight = Flight(scenario, tmp_path / "radio.mcap")
         holder: dict = {}
 
         def start_fake(endpoint: str) -> None:
-            holder["fleet"] = RadioFleet(tmp_path, endpoint, scenario, dongles)
+            holder["fleet"] = RadioFleet(tmp_path, endpoint, scenario, dongles, fake_args=fake_args)
             flight.env = holder["fleet"].env
 
         flight.before_run = start_fake
@@ -120,14 +123,18 @@ def radio_flight(tmp_path: Path):
             holder["fleet"].procs.stop()
 
 
-def fly(radio_flight, scenario: Path, dongles: int, *extra: str) -> tuple[Flight, dict, dict, str]:
-    flight, fleet = radio_flight(scenario, dongles, *extra)
+def fly(radio_flight, scenario: Path, dongles: int, *extra: str,
+        fake_args: tuple[str, ...] = ()) -> tuple[Flight, dict, dict, str]:
+    """Fly ``scenario`` over ``dongles`` fake Crazyradios: it completes with no safety event; every drone took
+    off once (a drone ready before its first status reading was refused for a battery nobody had read)."""
+    flight, fleet = radio_flight(scenario, dongles, *extra, fake_args=fake_args)
     code, summary = flight.finish()
     report = fleet.report()
     log = flight.log()
     assert code == 0, log[-3000:]
     assert summary["reached_goal"] and summary["collisions"] == 0 and not any(summary["safety_events"].values()), \
         summary["safety_events"]
+    assert all(r.get("takeoff", 0) == 1 for d, r in report.items() if not d.startswith("_")), report
     rates = {d: r["rates_hz"] for d, r in report.items() if not d.startswith("_")}
     print(json.dumps({"rates_hz": rates, "dongles": report.get("_dongles")}, indent=1))
     return flight, report, rates, log
@@ -163,6 +170,17 @@ def test_the_gate_flies_over_radio_on_one_dongle_every_drone_getting_its_poses_a
     latencies = [m.decode(m.DroneStatus, r.data).link_latency_s for r in read_records(flight.record)
                  if r.topic == "swarm/drone/cf1/status"]
     assert 0.0 < max(latencies) < 0.5, "cflib's pings, answered in acks, give the link's round trip"
+
+
+def test_first_readings_a_second_late_hold_ready_back_and_every_drone_takes_off(radio_flight,
+                                                                                  tmp_path: Path) -> None:
+    """Each drone's status log delivers its first reading 1.1 s after its block started (a period, then a second
+    more): the bridge waits for them, within its 2 s, and no take-off is refused for a battery not yet read."""
+    delays = ",".join(f"{d}=1.0" for d in ("cf1", "cf2", "cf3", "cf4"))
+    _, _, _, log = fly(radio_flight, short_course(tmp_path), 1, fake_args=("--first-reading-delay", delays))
+    ready = next(line for line in log.splitlines() if "4 drone(s) ready:" in line)
+    first = re.search(r"first reading (\d+\.\d+)-(\d+\.\d+) s", ready)
+    assert first is not None and 1.05 <= float(first.group(1)) <= float(first.group(2)) < 2.0, ready
 
 
 def test_check_connects_over_radio_and_prints_each_dongle_s_budget(tmp_path: Path, router: str) -> None:

@@ -44,6 +44,7 @@ from services.radio_bridge.cflib_link import (
     firmware_problems,
     param_table,
     read_back_problems,
+    ready_summary,
     request_estimator_reset,
     start_status_log,
     waiting_for,
@@ -113,6 +114,7 @@ class CflibBackend:
         self.broadcasters: list[tuple[Broadcaster, DonglePlan]] = []
         self.shared_channels = shared_channels
         self.now_s = 0.0
+        self._ready_said = False
         for link in self.links:
             link.plan = next((p for p in self.plans if link.drone.id in p.drones), None)
             link.writer = LinkWriter(link.drone.id)
@@ -129,6 +131,8 @@ class CflibBackend:
             self.close()
             raise ValueError("cannot connect to " + "; ".join(problems))
         up = [k for k in self.links if k.connected.is_set() and not k.failed]
+        log.info("%d of %d drone(s) connected in %.2f s", len(up), len(self.links),
+                 time.monotonic() - min(k.timeline.opened_s for k in self.links))
         for link in self.links:
             if link not in up:
                 link.lost, link.failed = True, link.failed or "no answer"
@@ -447,6 +451,9 @@ class CflibBackend:
             elif link.unheard and not was_unheard:
                 link.reason = f"{SAFETY_REASON_PREFIX}{link.unheard}"
                 log.warning("%s: %s", link.drone.id, link.unheard)
+        if not waiting and not self._ready_said:
+            self._ready_said = True
+            log.info("%s", ready_summary(self.links))
         return waiting
 
     def wait_first_readings(self) -> None:

@@ -295,3 +295,22 @@ def waiting_for(link: Link, now_s: float) -> str | None:
         t.ready_s = now_s
         log.info("%s", t.line(link.drone.id, len(link.written)))
     return None
+
+
+def ready_summary(links: list[Link]) -> str:
+    """Each step's time over the drones now ready, min-max [s]: ``4 drone(s) ready: connect 1.21-1.38 s (TOC
+    from cache), parameters 0.08-0.12 s, first reading 0.10-0.11 s, estimator reset 0.01-0.02 s``."""
+    ready = [k.timeline for k in links if k.timeline.ready_s is not None]
+    if not ready:
+        return "no drone ready"
+
+    def span(pairs: list[tuple[float | None, float | None]]) -> str:
+        took = [end - start for start, end in pairs if start is not None and end is not None]
+        return f"{min(took):.2f}-{max(took):.2f} s" if took else "-"
+
+    caches = sorted({t.cache_word() for t in ready})
+    return (f"{len(ready)} drone(s) ready: connect {span([(t.opened_s, t.connected_s) for t in ready])} "
+            f"({', '.join(caches)}), parameters {span([(t.params_written_s, t.params_confirmed_s) for t in ready])}"
+            f", first reading {span([(t.log_started_s, t.first_reading_s) for t in ready])}, estimator reset "
+            f"{span([(t.reset_requested_s, t.reset_confirmed_s) for t in ready])}, all ready "
+            f"{max(t.ready_s for t in ready) - min(t.opened_s for t in ready):.2f} s after the links were opened")
