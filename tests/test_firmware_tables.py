@@ -80,8 +80,8 @@ def test_a_problem_shared_by_the_fleet_is_one_line_naming_every_drone() -> None:
 def test_a_firmware_without_the_status_variables_is_told_what_they_are_for() -> None:
     problems = check_log_variables("cf1", ["supervisor.info", "stateEstimate.x", "pm.vbatMV"])
     assert [p.line() for p in problems] == [
-        "cf1: log variable pm.vbat (the status block): the firmware has no log variable pm.vbat: battery checks need "
-        "it (nearest: pm.vbatMV)"]
+        "cf1: pm.vbat (the status log block): the firmware has no such log variable: battery checks need it "
+        "(nearest: pm.vbatMV)"]
     assert check_log_variables("cf1", ["pm.vbat", "supervisor.info"]) == []
 
 

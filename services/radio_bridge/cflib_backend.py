@@ -169,8 +169,8 @@ class CflibBackend:
             link.confirmed.wait(max(0.0, deadline - time.monotonic()))
             link.problems = read_back_problems(link, param_table(link.cf))
         unconfirmed = [f"{k.drone.id}: {p}" for k in ok for p in k.problems]
-        if unconfirmed and require_all:
-            raise FleetError(f"{self.fleet.source or 'the fleet file'}: " + "; ".join(unconfirmed))
+        if unconfirmed and require_all:  # the firmware's doing, or its link's: one line per drone
+            raise FleetError("\n".join(unconfirmed))
         for link in up:  # a preflight reads the battery of a drone whose parameters it could not write, too
             start_status_log(link)
 

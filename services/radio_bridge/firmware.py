@@ -110,8 +110,8 @@ def check_log_variables(drone_id: str, toc: Iterable[str]) -> list[FirmwareProbl
     for name, why in STATUS_VARIABLES.items():
         if name not in known:
             close = nearest(name, known)
-            problems.append(FirmwareProblem(drone_id, name, f"log variable {name} (the status block)",
-                                            f"the firmware has no log variable {name}: {why}"
+            problems.append(FirmwareProblem(drone_id, name, f"{name} (the status log block)",
+                                            f"the firmware has no such log variable: {why}"
                                             + (f" (nearest: {', '.join(close)})" if close else "")))
     return problems
 
