@@ -5,21 +5,21 @@ Per drone, in parallel (services/radio_bridge/cflib_link.py): connect; look up e
 fleet file, merged over its ``all``, type and robot levels) and the status log's variables in the firmware's
 own tables, and refuse the fleet for anything it cannot take before anything is written
 (services/radio_bridge/firmware.py); write them and read them back; start the status log block (battery,
-supervisor state). The estimator is reset once mocap is live for the drone (its first forwarded pose); a
-drone is ready once heard since (a status reading), and the bridge once every drone is. Take-off and landing use the high-level commander; in between the follower's
-setpoints stream as full-state setpoints (rates in rad/s), and a held drone keeps receiving its hold point
-so the firmware's streaming watchdog never trips. Before any high-level command after streaming, a notify-
-stop (without it the supervisor locks: crazyflie-firmware #1297). An emergency stop goes through the
-supervisor, repeated. A take-off, landing or emergency stop of every drone of a Crazyradio is broadcast too,
-15 times (a landing after a notify-stop), on top of each drone's own. Each fresh mocap pose is forwarded as
-the drone's external pose: on a Crazyradio, packed with its dongle's other drones' into broadcasts
-(services/radio_bridge/cflib_radio.py), elsewhere (udp://) one packet each. Every send leaves the bridge's
-loop at once: each link has a writer thread. Each dongle's rates come from its plan
-(services/radio_bridge/radio_plan.py): setpoints at 50 Hz, positions at the mocap rate or 50 Hz, each link's
-packets limited by cflib's ``rate_limit``. Take-off is refused below the fleet file's warning voltage, and
-for a battery not read yet or read too long ago (unknown is not low); a drone whose fresh reading is below its
-critical voltage for 2 s lands. A lost link is
-that drone's ``safety: link lost``; the others fly on.
+supervisor state). The estimator is reset once mocap is live for the drone (its first forwarded pose); a drone
+is ready once heard since (a status reading), and the bridge once every drone is. Take-off and landing use the
+high-level commander; in between the follower's setpoints stream as full-state setpoints (rates in rad/s), and
+a held drone keeps receiving its hold point so the firmware's streaming watchdog never trips. Before any
+high-level command after streaming, a notify-stop (without it the supervisor locks: crazyflie-firmware
+#1297). An emergency stop goes through the supervisor, repeated. A take-off, landing or emergency stop of
+every drone of a Crazyradio is broadcast too, 15 times (a landing after a notify-stop), on top of each drone's
+own. Each fresh mocap pose is forwarded as the drone's external pose: on a Crazyradio, packed with its
+dongle's other drones' into broadcasts (services/radio_bridge/cflib_radio.py), elsewhere (udp://) one packet
+each. Every send leaves the bridge's loop at once: each link has a writer thread. Each dongle's rates come
+from its plan (services/radio_bridge/radio_plan.py): setpoints at 50 Hz, positions at the mocap rate or 50 Hz,
+each link's packets limited by cflib's ``rate_limit``. Take-off is refused below the fleet file's warning
+voltage, and for a battery not read yet or read too long ago (unknown is not low); a drone whose fresh reading
+is below its critical voltage for 2 s lands. A lost link is that drone's ``safety: link lost``; the others fly
+on.
 
 Arming: a drone whose supervisor does not say it is armed (a Brushless Crazyflie; a Crazyflie 2.1 arms
 itself) gets cflib's arming request at its take-off command, and takes off once its supervisor reports
