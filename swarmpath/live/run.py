@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import importlib.util
 import json
 import logging
 import os
@@ -56,7 +57,9 @@ log = logging.getLogger("swarmpath.live.run")
 EXIT_OK, EXIT_MISSION_FAILED, EXIT_USAGE, EXIT_PROCESS_FAILED, EXIT_DEGRADED = 0, 1, 2, 3, 4
 INTERRUPTED = threading.Event()
 """Set by the first SIGINT or SIGTERM: the mission loop stops at its next look round (see ``watch_once``)."""
-SURVIVABLE = ("follower", "mocap")  # once airborne, the radio bridge's safety rules cover these
+SURVIVABLE = ("follower", "mocap", "ros2")
+"""Once airborne, the radio bridge's safety rules cover these (the ROS 2 bridge only watches, or relays commands
+the dashboard can give too)."""
 READY_TIMEOUT_S = 30.0
 REASON_QUERY_TIMEOUT_S = 2.0
 """How long the run asks a service that is not ready why [s]."""
@@ -113,6 +116,15 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
                         help="the services' log level, in the log file (default %(default)s)")
     parser.add_argument("-v", "--verbose", action="store_true",
                         help="show every service's log on the terminal too (else warnings and errors only)")
+    parser.add_argument("--ros2", action="store_true",
+                        help="the swarm in ROS 2 too (/swarmpath/*: poses, leader, setpoints, RViz markers, "
+                             "diagnostics), on this machine's DDS only unless --ros2-network; needs swarmpath[ros2]")
+    parser.add_argument("--ros2-commands", action="store_true",
+                        help="with --ros2: offer /swarmpath/{takeoff,start,land,estop} (std_srvs/Trigger); DDS has "
+                             "no authentication here: anyone on the domain may call them")
+    parser.add_argument("--ros2-network", action="store_true", help="with --ros2: DDS discovery beyond this machine")
+    parser.add_argument("--ros2-pose-rate", type=float, default=30.0, metavar="HZ",
+                        help="with --ros2: each drone's own pose topic's rate [Hz] (default %(default)s)")
     add_realtime_arg(parser)
     add_zenoh_args(parser)
 
@@ -310,6 +322,7 @@ class Mission:
             *(("radio", instance, "services.radio_bridge", extra) for instance, extra in self.radio_bridges),
             ("mocap", "main", "services.mocap_bridge", self._mocap_args()),
             ("dashboard", "main", "services.dashboard", ["--port", str(port), "--record", str(self.record)]),
+            *([("ros2", "main", "services.ros2_bridge", self._ros2_args())] if self.args.ros2 else []),
         ]
         for group in follower_groups(self.scenario.drone_ids, self.args.drones_per_follower):
             instance = group_instance(group)
@@ -332,6 +345,11 @@ class Mission:
         print(f"dashboard: http://127.0.0.1:{port}  control token: {shown}", flush=True,
               file=sys.stderr if self.args.json else sys.stdout)
         return connect
+
+    def _ros2_args(self) -> list[str]:
+        return ["--pose-rate", f"{self.args.ros2_pose_rate:g}",
+                *(["--ros2-commands"] if self.args.ros2_commands else []),
+                *(["--ros2-network"] if self.args.ros2_network else [])]
 
     @property
     def external(self) -> set[str]:
@@ -492,6 +510,13 @@ def refusal(args: argparse.Namespace) -> str | None:
         problem = role_files_problem(Path(args.secure), SERVICE_ROLES if args.connect else ("router", *SERVICE_ROLES))
         if problem:
             return f"--secure: {problem}"
+    if (args.ros2_commands or args.ros2_network) and not args.ros2:
+        return "--ros2-commands and --ros2-network need --ros2"
+    if args.ros2:
+        if args.secure:
+            return "--ros2 is not available with --secure yet (the ROS 2 bridge has no role in the access rules)"
+        if importlib.util.find_spec("rclpy") is None:
+            return "--ros2 needs ROS 2: pip install 'swarmpath[ros2]' (rclpy and the standard messages of Jazzy)"
     if args.record and Path(args.record).exists():
         return f"--record {args.record} exists; recordings are never overwritten"
     return None

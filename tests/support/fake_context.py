@@ -53,7 +53,7 @@ class FakeSession:
         self.tokens.append(key_expr)
         return _Entity()
 
-    def declare_subscriber(self, key_expr: str, handler: Callable[[Any], None]) -> _Entity:
+    def declare_subscriber(self, key_expr: str, handler: Callable[[Any], None], **_: Any) -> _Entity:
         self.subscribers.append((zenoh.KeyExpr(key_expr), handler))
         return _Entity()
 

@@ -1,0 +1,117 @@
+"""Zenoh wiring of the ROS 2 bridge: the swarm's mocap frames, leader, setpoints, links and statuses in; the core's
+records out to ROS 2 through a port (:class:`~services.ros2_bridge.rclpy_adapter.RclpyPort`); ROS 2's command
+calls out on ``{ns}/cmd``, with ``--ros2-commands`` only.
+
+Every input is decoded and validated as every service's is (a bad one is dropped and counted); mocap frames are
+taken every one in order (one PoseArray a frame), the rest the latest per key.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+
+from services.ros2_bridge.core import Out, Ros2BridgeCore
+from shared import keys as topics
+from shared import messages as m
+from shared.clock import wall_ns
+from shared.presence import Presence
+from shared.runtime import RateLoop, ServiceContext
+
+RATE_HZ = 200.0
+"""The bridge's loop: twice the mocap rate, so every frame goes out within 5 ms of its arrival."""
+
+
+class RosPort(Protocol):
+    """Where the records go (rclpy's DDS, or a test's list)."""
+
+    def publish(self, out: Out) -> None: ...
+
+    def spin(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+PortFactory = Callable[[Callable[[str], str] | None], RosPort]
+"""Makes the port, given the command callback (None: no command services)."""
+
+
+class Ros2Node:
+    """Feeds the core from the bus at ``RATE_HZ`` and hands what it returns to the port."""
+
+    def __init__(self, ctx: ServiceContext, make_port: PortFactory, pose_rate_hz: float = 30.0,
+                 commands: bool = False) -> None:
+        assert ctx.scenario is not None
+        self.ctx = ctx
+        self.core = Ros2BridgeCore(ctx.scenario, pose_rate_hz)
+        ctx.subscribe_queued(ctx.keys.mocap_frames, m.MocapFrame)
+        for topic in (topics.LEADER_STATE, topics.LEADER_PATH, topics.DRONE_STATUS, topics.DRONE_LINK,
+                      topics.SETPOINT_BATCH, topics.DRONE_SETPOINT):
+            ctx.subscribe(topic)
+        self.presence = Presence(ctx.session, ctx.keys.alive_all)
+        self.command_out = ctx.outlet(ctx.keys.cmd) if commands else None
+        self._commands: list[str] = []
+        self._lock = threading.Lock()
+        self.port = make_port(self._on_command if commands else None)
+
+    def _on_command(self, name: str) -> str:
+        """A ROS 2 Trigger call (the port's thread): queued for the loop, which publishes it."""
+        with self._lock:
+            self._commands.append(name)
+        return f"{name} sent to every drone"
+
+    def _inputs(self) -> list[Out]:
+        latest, queued = self.ctx.mailbox.take()
+        out: list[Out] = []
+        for key, payload in queued:
+            cls = self.ctx.keys.message_type(key)
+            msg = self.ctx.decode(cls, payload, key) if cls is not None else None
+            if isinstance(msg, m.MocapFrame):
+                out += self.core.frame(msg)
+            elif isinstance(msg, m.LeaderState):
+                out += self.core.leader_state(msg)
+        for key, payload in latest.items():
+            cls = self.ctx.keys.message_type(key)
+            msg = self.ctx.decode(cls, payload, key) if cls is not None else None
+            if isinstance(msg, m.LeaderPath):
+                out += self.core.leader_path(msg)
+            elif isinstance(msg, m.SetpointBatch):
+                out += self.core.setpoints(msg.stamp_ns, msg.ids, msg.positions)
+            elif isinstance(msg, m.Setpoint):
+                out += self.core.setpoints(msg.stamp_ns, (self.ctx.keys.name_in(key),), np.array([msg.position]))
+            elif isinstance(msg, m.DroneStatus):
+                self.core.status(self.ctx.keys.name_in(key), msg)
+            elif isinstance(msg, m.Link):
+                self.core.link(self.ctx.keys.name_in(key), msg)
+        return out
+
+    def _send_commands(self) -> None:
+        with self._lock:
+            names, self._commands = self._commands, []
+        for name in names:
+            assert self.command_out is not None
+            self.command_out.publish(m.Command, wall_ns(), command=name, drones=())
+            self.ctx.log.info("command %s all, from ROS 2", name)
+
+    def tick(self, now_ns: int) -> None:
+        out = self._inputs()
+        self.core.presence({f"{s}/{i}" for k in self.presence.alive() if (parts := self.ctx.keys.alive_parts(k))
+                            for s, i in [parts]})
+        out += self.core.tick(now_ns)
+        for record in out:
+            self.port.publish(record)
+        self.ctx.counters.msgs_out += len(out)
+        self.port.spin()
+        self._send_commands()
+
+    def run(self) -> None:
+        loop = RateLoop(RATE_HZ, self.ctx)
+        try:
+            while loop.sleep():
+                self.tick(wall_ns())
+        finally:
+            self.presence.close()
+            self.port.close()

@@ -1,0 +1,190 @@
+"""The ROS 2 side of the bridge through rclpy (DDS): the core's records as standard messages, each topic with the
+QoS of :data:`~services.ros2_bridge.mapping.TOPICS`, and the ``std_srvs/Trigger`` command services. The only
+module of the bridge that imports rclpy.
+
+DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless the user set that
+variable or asked for the network: Fast DDS would otherwise multicast on every interface.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+from services.ros2_bridge.core import Out
+from services.ros2_bridge.mapping import (
+    COMMAND_SERVICES,
+    NAMESPACE,
+    DiagnosticArray,
+    Durability,
+    Header,
+    MarkerArray,
+    Path,
+    PoseArray,
+    PoseData,
+    PoseStamped,
+    Qos,
+    Reliability,
+    qos_of,
+    ros_time,
+    topic_name,
+)
+
+DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+INSTALL_HINT = "pip install 'swarmpath[ros2]' (rclpy and the standard messages of ROS 2 Jazzy)"
+
+
+def rclpy_missing() -> str | None:
+    """Why rclpy cannot be used here (None: it can): what to install."""
+    try:
+        import rclpy  # noqa: F401
+        from diagnostic_msgs.msg import DiagnosticArray as _D  # noqa: F401
+        from geometry_msgs.msg import PoseArray as _P  # noqa: F401
+        from nav_msgs.msg import Path as _N  # noqa: F401
+        from std_srvs.srv import Trigger as _T  # noqa: F401
+        from visualization_msgs.msg import MarkerArray as _M  # noqa: F401
+    except ImportError as exc:
+        return f"ROS 2 is not installed ({exc.name or exc}): {INSTALL_HINT}"
+    return None
+
+
+def discovery_range(network: bool) -> str:
+    """Set DDS discovery to loopback unless the user chose (the variable set, or ``network``); says which."""
+    if DISCOVERY_ENV in os.environ:
+        return f"DDS discovery {os.environ[DISCOVERY_ENV]} (as {DISCOVERY_ENV} says)"
+    if network:
+        return "DDS discovery on the network (ROS 2's default: the subnet), as --ros2-network asks"
+    os.environ[DISCOVERY_ENV] = "LOCALHOST"
+    return f"DDS discovery on this machine only ({DISCOVERY_ENV}=LOCALHOST; --ros2-network to reach others)"
+
+
+class RclpyPort:
+    """One rclpy node, ``swarmpath_bridge``, in a context of its own; publishers made as topics first appear.
+    With ``on_command``, a Trigger service per command calls it with the command's name (on :meth:`spin`'s
+    thread: the caller's loop)."""
+
+    def __init__(self, on_command: Callable[[str], str] | None = None, node_name: str = "swarmpath_bridge") -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(node_name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._publishers: dict[str, object] = {}
+        self._types = _message_types()
+        if on_command is not None:
+            from std_srvs.srv import Trigger
+
+            for name in COMMAND_SERVICES:
+                self.node.create_service(Trigger, f"{NAMESPACE}/{name}", _trigger(name, on_command))
+
+    def publish(self, out: Out) -> None:
+        name = topic_name(out.topic, out.drone_id)
+        publisher = self._publishers.get(name)
+        if publisher is None:
+            msg_type = self._types[type(out.record)]
+            publisher = self.node.create_publisher(msg_type, name, self._qos(qos_of(out.topic)))
+            self._publishers[name] = publisher
+        publisher.publish(self._message(out.record))  # type: ignore[attr-defined]
+
+    def spin(self) -> None:
+        """Serve what has arrived (command calls), without waiting."""
+        self.executor.spin_once(timeout_sec=0)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+
+    @staticmethod
+    def _qos(qos: Qos) -> object:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
+                          reliability=ReliabilityPolicy.RELIABLE if qos.reliability == Reliability.RELIABLE
+                          else ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == Durability.TRANSIENT_LOCAL
+                          else DurabilityPolicy.VOLATILE)
+
+    def _message(self, record: object) -> object:
+        return _CONVERT[type(record)](self._types, record)
+
+
+def _trigger(name: str, on_command: Callable[[str], str]) -> Callable[[object, object], object]:
+    def serve(_request: object, response: object) -> object:
+        response.message = on_command(name)  # type: ignore[attr-defined]
+        response.success = True  # type: ignore[attr-defined]
+        return response
+    return serve
+
+
+def _message_types() -> dict[type, type]:
+    from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
+    from geometry_msgs.msg import PoseArray as RosPoseArray
+    from geometry_msgs.msg import PoseStamped as RosPoseStamped
+    from nav_msgs.msg import Path as RosPath
+    from visualization_msgs.msg import MarkerArray as RosMarkerArray
+
+    return {PoseStamped: RosPoseStamped, PoseArray: RosPoseArray, Path: RosPath, MarkerArray: RosMarkerArray,
+            DiagnosticArray: RosDiagnosticArray}
+
+
+def _header(header: Header) -> object:
+    from std_msgs.msg import Header as RosHeader
+
+    sec, nanosec = ros_time(header.stamp_ns)
+    msg = RosHeader(frame_id=header.frame_id)
+    msg.stamp.sec, msg.stamp.nanosec = sec, nanosec
+    return msg
+
+
+def _pose(pose: PoseData) -> object:
+    from geometry_msgs.msg import Point, Pose, Quaternion
+
+    (x, y, z), (qx, qy, qz, qw) = pose
+    return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+
+
+def _pose_stamped(types: dict, record: PoseStamped) -> object:
+    return types[PoseStamped](header=_header(record.header), pose=_pose(record.pose))
+
+
+def _pose_array(types: dict, record: PoseArray) -> object:
+    return types[PoseArray](header=_header(record.header), poses=[_pose(p) for p in record.poses])
+
+
+def _path(types: dict, record: Path) -> object:
+    return types[Path](header=_header(record.header), poses=[_pose_stamped(types, p) for p in record.poses])
+
+
+def _marker_array(types: dict, record: MarkerArray) -> object:
+    from geometry_msgs.msg import Point, Vector3
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import Marker
+
+    markers = []
+    for mk in record.markers:
+        r, g, b, a = mk.color
+        markers.append(Marker(header=_header(mk.header), ns=mk.ns, id=mk.id, type=int(mk.type), action=Marker.ADD,
+                              pose=_pose(mk.pose), scale=Vector3(x=mk.scale[0], y=mk.scale[1], z=mk.scale[2]),
+                              color=ColorRGBA(r=r, g=g, b=b, a=a), text=mk.text,
+                              points=[Point(x=p[0], y=p[1], z=p[2]) for p in mk.points]))
+    return types[MarkerArray](markers=markers)
+
+
+def _diagnostic_array(types: dict, record: DiagnosticArray) -> object:
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    status = [DiagnosticStatus(level=bytes([int(s.level)]), name=s.name, message=s.message,
+                               hardware_id=s.hardware_id, values=[KeyValue(key=k, value=v) for k, v in s.values])
+              for s in record.status]
+    return types[DiagnosticArray](header=_header(record.header), status=status)
+
+
+_CONVERT: dict[type, Callable[[dict, object], object]] = {
+    PoseStamped: _pose_stamped, PoseArray: _pose_array, Path: _path, MarkerArray: _marker_array,
+    DiagnosticArray: _diagnostic_array}
