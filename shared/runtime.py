@@ -239,11 +239,12 @@ class ServiceContext:
         self._declared.append(entity)
         return entity
 
-    def subscribe(self, topic: Topic, name: str | None = None) -> None:
+    def subscribe(self, topic: Topic, name: str | None = None, every: bool = False) -> None:
         """Subscribe to ``topic`` (for every name, or only ``name``), keeping the latest message per key or every
-        one in order as the topic table says."""
+        one in order as the topic table says; ``every``: each one in order whatever the table says (a reader that
+        passes each on, as the ROS 2 bridge does mocap frames)."""
         key_expr = self.keys.every(topic) if name is None else self.keys.of(topic, name)
-        (self.subscribe_latest if topic.latest else self.subscribe_queued)(key_expr, topic.message)
+        (self.subscribe_latest if topic.latest and not every else self.subscribe_queued)(key_expr, topic.message)
 
     def subscribe_latest(self, key_expr: str, *types: type[m.Message]) -> None:
         """Keep only the newest sample per key matching ``key_expr``, which carries ``types``

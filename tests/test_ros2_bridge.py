@@ -47,7 +47,8 @@ def watched_flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Flight, di
     flight.env = ROS_ENV
     try:
         assert listener.stdout is not None and listener.stdin is not None
-        assert listener.stdout.readline().strip() == "listener ready"
+        assert listener.stdout.readline().strip() == "listener ready", listener.stderr.read() if listener.stderr \
+            else ""
         flight.start("--ros2", "--ros2-commands")
         flight.wait_for("sent start")
         time.sleep(LAND_AFTER_START_S)  # mid-course: the moment the lab's node lands the swarm, chosen

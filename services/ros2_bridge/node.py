@@ -47,7 +47,7 @@ class Ros2Node:
         assert ctx.scenario is not None
         self.ctx = ctx
         self.core = Ros2BridgeCore(ctx.scenario, pose_rate_hz)
-        ctx.subscribe_queued(ctx.keys.mocap_frames, m.MocapFrame)
+        ctx.subscribe(topics.MOCAP_FRAME, every=True)  # one PoseArray a frame: none may be skipped
         for topic in (topics.LEADER_STATE, topics.LEADER_PATH, topics.DRONE_STATUS, topics.DRONE_LINK,
                       topics.SETPOINT_BATCH, topics.DRONE_SETPOINT):
             ctx.subscribe(topic)

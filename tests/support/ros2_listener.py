@@ -5,7 +5,8 @@ script, not from the project's packages). It listens to ``/swarmpath/*`` as RViz
 
 It subscribes to ``poses`` and each drone's ``<id>/pose`` and to ``status`` at once, and to ``markers`` only
 ``--late-markers-after`` seconds after its first pose (a late RViz). Lines on stdin: ``land`` calls the
-``/swarmpath/land`` service (std_srvs/Trigger) and notes when; ``report`` writes what it saw to ``--report``
+``/swarmpath/land`` service (std_srvs/Trigger) and notes when, having looked at the graph first (the topics
+and services offered then); ``report`` writes what it saw to ``--report``
 (the topics and types in the graph, every PoseArray's stamp and positions, each drone's pose stamps, the
 markers a late subscriber got, the last diagnostics) and exits.
 """
@@ -52,6 +53,8 @@ class Listener(Node):
                                      lambda msg, d=drone: self.on_pose(d, msg), STREAM)
         self.create_subscription(DiagnosticArray, "/swarmpath/status", self.on_status, 10)
         self.land = self.create_client(Trigger, "/swarmpath/land")
+        self.offered_topics: dict[str, list[str]] = {}
+        self.offered_services: list[str] = []
         self.create_timer(0.1, self.maybe_subscribe_markers)
 
     def on_poses(self, msg: PoseArray) -> None:
@@ -82,7 +85,15 @@ class Listener(Node):
             self.markers["received"] += 1
             self.markers["namespaces"] = sorted({mk.ns for mk in msg.markers})
 
+    def look_at_graph(self) -> None:
+        """The topics and services under /swarmpath as the graph has them now (its publishers' too: mid-flight)."""
+        self.offered_topics = {name: types for name, types in self.get_topic_names_and_types()
+                               if name.startswith("/swarmpath")}
+        self.offered_services = sorted(name for name, _ in self.get_service_names_and_types()
+                                       if name.startswith("/swarmpath"))
+
     def call_land(self) -> dict:
+        self.look_at_graph()
         if not self.land.wait_for_service(timeout_sec=5.0):
             return {"called_ns": None, "success": False, "message": "no /swarmpath/land service"}
         called = time.time_ns()
@@ -95,11 +106,9 @@ class Listener(Node):
                 "message": result.message if result else "no answer"}
 
     def report(self) -> dict:
-        graph = {name: types for name, types in self.get_topic_names_and_types() if name.startswith("/swarmpath")}
-        services = sorted(name for name, _ in self.get_service_names_and_types() if name.startswith("/swarmpath"))
         with self.lock:
-            return {"topics": graph, "services": services, "frames": self.frames, "drone_stamps": self.drone_stamps,
-                    "markers": self.markers, "status": self.status}
+            return {"topics": self.offered_topics, "services": self.offered_services, "frames": self.frames,
+                    "drone_stamps": self.drone_stamps, "markers": self.markers, "status": self.status}
 
 
 def main() -> int:
