@@ -137,3 +137,74 @@ def test_the_lab_node_lands_the_swarm_through_the_land_service(watched_flight) -
     assert set(landing_at) == set(DRONES), landing_at
     assert all(0 <= t - land["called_ns"] < 1e9 for t in landing_at.values()), landing_at  # all at that call
     assert code in (0, 1), flight.log()[-3000:]  # the mission ends: landed before the goal
+
+
+class Ros2Mocap:
+    """tests/support/ros2_mocap_publisher.py on the flight's router: the simulator's truth as vrpn_mocap topics."""
+
+    def __init__(self, endpoint: str) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "tests.support.ros2_mocap_publisher", "--connect",
+                                      endpoint], cwd=ROOT, text=True, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, env={**os.environ, **ROS_ENV})
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline().strip()
+        assert line == "mocap publisher ready", self.proc.stderr.read() if self.proc.stderr else line
+
+    def silence(self, body: str) -> None:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(f"silence {body}\n")
+        self.proc.stdin.flush()
+        assert self.proc.stdout.readline().strip() == f"silenced {body}"
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            assert self.proc.stdin is not None
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def fly_on_ros2_poses(tmp_path, scenario, silence: str | None = None) -> tuple[Flight, int, dict | None]:
+    flight = Flight(scenario, tmp_path / "ros2-mocap.mcap")
+    flight.env = ROS_ENV
+    held: dict[str, Ros2Mocap] = {}
+    flight.before_run = lambda endpoint: held.update(mocap=Ros2Mocap(endpoint))
+    try:
+        flight.start("--mocap", "ros2")
+        if silence:
+            flight.wait_for("sent start")
+            time.sleep(2.0)  # mid-course: the moment the body's topic goes silent, chosen
+            held["mocap"].silence(silence)
+        code, summary = flight.finish()
+    finally:
+        flight.stop()
+        if "mocap" in held:
+            held["mocap"].stop()
+    return flight, code, summary
+
+
+def test_the_gate_flies_to_its_goal_on_poses_from_a_labs_ros2_motion_capture_alone(tmp_path) -> None:
+    flight, code, summary = fly_on_ros2_poses(tmp_path, GATE)
+    log = flight.log()
+    assert code == 0 and summary is not None and summary["reached_goal"], log[-3000:]
+    assert not any(summary["safety_events"].values()), summary["safety_events"]
+    sources = {m.decode(m.MocapStatus, r.data).source for r in read_records(flight.record)
+               if r.topic.endswith("/status") and "/mocap/" in r.topic}
+    assert sources == {"ros2"}, sources  # no other pose source ran
+
+
+def test_a_body_whose_ros2_topic_goes_silent_vanishes_and_its_drone_lands(tmp_path) -> None:
+    from tests.support.courses import short_course
+
+    flight, code, summary = fly_on_ros2_poses(tmp_path, short_course(tmp_path), silence="cf4")
+    assert code == 4 and summary is not None, flight.log()[-3000:]  # degraded: the mocap watchdog landed cf4
+    reasons = [e["reason"] for e in summary["safety_events"]["cf4"]]
+    assert any(r.startswith("mocap lost for") and r.endswith("landing") for r in reasons), reasons
+    assert not any(summary["safety_events"][d] for d in ("cf1", "cf2", "cf3")), summary["safety_events"]
+    states = [dict(zip(s.bodies, s.states, strict=True)).get("cf4") for s in
+              (m.decode(m.MocapStatus, r.data) for r in read_records(flight.record)
+               if r.topic.endswith("/status") and "/mocap/" in r.topic)]
+    assert "tracked" in states and states[-1] == "vanished", states[-5:]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+from shared.ros2 import discovery_range, ros2_missing
 from shared.runtime import run_service, service_parser
 
 
@@ -21,15 +22,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not 0.1 <= args.pose_rate <= 1000.0:
         parser.error("--pose-rate must be within 0.1..1000 Hz")
-    from services.ros2_bridge.rclpy_adapter import rclpy_missing
-
-    if (missing := rclpy_missing()) is not None:
+    if (missing := ros2_missing()) is not None:
         print(f"swarmpath-ros2: {missing}", file=sys.stderr)
         return 2
 
     def make(ctx):
         from services.ros2_bridge.node import Ros2Node
-        from services.ros2_bridge.rclpy_adapter import RclpyPort, discovery_range
+        from services.ros2_bridge.rclpy_adapter import RclpyPort
 
         ctx.log.info("%s; commands from ROS 2 %s", discovery_range(args.ros2_network),
                      "on (/swarmpath/takeoff, start, land, estop)" if args.ros2_commands else "off")

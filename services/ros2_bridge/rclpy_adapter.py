@@ -2,13 +2,11 @@
 QoS of :data:`~services.ros2_bridge.mapping.TOPICS`, and the ``std_srvs/Trigger`` command services. The only
 module of the bridge that imports rclpy.
 
-DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless the user set that
-variable or asked for the network: Fast DDS would otherwise multicast on every interface.
+Where DDS discovery may reach is shared/ros2.py's to say (set before this port starts).
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 
 from services.ros2_bridge.core import Out
@@ -29,33 +27,6 @@ from services.ros2_bridge.mapping import (
     ros_time,
     topic_name,
 )
-
-DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
-INSTALL_HINT = "pip install 'swarmpath[ros2]' (rclpy and the standard messages of ROS 2 Jazzy)"
-
-
-def rclpy_missing() -> str | None:
-    """Why rclpy cannot be used here (None: it can): what to install."""
-    try:
-        import rclpy  # noqa: F401
-        from diagnostic_msgs.msg import DiagnosticArray as _D  # noqa: F401
-        from geometry_msgs.msg import PoseArray as _P  # noqa: F401
-        from nav_msgs.msg import Path as _N  # noqa: F401
-        from std_srvs.srv import Trigger as _T  # noqa: F401
-        from visualization_msgs.msg import MarkerArray as _M  # noqa: F401
-    except ImportError as exc:
-        return f"ROS 2 is not installed ({exc.name or exc}): {INSTALL_HINT}"
-    return None
-
-
-def discovery_range(network: bool) -> str:
-    """Set DDS discovery to loopback unless the user chose (the variable set, or ``network``); says which."""
-    if DISCOVERY_ENV in os.environ:
-        return f"DDS discovery {os.environ[DISCOVERY_ENV]} (as {DISCOVERY_ENV} says)"
-    if network:
-        return "DDS discovery on the network (ROS 2's default: the subnet), as --ros2-network asks"
-    os.environ[DISCOVERY_ENV] = "LOCALHOST"
-    return f"DDS discovery on this machine only ({DISCOVERY_ENV}=LOCALHOST; --ros2-network to reach others)"
 
 
 class RclpyPort:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import importlib.util
 import json
 import logging
 import os
@@ -28,6 +27,7 @@ import numpy as np
 import zenoh
 
 from services.mocap_bridge.motioncapture_source import TYPES
+from services.mocap_bridge.ros2_source import DEFAULT_PATTERN as ROS2_POSE_PATTERN
 from services.radio_bridge.core import STOP_LANDING_TIMEOUT_S
 from services.radio_bridge.crazyflies import FleetError, load_fleet
 from services.radio_bridge.registry import BACKENDS
@@ -39,6 +39,7 @@ from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
 from shared.realtime import SAID_ENV, realtime_problem
+from shared.ros2 import ros2_missing
 from shared.runtime import Mailbox, add_realtime_arg
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
@@ -102,9 +103,13 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=sorted(BACKENDS), default="sim",
                         help="drones: simulated, or real Crazyflies through cflib (default %(default)s)")
     parser.add_argument("--crazyflies", metavar="FILE.yaml", help="the fleet file, with --backend cflib")
-    parser.add_argument("--mocap", choices=("sim", *TYPES),
-                        help="pose source: the simulator's truth, or a motion-capture system (default: sim with "
-                             "--backend sim; real drones need a system named)")
+    parser.add_argument("--mocap", choices=("sim", "ros2", *TYPES),
+                        help="pose source: the simulator's truth, a lab's ROS 2 motion capture (a PoseStamped topic "
+                             "per body, --mocap-topic), or a motion-capture system (default: sim with --backend sim; "
+                             "real drones need a system named)")
+    parser.add_argument("--mocap-topic", default=ROS2_POSE_PATTERN, metavar="PATTERN",
+                        help="with --mocap ros2: each body's geometry_msgs/PoseStamped topic, {id} its name "
+                             "(default %(default)s, as vrpn_mocap names them)")
     parser.add_argument("--mocap-host", metavar="HOST", help="the motion-capture server, with --mocap TYPE")
     parser.add_argument("--external", metavar="SERVICE[,SERVICE]",
                         help=f"services running on other machines ({', '.join(EXTERNAL_SERVICES)}): not started, "
@@ -389,6 +394,9 @@ class Mission:
     def _mocap_args(self) -> list[str]:
         if self.args.mocap in (None, "sim"):
             return ["--source", "sim"]
+        if self.args.mocap == "ros2":
+            return ["--source", "ros2", "--mocap-option", f"pattern={self.args.mocap_topic}",
+                    *(["--mocap-option", "network=1"] if self.args.ros2_network else [])]
         return ["--source", "motioncapture", "--type", self.args.mocap,
                 *(["--hostname", self.args.mocap_host] if self.args.mocap_host else [])]
 
@@ -510,13 +518,17 @@ def refusal(args: argparse.Namespace) -> str | None:
         problem = role_files_problem(Path(args.secure), SERVICE_ROLES if args.connect else ("router", *SERVICE_ROLES))
         if problem:
             return f"--secure: {problem}"
-    if (args.ros2_commands or args.ros2_network) and not args.ros2:
-        return "--ros2-commands and --ros2-network need --ros2"
+    if args.ros2_commands and not args.ros2:
+        return "--ros2-commands needs --ros2"
+    if args.ros2_network and not (args.ros2 or args.mocap == "ros2"):
+        return "--ros2-network needs --ros2 or --mocap ros2"
+    if args.mocap == "ros2" and (missing := ros2_missing()) is not None:
+        return f"--mocap ros2: {missing}"
     if args.ros2:
         if args.secure:
             return "--ros2 is not available with --secure yet (the ROS 2 bridge has no role in the access rules)"
-        if importlib.util.find_spec("rclpy") is None:
-            return "--ros2 needs ROS 2: pip install 'swarmpath[ros2]' (rclpy and the standard messages of Jazzy)"
+        if (missing := ros2_missing()) is not None:
+            return f"--ros2: {missing}"
     if args.record and Path(args.record).exists():
         return f"--record {args.record} exists; recordings are never overwritten"
     return None
