@@ -15,6 +15,8 @@ import zstandard
 from mcap.records import Channel, Chunk, Message, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from shared import messages as m
+from shared.keys import Keys
 from shared.scenario import Scenario, scenario_from_text
 
 log = logging.getLogger("swarmpath.recording")
@@ -96,6 +98,20 @@ def read_records(path: str | Path) -> Iterator[Record]:
 
 SCENARIO_METADATA = "swarmpath.scenario"
 """MCAP metadata record holding the scenario a recording flew: {"name", "yaml", "namespace"}."""
+
+
+def decoded_records(path: str | Path, keys: Keys) -> Iterator[tuple[Record, m.Message]]:
+    """Each record of a contract topic (``keys``' namespace) in file order, with its message decoded; a record
+    that does not decode (a foreign or damaged one) is skipped."""
+    for rec in read_records(path):
+        cls = keys.message_type(rec.topic)
+        if cls is None:
+            continue
+        try:
+            msg = m.decode(cls, rec.data)
+        except m.DecodeError:
+            continue
+        yield rec, msg
 
 
 def scenario_metadata(scenario_source: str, namespace: str) -> dict[str, dict[str, str]]:

@@ -30,6 +30,7 @@ SERVICES = {
     "mocap": "services.mocap_bridge.__main__",
     "radio": "services.radio_bridge.__main__",
     "dashboard": "services.dashboard.__main__",
+    "ros2": "services.ros2_bridge.__main__",
 }
 
 # subcommand: (module, function adding its arguments, function running it, help)
@@ -44,6 +45,8 @@ COMMANDS = {
     "replay": ("swarmpath.analysis.replay", "add_replay_args", "replay", "publish a recording back onto Zenoh"),
     "export-foxglove": ("swarmpath.analysis.foxglove_export", "add_export_args", "export_foxglove",
                         "write a copy Foxglove shows as a 3D scene"),
+    "export-rosbag": ("swarmpath.analysis.rosbag_export", "add_export_rosbag_args", "export_rosbag",
+                      "write a rosbag2 bag (MCAP storage) with the live ROS 2 bridge's topics"),
     "forest": ("swarmpath.scenes.cli", "add_forest_args", "forest", "write a random pole-forest scenario"),
     "cmd": ("swarmpath.live.commands", "add_cmd_args", "send_command", "send a mission command"),
     "status": ("swarmpath.live.commands", "add_status_args", "show_status", "show every service's counters"),

@@ -61,7 +61,8 @@ def flies(item: pytest.Item) -> bool:
 BROWSER_FILES = {"test_dashboard_browser.py"}
 CAMPAIGN_FILES = {"test_campaign_faults.py", "test_campaign_hostile.py", "test_load.py", "test_scenes.py"}
 """Files of campaigns: many flights or many offline runs, each a short version of a ``make`` target's."""
-PROCESS_FIXTURES = {"router", "lab", "gate_flight", "flight", "flight_over_cflib", "radio_flight", "bus", "small_disk"}
+PROCESS_FIXTURES = {"router", "lab", "gate_flight", "flight", "flight_over_cflib", "radio_flight", "bus", "small_disk",
+                    "exported", "watched_flight"}
 PROCESS_WORDS = ("run_cli(", "subprocess", "Popen", "ProcessGroup", "sync_playwright", "run_runs(", "Pool(",
                  "MotionCaptureSource(", "mount")
 """What in a test's source (or a helper of its module that it calls) says it starts a process: a router, a

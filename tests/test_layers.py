@@ -80,7 +80,7 @@ def test_every_backend_and_source_the_registries_name_is_there_and_run_offers_th
     add_run_args(parser)
     choices = {a.dest: tuple(a.choices) for a in parser._actions if a.choices}
     assert set(choices["backend"]) == set(BACKENDS) and choices["model"] == MODELS
-    assert choices["mocap"] == ("sim", *TYPES)
+    assert choices["mocap"] == ("sim", "ros2", *TYPES) and {"sim", "ros2", "motioncapture"} == set(SOURCES)
 
 
 if __name__ == "__main__":

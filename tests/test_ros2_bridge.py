@@ -208,3 +208,21 @@ def test_a_body_whose_ros2_topic_goes_silent_vanishes_and_its_drone_lands(tmp_pa
               (m.decode(m.MocapStatus, r.data) for r in read_records(flight.record)
                if r.topic.endswith("/status") and "/mocap/" in r.topic)]
     assert "tracked" in states and states[-1] == "vanished", states[-5:]
+
+
+def test_the_flights_recording_exports_to_a_bag_with_what_ros2_saw_live(watched_flight, tmp_path) -> None:
+    """``export-rosbag`` of the live recording: its ``/swarmpath/poses`` are the frames the lab's node received."""
+    from tests.conftest import run_cli
+    from tests.test_rosbag_export import read_bag
+
+    flight, report, _, _ = watched_flight
+    result = run_cli("export-rosbag", str(flight.record), str(tmp_path / "bag"))
+    assert result.returncode == 0, result.stderr
+    _, messages = read_bag(tmp_path / "bag")
+    bagged = {msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec:
+              [(p.position.x, p.position.y, p.position.z) for p in msg.poses] for msg in messages["/swarmpath/poses"]}
+    # the bridge may publish before the dashboard records: the frames the node got while the recording ran
+    live = {stamp: positions for stamp, _, positions in report["frames"] if min(bagged) <= stamp <= max(bagged)}
+    shared = set(bagged) & set(live)
+    assert len(shared) >= MIN_DELIVERED * len(live) and len(live) > 500, (len(shared), len(live))
+    assert max(float(np.abs(np.array(bagged[s]) - np.array(live[s])).max()) for s in shared) < 1e-9

@@ -186,3 +186,25 @@ def test_the_shipped_rviz_config_shows_our_topics_with_their_own_qos() -> None:
         topic, qos = shown[topic_name(pattern)], qos_of(pattern)
         assert (topic["Reliability Policy"], topic["Durability Policy"], topic["Depth"]) == (
             words[qos.reliability], words[qos.durability], qos.depth), pattern
+
+
+def test_poses_written_straight_to_cdr_are_what_rclpy_reads_back() -> None:
+    pytest.importorskip("rclpy", reason="ROS 2 is an extra: make test installs it")
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from services.ros2_bridge import cdr
+    from services.ros2_bridge.mapping import Header, PoseStamped
+    from services.ros2_bridge.rclpy_adapter import message_types, to_ros_message
+
+    types = message_types()
+    for frame_id in ("world", "", "a", "abc", "a_frame_named_at_length"):  # every alignment of what follows
+        header = Header(T0 + 123_456_789, frame_id)
+        one = PoseStamped(header, ((1.0, -2.5, 0.3), (0.0, 0.1, 0.2, 0.97)))
+        expected = to_ros_message(types, one)
+        assert len(cdr.pose_stamped(one)) == len(serialize_message(expected))  # padding bytes are not defined
+        assert deserialize_message(cdr.pose_stamped(one), types[PoseStamped]) == expected
+        for count in (0, 1, 3):
+            many = PoseArray(header, tuple(((k, 2.0 * k, 0.5), (0.0, 0.0, 0.0, 1.0)) for k in range(count)))
+            expected = to_ros_message(types, many)
+            assert len(cdr.pose_array(many)) == len(serialize_message(expected))
+            assert deserialize_message(cdr.pose_array(many), types[PoseArray]) == expected

@@ -46,7 +46,7 @@ class RclpyPort:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._publishers: dict[str, object] = {}
-        self._types = _message_types()
+        self._types = message_types()
         if on_command is not None:
             from std_srvs.srv import Trigger
 
@@ -82,7 +82,7 @@ class RclpyPort:
                           else DurabilityPolicy.VOLATILE)
 
     def _message(self, record: object) -> object:
-        return _CONVERT[type(record)](self._types, record)
+        return to_ros_message(self._types, record)
 
 
 def _trigger(name: str, on_command: Callable[[str], str]) -> Callable[[object, object], object]:
@@ -93,7 +93,7 @@ def _trigger(name: str, on_command: Callable[[str], str]) -> Callable[[object, o
     return serve
 
 
-def _message_types() -> dict[type, type]:
+def message_types() -> dict[type, type]:
     from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
     from geometry_msgs.msg import PoseArray as RosPoseArray
     from geometry_msgs.msg import PoseStamped as RosPoseStamped
@@ -159,3 +159,8 @@ def _diagnostic_array(types: dict, record: DiagnosticArray) -> object:
 _CONVERT: dict[type, Callable[[dict, object], object]] = {
     PoseStamped: _pose_stamped, PoseArray: _pose_array, Path: _path, MarkerArray: _marker_array,
     DiagnosticArray: _diagnostic_array}
+
+
+def to_ros_message(types: dict[type, type], record: object) -> object:
+    """The ROS 2 message of one of the core's records (``types``: :func:`message_types`)."""
+    return _CONVERT[type(record)](types, record)

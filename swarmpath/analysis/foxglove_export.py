@@ -19,7 +19,7 @@ from typing import Any
 
 from shared import messages as m
 from shared.keys import Keys
-from shared.mcap_reader import RecordingError, read_records
+from shared.mcap_reader import RecordingError, decoded_records
 from shared.scenario import Scenario, ScenarioError
 from shared.units import NS_PER_S
 from swarmpath.analysis.report import scenario_of
@@ -131,14 +131,7 @@ def export(src: Path, dst: Path, scenario_file: str | None = None) -> int:
     with foxglove.open_mcap(str(dst), allow_overwrite=True):
         scene = ch.SceneUpdateChannel("/scene")
         pose_channels = {d: ch.PoseInFrameChannel(f"/drone/{d}/pose") for d in view.drones}
-        for rec in read_records(src):
-            cls = keys.message_type(rec.topic)
-            if cls is None:
-                continue
-            try:
-                msg = m.decode(cls, rec.data)
-            except m.DecodeError:
-                continue
+        for rec, msg in decoded_records(src, keys):
             parsed = keys.drone_topic(rec.topic)
             for drone_id, pose in view.take(msg, parsed[0] if parsed else None):
                 pose_channels[drone_id].log(fm.PoseInFrame(timestamp=_timestamp(fm, pose.stamp_ns), frame_id="world",

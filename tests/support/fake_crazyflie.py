@@ -494,7 +494,7 @@ class FakeFleet:
                              "final_state": self.sim.state(self.sim.index[d.drone_id])} for d in self.drones}
 
 
-def _above_the_services() -> None:
+def above_the_services() -> None:
     """This process and every thread it starts later (the air's, Zenoh's) at :data:`AIR_PRIORITY`, if permitted;
     else says so (the rates the drones get then measure this process's wait for a core, not the radio's)."""
     try:
@@ -527,7 +527,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.air:  # the air answers each packet as a radio would, at once: hand the GIL over in 0.2 ms, not 5
         sys.setswitchinterval(AIR_SWITCH_INTERVAL_S)
-        _above_the_services()
+        above_the_services()
     fleet = FakeFleet(args.scenario, [int(p) for p in args.ports.split(",") if p], args.namespace,
                       [float(v) for v in args.battery.split(",") if v], args.brushless, args.refuse_arming,
                       [u for u in args.uris.split(",") if u] if args.air else None, Firmware.from_args(args))

@@ -5,6 +5,10 @@ message.
 
     python -m tests.support.ros2_mocap_publisher --connect ROUTER [--namespace swarm]
 
+It runs above the services (SCHED_FIFO, as the fake Crazyflies do): it stands for a mocap system on a machine
+of its own. At normal priority beside a flight in the real-time class, its poses came in bursts and the bridge
+saw every body vanish and come back.
+
 Lines on stdin: ``silence ID`` stops that body's topic (a marker knocked off, a body out of view). Prints
 ``mocap publisher ready`` once its publishers exist.
 """
@@ -23,6 +27,7 @@ from rclpy.node import Node
 from shared import messages as m
 from shared.keys import Keys
 from shared.zenoh_config import zenoh_config
+from tests.support.fake_crazyflie import above_the_services
 
 
 def main() -> int:
@@ -30,6 +35,7 @@ def main() -> int:
     parser.add_argument("--connect", required=True)
     parser.add_argument("--namespace", default="swarm")
     args = parser.parse_args()
+    above_the_services()  # before rclpy's and Zenoh's threads exist: they inherit it
     rclpy.init()
     node = Node("vrpn_mocap_stand_in")
     publishers: dict[str, object] = {}
