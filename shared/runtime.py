@@ -239,12 +239,15 @@ class ServiceContext:
         self._declared.append(entity)
         return entity
 
-    def subscribe(self, topic: Topic, name: str | None = None, every: bool = False) -> None:
+    def subscribe(self, topic: Topic, name: str | None = None, keep: str | None = None) -> None:
         """Subscribe to ``topic`` (for every name, or only ``name``), keeping the latest message per key or every
-        one in order as the topic table says; ``every``: each one in order whatever the table says (a reader that
-        passes each on, as the ROS 2 bridge does mocap frames)."""
+        one in order as the topic table says, or as ``keep`` (``latest``, ``every``) says for a reader that needs
+        otherwise (the ROS 2 bridge passes on each mocap frame, and shows only the leader's latest state)."""
+        if keep not in (None, "latest", "every"):
+            raise ValueError(f"keep={keep!r}: latest or every")
         key_expr = self.keys.every(topic) if name is None else self.keys.of(topic, name)
-        (self.subscribe_latest if topic.latest and not every else self.subscribe_queued)(key_expr, topic.message)
+        latest = topic.latest if keep is None else keep == "latest"
+        (self.subscribe_latest if latest else self.subscribe_queued)(key_expr, topic.message)
 
     def subscribe_latest(self, key_expr: str, *types: type[m.Message]) -> None:
         """Keep only the newest sample per key matching ``key_expr``, which carries ``types``

@@ -19,7 +19,7 @@ from services.ros2_bridge.mapping import (
     ros_time,
     topic_name,
 )
-from services.ros2_bridge.node import Ros2Node
+from services.ros2_bridge.node import SPIN_EVERY, Ros2Node
 from shared import messages as m
 from shared.units import NS_PER_S
 from tests.conftest import gate_scenario
@@ -139,6 +139,9 @@ class ListPort:
     def publish(self, out: Out) -> None:
         self.sent.append(out)
 
+    def wants(self, pattern: str) -> bool:
+        return True
+
     def spin(self) -> None:
         pass
 
@@ -164,7 +167,8 @@ def test_the_node_publishes_every_frame_and_relays_a_ros2_call_as_a_command_only
     port = ports[0]
     assert sum(o.topic == "poses" for o in port.sent) == 3 and ctx.counters.bad_inputs == 1
     assert port.on_command("land") == "land sent to every drone"
-    node.tick(T0 + 1)
+    for k in range(SPIN_EVERY):  # calls are served every SPIN_EVERY loops
+        node.tick(T0 + 1 + k)
     [cmd] = bus.messages(ctx.keys.cmd, m.Command)
     assert cmd.command == "land" and cmd.drones == ()
     quiet_ctx, _ = fake_context("ros2", sc)

@@ -32,7 +32,12 @@ def main(argv: list[str] | None = None) -> int:
 
         ctx.log.info("%s; commands from ROS 2 %s", discovery_range(args.ros2_network),
                      "on (/swarmpath/takeoff, start, land, estop)" if args.ros2_commands else "off")
-        return Ros2Node(ctx, lambda on_command: RclpyPort(on_command), args.pose_rate, args.ros2_commands)
+        def port(on_command):
+            made = RclpyPort(on_command)
+            made.declare(ctx.scenario.drone_ids)
+            return made
+
+        return Ros2Node(ctx, port, args.pose_rate, args.ros2_commands)
 
     return run_service("ros2", args, make)
 

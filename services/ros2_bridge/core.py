@@ -98,16 +98,20 @@ class Ros2BridgeCore:
     # ---- from the bus ----
 
     def frame(self, frame: m.MocapFrame) -> list[Out]:
-        """A mocap frame: one PoseArray of its drones in the scenario's order, and each drone's pose when due."""
+        """A mocap frame: one PoseArray of its drones in the scenario's order, and, when due, each drone's own pose
+        (one schedule for the frames: their drones share a stamp)."""
         header = Header(frame.stamp_ns)
         rows = sorted((self.order[d], k) for k, d in enumerate(frame.ids) if d in self.order)
-        poses = tuple(_pose(frame.positions[k], frame.orientations[k]) for _, k in rows)
-        out = [Out("poses", PoseArray(header, poses))]
-        for (_, k), pose in zip(rows, poses, strict=True):
+        taken = [k for _, k in rows]
+        positions, orientations = frame.positions[taken].tolist(), frame.orientations[taken].tolist()
+        poses = tuple((tuple(p), tuple(q)) for p, q in zip(positions, orientations, strict=True))
+        out = [Out("poses", PoseArray(header, poses))]  # type: ignore[arg-type]
+        due = self.thin.due("poses", frame.stamp_ns)
+        for k, pose in zip(taken, poses, strict=True):
             drone = frame.ids[k]
-            self.positions[drone] = pose
-            if self.thin.due(f"pose/{drone}", frame.stamp_ns):
-                out.append(Out("{id}/pose", PoseStamped(header, pose), drone))
+            self.positions[drone] = pose  # type: ignore[assignment]
+            if due:
+                out.append(Out("{id}/pose", PoseStamped(header, pose), drone))  # type: ignore[arg-type]
         return out
 
     def leader_state(self, state: m.LeaderState) -> list[Out]:
@@ -120,11 +124,14 @@ class Ros2BridgeCore:
         header = Header(path.stamp_ns)
         return [Out("leader/path", Path(header, tuple(PoseStamped(header, _pose(p)) for p in path.points)))]
 
-    def setpoints(self, stamp_ns: int, ids: tuple[str, ...], positions: np.ndarray) -> list[Out]:
-        """A follower's setpoints (a batch, or one drone's): each drone's when due."""
+    def setpoints(self, stamp_ns: int, ids: tuple[str, ...], positions: np.ndarray, source: str = "") -> list[Out]:
+        """A follower's setpoints (a batch, or one drone's; ``source``: where they came from, each on its own
+        schedule): each drone's when due."""
+        if not self.thin.due(f"setpoints/{source}", stamp_ns):
+            return []
         header = Header(stamp_ns)
-        return [Out("{id}/setpoint", PoseStamped(header, _pose(positions[k])), d) for k, d in enumerate(ids)
-                if d in self.order and self.thin.due(f"setpoint/{d}", stamp_ns)]
+        return [Out("{id}/setpoint", PoseStamped(header, _pose(p)), d)
+                for d, p in zip(ids, positions.tolist(), strict=True) if d in self.order]
 
     def link(self, drone_id: str, link: m.Link) -> None:
         now = (str(link.kind), link.target)

@@ -3,7 +3,8 @@ records out to ROS 2 through a port (:class:`~services.ros2_bridge.rclpy_adapter
 calls out on ``{ns}/cmd``, with ``--ros2-commands`` only.
 
 Every input is decoded and validated as every service's is (a bad one is dropped and counted); mocap frames are
-taken every one in order (one PoseArray a frame), the rest the latest per key.
+taken every one in order (one PoseArray a frame), the rest the latest per key (the leader's state too: ROS 2
+shows where it is, not each phase change).
 """
 
 from __future__ import annotations
@@ -21,14 +22,19 @@ from shared.clock import wall_ns
 from shared.presence import Presence
 from shared.runtime import RateLoop, ServiceContext
 
-RATE_HZ = 200.0
-"""The bridge's loop: twice the mocap rate, so every frame goes out within 5 ms of its arrival."""
+RATE_HZ = 100.0
+"""The bridge's loop: the mocap rate (frames are queued: every one goes out, within 10 ms of its arrival)."""
+SPIN_EVERY = 5
+"""ROS 2's command calls are served every this many loops (20 Hz: a person's call needs no more)."""
 
 
 class RosPort(Protocol):
     """Where the records go (rclpy's DDS, or a test's list)."""
 
     def publish(self, out: Out) -> None: ...
+
+    def wants(self, pattern: str) -> bool:
+        """Whether anything reads a topic of ``pattern`` (mapping.TOPICS) now."""
 
     def spin(self) -> None: ...
 
@@ -47,13 +53,16 @@ class Ros2Node:
         assert ctx.scenario is not None
         self.ctx = ctx
         self.core = Ros2BridgeCore(ctx.scenario, pose_rate_hz)
-        ctx.subscribe(topics.MOCAP_FRAME, every=True)  # one PoseArray a frame: none may be skipped
-        for topic in (topics.LEADER_STATE, topics.LEADER_PATH, topics.DRONE_STATUS, topics.DRONE_LINK,
-                      topics.SETPOINT_BATCH, topics.DRONE_SETPOINT):
+        ctx.subscribe(topics.MOCAP_FRAME, keep="every")  # one PoseArray a frame: none may be skipped
+        for topic in (topics.LEADER_PATH, topics.DRONE_STATUS, topics.DRONE_LINK, topics.SETPOINT_BATCH,
+                      topics.DRONE_SETPOINT):
             ctx.subscribe(topic)
+        # the leader's state is queued for those who act on each phase change; ROS 2 shows where it is now
+        ctx.subscribe(topics.LEADER_STATE, keep="latest")
         self.presence = Presence(ctx.session, ctx.keys.alive_all)
         self.command_out = ctx.outlet(ctx.keys.cmd) if commands else None
         self._commands: list[str] = []
+        self._ticks = 0
         self._lock = threading.Lock()
         self.port = make_port(self._on_command if commands else None)
 
@@ -71,17 +80,20 @@ class Ros2Node:
             msg = self.ctx.decode(cls, payload, key) if cls is not None else None
             if isinstance(msg, m.MocapFrame):
                 out += self.core.frame(msg)
-            elif isinstance(msg, m.LeaderState):
-                out += self.core.leader_state(msg)
+        setpoints_read = self.port.wants("{id}/setpoint")
         for key, payload in latest.items():
             cls = self.ctx.keys.message_type(key)
+            if cls in (m.SetpointBatch, m.Setpoint) and not setpoints_read:
+                continue  # 50 drones' batch 100 times a second, decoded for nobody
             msg = self.ctx.decode(cls, payload, key) if cls is not None else None
             if isinstance(msg, m.LeaderPath):
                 out += self.core.leader_path(msg)
-            elif isinstance(msg, m.SetpointBatch):
-                out += self.core.setpoints(msg.stamp_ns, msg.ids, msg.positions)
+            elif isinstance(msg, m.LeaderState):
+                out += self.core.leader_state(msg)
+            elif isinstance(msg, m.SetpointBatch):  # (not decoded while no one reads setpoints: see below)
+                out += self.core.setpoints(msg.stamp_ns, msg.ids, msg.positions, key)
             elif isinstance(msg, m.Setpoint):
-                out += self.core.setpoints(msg.stamp_ns, (self.ctx.keys.name_in(key),), np.array([msg.position]))
+                out += self.core.setpoints(msg.stamp_ns, (self.ctx.keys.name_in(key),), np.array([msg.position]), key)
             elif isinstance(msg, m.DroneStatus):
                 self.core.status(self.ctx.keys.name_in(key), msg)
             elif isinstance(msg, m.Link):
@@ -104,8 +116,10 @@ class Ros2Node:
         for record in out:
             self.port.publish(record)
         self.ctx.counters.msgs_out += len(out)
-        self.port.spin()
-        self._send_commands()
+        self._ticks += 1
+        if self._ticks % SPIN_EVERY == 0:
+            self.port.spin()
+            self._send_commands()
 
     def run(self) -> None:
         loop = RateLoop(RATE_HZ, self.ctx)

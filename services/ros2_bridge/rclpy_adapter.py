@@ -2,17 +2,23 @@
 QoS of :data:`~services.ros2_bridge.mapping.TOPICS`, and the ``std_srvs/Trigger`` command services. The only
 module of the bridge that imports rclpy.
 
-Where DDS discovery may reach is shared/ros2.py's to say (set before this port starts).
+A stream (best effort, volatile) goes out only while something subscribes to it, as image_transport does: 50
+drones' pose and setpoint topics cost 3000 publishes a second whether anyone reads them or not. Latched topics
+(markers, path) always go out. Where DDS discovery may reach is shared/ros2.py's to say (set before this port
+starts).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
+from services.ros2_bridge.cdr import SERIALISERS
 from services.ros2_bridge.core import Out
 from services.ros2_bridge.mapping import (
     COMMAND_SERVICES,
     NAMESPACE,
+    TOPICS,
     DiagnosticArray,
     Durability,
     Header,
@@ -27,6 +33,9 @@ from services.ros2_bridge.mapping import (
     ros_time,
     topic_name,
 )
+
+LISTENERS_CHECKED_S = 0.5
+"""How often each stream asks DDS whether anyone subscribes [s]: a new subscriber waits at most this long."""
 
 
 class RclpyPort:
@@ -46,25 +55,60 @@ class RclpyPort:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._publishers: dict[str, object] = {}
+        self._listeners: dict[str, tuple[float, bool]] = {}
+        self._patterns: dict[str, list[str]] = {}
         self._types = message_types()
+        self.serves_commands = on_command is not None
         if on_command is not None:
             from std_srvs.srv import Trigger
 
             for name in COMMAND_SERVICES:
                 self.node.create_service(Trigger, f"{NAMESPACE}/{name}", _trigger(name, on_command))
 
-    def publish(self, out: Out) -> None:
-        name = topic_name(out.topic, out.drone_id)
+    def declare(self, drone_ids: tuple[str, ...]) -> None:
+        """Every topic of :data:`TOPICS` for these drones, at once: the graph lists them from the start, and
+        :meth:`wants` can tell whether anyone subscribes before anything was sent."""
+        for t in TOPICS:
+            for drone in drone_ids if "{id}" in t.name else ("",):
+                self._publisher(t.name, topic_name(t.name, drone))
+
+    def _publisher(self, pattern: str, name: str) -> object:
         publisher = self._publishers.get(name)
         if publisher is None:
-            msg_type = self._types[type(out.record)]
-            publisher = self.node.create_publisher(msg_type, name, self._qos(qos_of(out.topic)))
+            msg_type = self._types[next(k for k, v in RECORD_TYPES.items() if v == _type_of(pattern))]
+            publisher = self.node.create_publisher(msg_type, name, self._qos(qos_of(pattern)))
             self._publishers[name] = publisher
-        publisher.publish(self._message(out.record))  # type: ignore[attr-defined]
+            self._patterns.setdefault(pattern, []).append(name)
+        return publisher
+
+    def wants(self, pattern: str) -> bool:
+        """Whether anything subscribes to a topic of ``pattern`` (a latched one is always wanted)."""
+        if qos_of(pattern).durability != Durability.VOLATILE:
+            return True
+        return any(self._listened(name, self._publishers[name]) for name in self._patterns.get(pattern, ()))
+
+    def publish(self, out: Out) -> None:
+        name = topic_name(out.topic, out.drone_id)
+        publisher = self._publisher(out.topic, name)
+        qos = qos_of(out.topic)
+        if qos.durability == Durability.VOLATILE and not self._listened(name, publisher):
+            return  # a stream nobody reads costs nothing (a latched topic is kept for whoever joins later)
+        direct = SERIALISERS.get(type(out.record))  # poses as CDR bytes: no Python message objects to build
+        publisher.publish(direct(out.record) if direct else self._message(out.record))  # type: ignore[attr-defined]
+
+    def _listened(self, name: str, publisher: object) -> bool:
+        """Whether ``name`` has a subscriber, as DDS matched it at most ``LISTENERS_CHECKED_S`` ago."""
+        now = time.monotonic()
+        checked = self._listeners.get(name)
+        if checked is None or now - checked[0] > LISTENERS_CHECKED_S:
+            checked = (now, publisher.get_subscription_count() > 0)  # type: ignore[attr-defined]
+            self._listeners[name] = checked
+        return checked[1]
 
     def spin(self) -> None:
-        """Serve what has arrived (command calls), without waiting."""
-        self.executor.spin_once(timeout_sec=0)
+        """Serve what has arrived (command calls), without waiting; nothing to serve without command services."""
+        if self.serves_commands:
+            self.executor.spin_once(timeout_sec=0)
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -91,6 +135,16 @@ def _trigger(name: str, on_command: Callable[[str], str]) -> Callable[[object, o
         response.success = True  # type: ignore[attr-defined]
         return response
     return serve
+
+
+RECORD_TYPES = {PoseStamped: "geometry_msgs/msg/PoseStamped", PoseArray: "geometry_msgs/msg/PoseArray",
+                Path: "nav_msgs/msg/Path", MarkerArray: "visualization_msgs/msg/MarkerArray",
+                DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray"}
+"""Each record's ROS 2 type, as the topic table names it."""
+
+
+def _type_of(pattern: str) -> str:
+    return next(t.type for t in TOPICS if t.name == pattern)
 
 
 def message_types() -> dict[type, type]:

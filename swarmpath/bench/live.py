@@ -183,7 +183,7 @@ class _Measurement:
         if self.page is not None:
             self.page.measure()
         services = sorted({tuple(k.split("/")[-2:]) for k in self.mission.expected})  # (service, instance)
-        self.measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard")]
+        self.measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard", "ros2")]
 
     def _finish(self, now_s: float, session: zenoh.Session, watch: MissionWatch) -> None:
         assert self.started_s is not None
@@ -203,9 +203,10 @@ class _Measurement:
             self.page = None
 
 
-def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0) -> SizeResult:
+def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0,
+                 ros2: bool = False) -> SizeResult:
     """Fly ``drones`` for ``seconds`` on the live stack (``swarmpath run``'s mission sequence, cut short once
-    measured) and measure it."""
+    measured) and measure it; with ``ros2``, the ROS 2 bridge too (``run --ros2``)."""
     path = workdir / f"bench-{drones}.yaml"
     path.write_text(yaml.safe_dump(bench_scenario(drones, seconds)))
     scenario: Scenario = load_scenario(path)
@@ -214,7 +215,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
     port = free_port()
     record = workdir / f"bench-{drones}-{int(dashboard)}.mcap"
     args = parser.parse_args([str(path), "--log-level", "WARNING", "--json", "--drones-per-follower", str(per_follower),
-                              "--record", str(record), "--dashboard-port", str(port)])
+                              "--record", str(record), "--dashboard-port", str(port), *(["--ros2"] if ros2 else [])])
     mission = Mission(args, scenario, RunConsole(record.with_suffix(".log")), record)
     if not dashboard:
         mission.without = {"dashboard"}
@@ -380,6 +381,8 @@ def add_bench_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones-per-follower", type=int, default=0,
                         help="drones per follower process, as swarmpath run takes it (default: run's own choice)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.add_argument("--ros2", action="store_true", help="the ROS 2 bridge too (swarmpath run --ros2; needs "
+                                                            "swarmpath[ros2]): its CPU in the table as ros2")
 
 
 def bench(args: argparse.Namespace) -> int:
@@ -402,7 +405,8 @@ def bench(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="swarmpath-bench-") as tmp:
         for n in sizes:
             for dashboard in variants:
-                results.append(measure_size(n, args.seconds, dashboard, Path(tmp), args.drones_per_follower))
+                results.append(measure_size(n, args.seconds, dashboard, Path(tmp), args.drones_per_follower,
+                                            args.ros2))
                 if not args.json:
                     print(format_table(results[-1:], floor_s).splitlines()[-1], file=sys.stderr, flush=True)
     if args.json:
