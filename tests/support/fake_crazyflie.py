@@ -494,13 +494,14 @@ class FakeFleet:
                              "final_state": self.sim.state(self.sim.index[d.drone_id])} for d in self.drones}
 
 
-def above_the_services() -> None:
+def above_the_services(who: str = "fake crazyflies") -> None:
     """This process and every thread it starts later (the air's, Zenoh's) at :data:`AIR_PRIORITY`, if permitted;
-    else says so (the rates the drones get then measure this process's wait for a core, not the radio's)."""
+    else says so on stderr (the rates the drones get then measure this process's wait for a core, not the
+    radio's)."""
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(AIR_PRIORITY))
     except OSError as exc:
-        print(f"fake crazyflies: normal priority, below the services ({exc.strerror})", flush=True)
+        print(f"{who}: normal priority, below the services ({exc.strerror})", file=sys.stderr, flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,7 +35,7 @@ def main() -> int:
     parser.add_argument("--connect", required=True)
     parser.add_argument("--namespace", default="swarm")
     args = parser.parse_args()
-    above_the_services()  # before rclpy's and Zenoh's threads exist: they inherit it
+    above_the_services("ros2 mocap publisher")  # before rclpy's and Zenoh's threads exist: they inherit it
     rclpy.init()
     node = Node("vrpn_mocap_stand_in")
     publishers: dict[str, object] = {}
