@@ -181,6 +181,12 @@ def gate_path() -> Path:
     return GATE
 
 
+ROUTER_STOP_S = 10.0
+"""How long the test's router may take to close on SIGTERM [s]. It runs at normal priority beside a flight in the
+real-time class on the other worker, which can leave it a few percent of a core: it once took more than 3 s (a
+fresh-clone run, test_dashboard_hardening, 2026-12-24) and was killed, though it was closing as told."""
+
+
 @pytest.fixture
 def router() -> Iterator[str]:
     """A Zenoh router on a free loopback port, stopped after the test; yields its endpoint."""
@@ -192,7 +198,7 @@ def router() -> Iterator[str]:
         procs.wait_ready_line(child, 20)
         yield endpoint
     finally:
-        codes = procs.stop()
+        codes = procs.stop(timeout_s=ROUTER_STOP_S)
     assert codes == {"router": 0}, f"router did not exit cleanly on SIGTERM: {codes}"
 
 
