@@ -217,6 +217,11 @@ class Keys:
         prefix = self.ns + "/"
         return key[len(prefix):] if key.startswith(prefix) else None
 
+    def drone_in(self, key: str) -> str:
+        """The drone a ``{ns}/drone/{id}/{topic}`` key names, else empty."""
+        parsed = self.drone_topic(key)
+        return parsed[0] if parsed else ""
+
     def drone_topic(self, key: str) -> tuple[str, str] | None:
         """``(drone_id, topic)`` for a ``{ns}/drone/{id}/{topic}`` key, else None."""
         rel = self.relative(key)

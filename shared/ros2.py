@@ -8,6 +8,10 @@ import os
 
 DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 INSTALL_HINT = "pip install 'swarmpath[ros2]' (rclpy and the standard messages of ROS 2 Jazzy)"
+COMMANDS_HELP = ("offer /swarmpath/{takeoff,start,land,estop} (std_srvs/Trigger): anyone on the DDS domain may call "
+                 "them (DDS has no authentication unless SROS2 is set up)")
+NETWORK_HELP = f"DDS discovery beyond this machine (default: loopback, unless {DISCOVERY_ENV} is set)"
+"""The help of the flags every process that speaks ROS 2 shares (``run`` passes them on)."""
 NEEDED = ("rclpy", "geometry_msgs", "nav_msgs", "visualization_msgs", "diagnostic_msgs", "std_srvs")
 
 

@@ -154,7 +154,6 @@ class CflibBackend:
         found = []
         for link in up:
             link.protocol = int(link.cf.platform.get_protocol_version())
-            link.timeline.connected_s = link.timeline.connected_s or time.monotonic()
             here = firmware_problems(link, wanted[link.drone.id])
             link.problems = [p.line().partition(": ")[2] for p in here]
             found += here

@@ -46,6 +46,8 @@ PARAMS_CONFIRM_TIMEOUT_S = 10.0
 RESET_PARAM = "kalman.resetEstimation"
 TRIGGER_PARAMS = frozenset({RESET_PARAM})
 """Parameters the firmware clears once it has acted on them: their read-back is not compared."""
+ARMED_BIT = 1
+"""``supervisor.info`` bit: the drone is armed (bit 0: can be armed; bit 3: can fly)."""
 READ_BACK_SHOWN = 3
 """Parameters read back wrong that a problem names (the rest counted)."""
 LANDED = DroneState.LANDED
@@ -138,7 +140,7 @@ class Link:
     def armed(self) -> bool:
         if not self.has_supervisor:
             return True  # a firmware with no supervisor state to log has no arming either
-        return self.supervisor is not None and bool(self.supervisor >> 1 & 1)
+        return self.supervisor is not None and bool(self.supervisor >> ARMED_BIT & 1)
 
     def reading_age_s(self, now_s: float) -> float:
         """How old its last status reading is [s, monotonic now] (inf: none yet)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from shared.ros2 import discovery_range, ros2_missing
+from shared.ros2 import COMMANDS_HELP, NETWORK_HELP, discovery_range, ros2_missing
 from shared.runtime import run_service, service_parser
 
 
@@ -13,12 +13,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = service_parser("SwarmPath ROS 2 bridge", prog="swarmpath-ros2")
     parser.add_argument("--pose-rate", type=float, default=30.0, metavar="HZ",
                         help="each drone's own pose and setpoint topics, and the leader's [Hz] (default %(default)s)")
-    parser.add_argument("--ros2-commands", action="store_true",
-                        help="offer /swarmpath/{takeoff,start,land,estop} (std_srvs/Trigger): anyone on the DDS "
-                             "domain may call them (DDS has no authentication unless SROS2 is set up)")
-    parser.add_argument("--ros2-network", action="store_true",
-                        help="DDS discovery beyond this machine (default: loopback, unless "
-                             "ROS_AUTOMATIC_DISCOVERY_RANGE is set)")
+    parser.add_argument("--ros2-commands", action="store_true", help=COMMANDS_HELP)
+    parser.add_argument("--ros2-network", action="store_true", help=NETWORK_HELP)
     args = parser.parse_args(argv)
     if not 0.1 <= args.pose_rate <= 1000.0:
         parser.error("--pose-rate must be within 0.1..1000 Hz")

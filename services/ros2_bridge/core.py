@@ -97,6 +97,25 @@ class Ros2BridgeCore:
 
     # ---- from the bus ----
 
+    def take(self, msg: m.Message, key: str, name: str = "") -> list[Out]:
+        """What to publish for any message the bridge shows (live, or from a recording): ``key`` is where it came
+        from (each source of setpoints keeps its own schedule), ``name`` the drone its key names."""
+        if isinstance(msg, m.MocapFrame):
+            return self.frame(msg)
+        if isinstance(msg, m.LeaderState):
+            return self.leader_state(msg)
+        if isinstance(msg, m.LeaderPath):
+            return self.leader_path(msg)
+        if isinstance(msg, m.SetpointBatch):
+            return self.setpoints(msg.stamp_ns, msg.ids, msg.positions, key)
+        if isinstance(msg, m.Setpoint):
+            return self.setpoints(msg.stamp_ns, (name,), np.array([msg.position]), key)
+        if isinstance(msg, m.DroneStatus):
+            self.status(name, msg)
+        elif isinstance(msg, m.Link):
+            self.link(name, msg)
+        return []
+
     def frame(self, frame: m.MocapFrame) -> list[Out]:
         """A mocap frame: one PoseArray of its drones in the scenario's order, and, when due, each drone's own pose
         (one schedule for the frames: their drones share a stamp)."""

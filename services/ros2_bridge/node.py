@@ -13,8 +13,6 @@ import threading
 from collections.abc import Callable
 from typing import Protocol
 
-import numpy as np
-
 from services.ros2_bridge.core import Out, Ros2BridgeCore
 from shared import keys as topics
 from shared import messages as m
@@ -59,7 +57,9 @@ class Ros2Node:
             ctx.subscribe(topic)
         # the leader's state is queued for those who act on each phase change; ROS 2 shows where it is now
         ctx.subscribe(topics.LEADER_STATE, keep="latest")
-        self.presence = Presence(ctx.session, ctx.keys.alive_all)
+        self._presence_changed = threading.Event()
+        self._presence_changed.set()  # the first tick takes whoever is there
+        self.presence = Presence(ctx.session, ctx.keys.alive_all, on_change=self._presence_changed.set)
         self.command_out = ctx.outlet(ctx.keys.cmd) if commands else None
         self._commands: list[str] = []
         self._ticks = 0
@@ -74,30 +74,15 @@ class Ros2Node:
 
     def _inputs(self) -> list[Out]:
         latest, queued = self.ctx.mailbox.take()
-        out: list[Out] = []
-        for key, payload in queued:
-            cls = self.ctx.keys.message_type(key)
-            msg = self.ctx.decode(cls, payload, key) if cls is not None else None
-            if isinstance(msg, m.MocapFrame):
-                out += self.core.frame(msg)
         setpoints_read = self.port.wants("{id}/setpoint")
-        for key, payload in latest.items():
+        out: list[Out] = []
+        for key, payload in [*queued, *latest.items()]:  # the queued are mocap frames, each in order
             cls = self.ctx.keys.message_type(key)
-            if cls in (m.SetpointBatch, m.Setpoint) and not setpoints_read:
-                continue  # 50 drones' batch 100 times a second, decoded for nobody
-            msg = self.ctx.decode(cls, payload, key) if cls is not None else None
-            if isinstance(msg, m.LeaderPath):
-                out += self.core.leader_path(msg)
-            elif isinstance(msg, m.LeaderState):
-                out += self.core.leader_state(msg)
-            elif isinstance(msg, m.SetpointBatch):  # (not decoded while no one reads setpoints: see below)
-                out += self.core.setpoints(msg.stamp_ns, msg.ids, msg.positions, key)
-            elif isinstance(msg, m.Setpoint):
-                out += self.core.setpoints(msg.stamp_ns, (self.ctx.keys.name_in(key),), np.array([msg.position]), key)
-            elif isinstance(msg, m.DroneStatus):
-                self.core.status(self.ctx.keys.name_in(key), msg)
-            elif isinstance(msg, m.Link):
-                self.core.link(self.ctx.keys.name_in(key), msg)
+            if cls is None or (cls in (m.SetpointBatch, m.Setpoint) and not setpoints_read):
+                continue  # (50 drones' setpoints, 100 times a second, are not decoded for nobody)
+            msg = self.ctx.decode(cls, payload, key)
+            if msg is not None:
+                out += self.core.take(msg, key, self.ctx.keys.drone_in(key))
         return out
 
     def _send_commands(self) -> None:
@@ -110,8 +95,10 @@ class Ros2Node:
 
     def tick(self, now_ns: int) -> None:
         out = self._inputs()
-        self.core.presence({f"{s}/{i}" for k in self.presence.alive() if (parts := self.ctx.keys.alive_parts(k))
-                            for s, i in [parts]})
+        if self._presence_changed.is_set():  # a token came or went (Zenoh's callback only sets the flag)
+            self._presence_changed.clear()
+            self.core.presence({f"{s}/{i}" for k in self.presence.alive()
+                                if (parts := self.ctx.keys.alive_parts(k)) for s, i in [parts]})
         out += self.core.tick(now_ns)
         for record in out:
             self.port.publish(record)

@@ -13,6 +13,22 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
+from geometry_msgs.msg import PoseArray as RosPoseArray
+from geometry_msgs.msg import PoseStamped as RosPoseStamped
+from nav_msgs.msg import Path as RosPath
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import ColorRGBA
+from std_msgs.msg import Header as RosHeader
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker
+from visualization_msgs.msg import MarkerArray as RosMarkerArray
+
 from services.ros2_bridge.cdr import SERIALISERS
 from services.ros2_bridge.core import Out
 from services.ros2_bridge.mapping import (
@@ -44,11 +60,6 @@ class RclpyPort:
     thread: the caller's loop)."""
 
     def __init__(self, on_command: Callable[[str], str] | None = None, node_name: str = "swarmpath_bridge") -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-
-        self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = Node(node_name, context=self.context)
@@ -57,11 +68,10 @@ class RclpyPort:
         self._publishers: dict[str, object] = {}
         self._listeners: dict[str, tuple[float, bool]] = {}
         self._patterns: dict[str, list[str]] = {}
+        self._wanted: dict[str, tuple[float, bool]] = {}
         self._types = message_types()
         self.serves_commands = on_command is not None
         if on_command is not None:
-            from std_srvs.srv import Trigger
-
             for name in COMMAND_SERVICES:
                 self.node.create_service(Trigger, f"{NAMESPACE}/{name}", _trigger(name, on_command))
 
@@ -75,17 +85,24 @@ class RclpyPort:
     def _publisher(self, pattern: str, name: str) -> object:
         publisher = self._publishers.get(name)
         if publisher is None:
-            msg_type = self._types[next(k for k, v in RECORD_TYPES.items() if v == _type_of(pattern))]
+            msg_type = ROS_TYPES[next(t.type for t in TOPICS if t.name == pattern)]
             publisher = self.node.create_publisher(msg_type, name, self._qos(qos_of(pattern)))
             self._publishers[name] = publisher
             self._patterns.setdefault(pattern, []).append(name)
         return publisher
 
     def wants(self, pattern: str) -> bool:
-        """Whether anything subscribes to a topic of ``pattern`` (a latched one is always wanted)."""
+        """Whether anything subscribes to a topic of ``pattern`` (a latched one is always wanted), as DDS matched
+        them at most ``LISTENERS_CHECKED_S`` ago: asked every loop, worked out twice a second."""
         if qos_of(pattern).durability != Durability.VOLATILE:
             return True
-        return any(self._listened(name, self._publishers[name]) for name in self._patterns.get(pattern, ()))
+        now = time.monotonic()
+        checked = self._wanted.get(pattern)
+        if checked is None or now - checked[0] > LISTENERS_CHECKED_S:
+            checked = (now, any(self._listened(name, self._publishers[name])
+                                for name in self._patterns.get(pattern, ())))
+            self._wanted[pattern] = checked
+        return checked[1]
 
     def publish(self, out: Out) -> None:
         name = topic_name(out.topic, out.drone_id)
@@ -113,12 +130,10 @@ class RclpyPort:
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
-        self._rclpy.shutdown(context=self.context)
+        rclpy.shutdown(context=self.context)
 
     @staticmethod
     def _qos(qos: Qos) -> object:
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
                           reliability=ReliabilityPolicy.RELIABLE if qos.reliability == Reliability.RELIABLE
                           else ReliabilityPolicy.BEST_EFFORT,
@@ -137,30 +152,20 @@ def _trigger(name: str, on_command: Callable[[str], str]) -> Callable[[object, o
     return serve
 
 
-RECORD_TYPES = {PoseStamped: "geometry_msgs/msg/PoseStamped", PoseArray: "geometry_msgs/msg/PoseArray",
-                Path: "nav_msgs/msg/Path", MarkerArray: "visualization_msgs/msg/MarkerArray",
-                DiagnosticArray: "diagnostic_msgs/msg/DiagnosticArray"}
-"""Each record's ROS 2 type, as the topic table names it."""
-
-
-def _type_of(pattern: str) -> str:
-    return next(t.type for t in TOPICS if t.name == pattern)
+ROS_TYPES: dict[str, type] = {"geometry_msgs/msg/PoseStamped": RosPoseStamped,
+                              "geometry_msgs/msg/PoseArray": RosPoseArray, "nav_msgs/msg/Path": RosPath,
+                              "visualization_msgs/msg/MarkerArray": RosMarkerArray,
+                              "diagnostic_msgs/msg/DiagnosticArray": RosDiagnosticArray}
+"""Each ROS 2 type the topic table names, as rclpy's class."""
 
 
 def message_types() -> dict[type, type]:
-    from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
-    from geometry_msgs.msg import PoseArray as RosPoseArray
-    from geometry_msgs.msg import PoseStamped as RosPoseStamped
-    from nav_msgs.msg import Path as RosPath
-    from visualization_msgs.msg import MarkerArray as RosMarkerArray
-
+    """Each of the core's records as rclpy's message class."""
     return {PoseStamped: RosPoseStamped, PoseArray: RosPoseArray, Path: RosPath, MarkerArray: RosMarkerArray,
             DiagnosticArray: RosDiagnosticArray}
 
 
 def _header(header: Header) -> object:
-    from std_msgs.msg import Header as RosHeader
-
     sec, nanosec = ros_time(header.stamp_ns)
     msg = RosHeader(frame_id=header.frame_id)
     msg.stamp.sec, msg.stamp.nanosec = sec, nanosec
@@ -168,8 +173,6 @@ def _header(header: Header) -> object:
 
 
 def _pose(pose: PoseData) -> object:
-    from geometry_msgs.msg import Point, Pose, Quaternion
-
     (x, y, z), (qx, qy, qz, qw) = pose
     return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
 
@@ -187,10 +190,6 @@ def _path(types: dict, record: Path) -> object:
 
 
 def _marker_array(types: dict, record: MarkerArray) -> object:
-    from geometry_msgs.msg import Point, Vector3
-    from std_msgs.msg import ColorRGBA
-    from visualization_msgs.msg import Marker
-
     markers = []
     for mk in record.markers:
         r, g, b, a = mk.color
@@ -202,8 +201,6 @@ def _marker_array(types: dict, record: MarkerArray) -> object:
 
 
 def _diagnostic_array(types: dict, record: DiagnosticArray) -> object:
-    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
     status = [DiagnosticStatus(level=bytes([int(s.level)]), name=s.name, message=s.message,
                                hardware_id=s.hardware_id, values=[KeyValue(key=k, value=v) for k, v in s.values])
               for s in record.status]

@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from services.ros2_bridge.cdr import SERIALISERS
-from services.ros2_bridge.core import Out, Ros2BridgeCore
+from services.ros2_bridge.core import Ros2BridgeCore
 from services.ros2_bridge.mapping import TOPICS, Qos, qos_of, topic_name
 from shared import messages as m
 from shared.keys import Keys
@@ -124,22 +124,11 @@ def _records(src: Path, core: Ros2BridgeCore, keys: Keys):
     """(log time [ns], Out) for every message the live bridge would have published, in the recording's order."""
     groups = _PoseGroups()
     for rec, msg in decoded_records(src, keys):
-        outs: list[Out] = []
-        if isinstance(msg, m.Pose):
+        if isinstance(msg, m.Pose):  # an offline run's: one PoseArray for the poses of one stamp
             frame = groups.add(keys.name_in(rec.topic), msg)
             outs = core.frame(frame) if frame is not None else []
-        elif isinstance(msg, m.MocapFrame):
-            outs = core.frame(msg)
-        elif isinstance(msg, m.LeaderState):
-            outs = core.leader_state(msg)
-        elif isinstance(msg, m.LeaderPath):
-            outs = core.leader_path(msg)
-        elif isinstance(msg, m.SetpointBatch):
-            outs = core.setpoints(msg.stamp_ns, msg.ids, msg.positions)
-        elif isinstance(msg, m.DroneStatus):
-            core.status(keys.name_in(rec.topic), msg)
-        elif isinstance(msg, m.Link):
-            core.link(keys.name_in(rec.topic), msg)
+        else:
+            outs = core.take(msg, rec.topic, keys.drone_in(rec.topic))
         for out in [*outs, *core.tick(rec.log_time_ns)]:
             yield rec.log_time_ns, out
     last = groups.flush()
@@ -162,6 +151,7 @@ def export(src: Path, outdir: Path, scenario_file: str | None = None) -> dict[st
     outdir.mkdir(parents=False)
     storage = outdir / f"{outdir.name}_0.mcap"
     counts: dict[str, int] = {}
+    patterns: dict[str, str] = {}
     channels: dict[str, int] = {}
     schemas: dict[str, int] = {}
     first = last = None
@@ -182,23 +172,20 @@ def export(src: Path, outdir: Path, scenario_file: str | None = None) -> dict[st
             data = direct(out.record) if direct else serialize_message(to_ros_message(types, out.record))
             writer.add_message(channel, log_time, data, log_time)
             counts[name] = counts.get(name, 0) + 1
+            patterns[name] = out.topic
             first = log_time if first is None else first
             last = log_time
         writer.finish()
-    _write_metadata(outdir, storage, counts, first or 0, last or 0, type_names)
+    _write_metadata(outdir, storage, counts, patterns, first or 0, last or 0, type_names)
     return counts
 
 
-def _write_metadata(outdir: Path, storage: Path, counts: dict[str, int], first: int, last: int,
-                    type_names: dict[str, str]) -> None:
-    """rosbag2's ``metadata.yaml`` for one storage file."""
-    kinds = {}
-    for t in TOPICS:
-        pattern = re.escape(topic_name(t.name, "ID")).replace("ID", "[^/]+")
-        kinds[t.name] = re.compile(f"^{pattern}$")
+def _write_metadata(outdir: Path, storage: Path, counts: dict[str, int], patterns: dict[str, str], first: int,
+                    last: int, type_names: dict[str, str]) -> None:
+    """rosbag2's ``metadata.yaml`` for one storage file; ``patterns``: each topic's pattern in mapping.TOPICS."""
     topics = []
     for name, count in counts.items():
-        pattern = next(p for p, regex in kinds.items() if regex.match(name))
+        pattern = patterns[name]
         topics.append({"topic_metadata": {"name": name, "type": type_names[pattern], "serialization_format": "cdr",
                                           "offered_qos_profiles": [qos_profile(qos_of(pattern))],
                                           "type_description_hash": ""},

@@ -39,7 +39,7 @@ from shared.freshness import FreshnessRule, SenderClocks
 from shared.keys import Keys, group_instance
 from shared.presence import Presence
 from shared.realtime import SAID_ENV, realtime_problem
-from shared.ros2 import ros2_missing
+from shared.ros2 import COMMANDS_HELP, NETWORK_HELP, ros2_missing
 from shared.runtime import Mailbox, add_realtime_arg
 from shared.scenario import Scenario, load_scenario_or_report
 from shared.zenoh_config import add_zenoh_args, zenoh_config
@@ -124,10 +124,8 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ros2", action="store_true",
                         help="the swarm in ROS 2 too (/swarmpath/*: poses, leader, setpoints, RViz markers, "
                              "diagnostics), on this machine's DDS only unless --ros2-network; needs swarmpath[ros2]")
-    parser.add_argument("--ros2-commands", action="store_true",
-                        help="with --ros2: offer /swarmpath/{takeoff,start,land,estop} (std_srvs/Trigger); DDS has "
-                             "no authentication here: anyone on the domain may call them")
-    parser.add_argument("--ros2-network", action="store_true", help="with --ros2: DDS discovery beyond this machine")
+    parser.add_argument("--ros2-commands", action="store_true", help=f"with --ros2: {COMMANDS_HELP}")
+    parser.add_argument("--ros2-network", action="store_true", help=f"with --ros2 or --mocap ros2: {NETWORK_HELP}")
     parser.add_argument("--ros2-pose-rate", type=float, default=30.0, metavar="HZ",
                         help="with --ros2: each drone's own pose topic's rate [Hz] (default %(default)s)")
     add_realtime_arg(parser)

@@ -98,10 +98,9 @@ class Listener(Node):
             return {"called_ns": None, "success": False, "message": "no /swarmpath/land service"}
         called = time.time_ns()
         future = self.land.call_async(Trigger.Request())
-        deadline = time.monotonic() + 5.0
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        result = future.result() if future.done() else None
+        answered = threading.Event()
+        future.add_done_callback(lambda _: answered.set())  # the executor's thread delivers the answer
+        result = future.result() if answered.wait(5.0) else None
         return {"called_ns": called, "success": bool(result and result.success),
                 "message": result.message if result else "no answer"}
 
