@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -42,7 +43,7 @@ def watched_flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[Flight, di
     listener = subprocess.Popen([sys.executable, str(LISTENER), "--report", str(report_path), "--drones",
                                  ",".join(DRONES), "--late-markers-after", "3"], cwd=tmp, text=True,
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                env={**os.environ, **ROS_ENV})
+                                env={**os.environ, **ROS_ENV}, start_new_session=True)
     flight = Flight(GATE, tmp / "ros2.mcap")
     flight.env = ROS_ENV
     try:
@@ -96,7 +97,10 @@ def test_every_mocap_frame_reaches_ros2_as_one_pose_array_equal_to_the_recording
     first, last = min(heard), max(heard)
     during = [s for s in recorded if first <= s <= last]
     got = [s for s in during if s in heard]
-    print(f"ROS 2 got {len(got)} of the {len(during)} mocap frames recorded while it listened")
+    sent = re.search(r"ros2\S* INFO (\d+) mocap frames in, (\d+) sent as PoseArrays", flight.log())
+    assert sent, flight.log()[-3000:]
+    print(f"ROS 2 got {len(got)} of the {len(during)} mocap frames recorded while it listened; the bridge took "
+          f"{sent[1]} frames and sent {sent[2]} PoseArrays")
     assert len(during) > 500 and len(got) >= MIN_DELIVERED * len(during), (len(got), len(during))
     worst = max(float(np.abs(heard[s] - recorded[s]).max()) for s in got)
     assert worst < 1e-3, worst  # the same positions at the same stamps

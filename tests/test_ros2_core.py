@@ -136,8 +136,9 @@ class ListPort:
         self.sent: list[Out] = []
         self.closed = False
 
-    def publish(self, out: Out) -> None:
+    def publish(self, out: Out) -> bool:
         self.sent.append(out)
+        return True
 
     def wants(self, pattern: str) -> bool:
         return True

@@ -28,8 +28,10 @@ from shared.clock import wall_ns
 from shared.scenario import MocapParams, Scenario
 
 TYPES = ("vicon", "optitrack", "qualisys", "vrpn", "mock")
-CONNECT_TIMEOUT_S = 8.0
-"""How long a system may take to answer before the bridge gives up [s] (an unreachable one never does)."""
+CONNECT_TIMEOUT_S = 5.0
+"""How long a system may take to answer before the bridge gives up [s] (an unreachable one never does). A system on
+the lab's network answers within a second; with the bridge's own start beside a busy machine's other work (up to
+2 s here), an unreachable one is named within 10 s of the command."""
 MAX_PENDING_FRAMES = 8
 """Frames kept between two reads of the node (older ones are dropped: only the newest pose matters)."""
 POLL_S = 0.01

@@ -15,6 +15,7 @@ import numpy as np
 
 from services.ros2_bridge.mapping import (
     IDENTITY,
+    POSES,
     DiagnosticArray,
     DiagnosticLevel,
     DiagnosticStatus,
@@ -124,7 +125,7 @@ class Ros2BridgeCore:
         taken = [k for _, k in rows]
         positions, orientations = frame.positions[taken].tolist(), frame.orientations[taken].tolist()
         poses = tuple((tuple(p), tuple(q)) for p, q in zip(positions, orientations, strict=True))
-        out = [Out("poses", PoseArray(header, poses))]  # type: ignore[arg-type]
+        out = [Out(POSES, PoseArray(header, poses))]  # type: ignore[arg-type]
         due = self.thin.due("poses", frame.stamp_ns)
         for k, pose in zip(taken, poses, strict=True):
             drone = frame.ids[k]

@@ -136,6 +136,10 @@ class Qos:
 
 STREAM = Qos(Reliability.BEST_EFFORT, Durability.VOLATILE, 5)
 """Poses and setpoints: a late one is worth nothing, the newest replaces it."""
+FRAMES = Qos(Reliability.BEST_EFFORT, Durability.VOLATILE, 50)
+"""Every mocap frame, in order: after a stall the bridge sends what queued in one burst, and a reader on this host
+takes each from the writer's history, so a depth of 5 let the burst's newest overwrite its unread oldest (docs/speed.md,
+"The ROS 2 bridge"). 50 is half a second of frames at 100 Hz."""
 LATCHED = Qos(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
 """What a node joining late must still get: the last one, delivered."""
 STATUS = Qos(Reliability.RELIABLE, Durability.VOLATILE, 5)
@@ -151,8 +155,10 @@ class RosTopic:
     what: str
 
 
+POSES = "poses"
+"""The one stream that carries every mocap frame."""
 TOPICS = (
-    RosTopic("poses", "geometry_msgs/msg/PoseArray", STREAM,
+    RosTopic(POSES, "geometry_msgs/msg/PoseArray", FRAMES,
              "every drone's measured pose, one message a mocap frame, in the scenario's drone order"),
     RosTopic("{id}/pose", "geometry_msgs/msg/PoseStamped", STREAM, "one drone's measured pose, at --pose-rate"),
     RosTopic("{id}/setpoint", "geometry_msgs/msg/PoseStamped", STREAM, "its follower's setpoint, at --pose-rate"),

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from services.ros2_bridge.core import Out, Ros2BridgeCore
+from services.ros2_bridge.mapping import POSES
 from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
@@ -29,7 +30,8 @@ SPIN_EVERY = 5
 class RosPort(Protocol):
     """Where the records go (rclpy's DDS, or a test's list)."""
 
-    def publish(self, out: Out) -> None: ...
+    def publish(self, out: Out) -> bool:
+        """Send ``out``; False if nothing reads its topic (a stream is then not sent)."""
 
     def wants(self, pattern: str) -> bool:
         """Whether anything reads a topic of ``pattern`` (mapping.TOPICS) now."""
@@ -63,6 +65,8 @@ class Ros2Node:
         self.command_out = ctx.outlet(ctx.keys.cmd) if commands else None
         self._commands: list[str] = []
         self._ticks = 0
+        self.frames_in = 0
+        self.pose_arrays_sent = 0
         self._lock = threading.Lock()
         self.port = make_port(self._on_command if commands else None)
 
@@ -81,6 +85,7 @@ class Ros2Node:
             if cls is None or (cls in (m.SetpointBatch, m.Setpoint) and not setpoints_read):
                 continue  # (50 drones' setpoints, 100 times a second, are not decoded for nobody)
             msg = self.ctx.decode(cls, payload, key)
+            self.frames_in += isinstance(msg, m.MocapFrame)
             if msg is not None:
                 out += self.core.take(msg, key, self.ctx.keys.drone_in(key))
         return out
@@ -101,8 +106,9 @@ class Ros2Node:
                                 if (parts := self.ctx.keys.alive_parts(k)) for s, i in [parts]})
         out += self.core.tick(now_ns)
         for record in out:
-            self.port.publish(record)
-        self.ctx.counters.msgs_out += len(out)
+            sent = self.port.publish(record)
+            self.ctx.counters.msgs_out += sent
+            self.pose_arrays_sent += sent and record.topic == POSES
         self._ticks += 1
         if self._ticks % SPIN_EVERY == 0:
             self.port.spin()
@@ -114,5 +120,7 @@ class Ros2Node:
             while loop.sleep():
                 self.tick(wall_ns())
         finally:
+            self.ctx.log.info("%d mocap frames in, %d sent as PoseArrays (none while nobody subscribed)",
+                              self.frames_in, self.pose_arrays_sent)
             self.presence.close()
             self.port.close()

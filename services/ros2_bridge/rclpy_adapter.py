@@ -104,14 +104,16 @@ class RclpyPort:
             self._wanted[pattern] = checked
         return checked[1]
 
-    def publish(self, out: Out) -> None:
+    def publish(self, out: Out) -> bool:
+        """Send ``out``; False if it was a stream nobody reads (not sent)."""
         name = topic_name(out.topic, out.drone_id)
         publisher = self._publisher(out.topic, name)
         qos = qos_of(out.topic)
         if qos.durability == Durability.VOLATILE and not self._listened(name, publisher):
-            return  # a stream nobody reads costs nothing (a latched topic is kept for whoever joins later)
+            return False  # a stream nobody reads costs nothing (a latched topic is kept for whoever joins later)
         direct = SERIALISERS.get(type(out.record))  # poses as CDR bytes: no Python message objects to build
         publisher.publish(direct(out.record) if direct else self._message(out.record))  # type: ignore[attr-defined]
+        return True
 
     def _listened(self, name: str, publisher: object) -> bool:
         """Whether ``name`` has a subscriber, as DDS matched it at most ``LISTENERS_CHECKED_S`` ago."""
