@@ -6,4 +6,6 @@ COPY shared shared
 COPY services services
 COPY swarmpath swarmpath
 COPY scenarios scenarios
-RUN pip install --no-cache-dir .
+# EXTRAS=ros2: the ROS 2 bridge's image (docker-compose.yml's ros2 service)
+ARG EXTRAS=""
+RUN pip install --no-cache-dir ".${EXTRAS:+[$EXTRAS]}"

@@ -7,7 +7,8 @@
 # Then, on each machine:
 #   docker compose --profile mocap up -d        # next to the motion-capture system
 #   docker compose --profile radio up -d        # the machine with the Crazyradios
-#   docker compose --profile workstation up -d  # the dashboard: http://127.0.0.1:8080 on that machine
+#   docker compose --profile workstation up -d  # the dashboard: http://127.0.0.1:8080 on that machine,
+#                                               # and the swarm in ROS 2 on that machine's DDS (RViz, ros2 bag)
 # Fly from the workstation:
 #   swarmpath cmd takeoff --zenoh-config /etc/swarmpath/lab/operator.json5    (start, land, estop)
 # The routers listen only on their host's lab address and loopback, TLS only; services listen nowhere.
@@ -114,6 +115,28 @@ services:
     healthcheck:
       test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
              "--require", "dashboard"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+
+  ros2:
+    <<: *swarmpath
+    profiles: [workstation]
+    build: {context: ., args: {EXTRAS: ros2}}  # the image with ROS 2 Jazzy's rclpy and messages (about 240 MB more)
+    image: swarmpath-ros2:latest
+    depends_on: [router-ws]
+    # Fast DDS passes messages between processes of one host through shared memory: a container in the host's
+    # network but not its IPC namespace is seen as on this host, and then hears nothing
+    ipc: host
+    # this machine's DDS only, on the lab's domain; --ros2-network reaches the subnet (README "With ROS 2")
+    environment: {ROS_DOMAIN_ID: "0", ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST}
+    cap_add: []
+    ulimits: {}
+    command: ["swarmpath-ros2", "--zenoh-config", "/etc/swarmpath/lab/ros2.json5",
+              "--scenario", "/etc/swarmpath/scenario.yaml"]
+    healthcheck:
+      test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
+             "--require", "ros2"]
       interval: 10s
       timeout: 5s
       retries: 3

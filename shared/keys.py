@@ -47,8 +47,9 @@ class Topic:
     """The only roles that may receive it (None: every role)."""
 
 
-SETPOINT_READERS = ("radio", "dashboard")
-"""Setpoints reach the radio bridge, which flies them, and the dashboard, which records them: no one else."""
+SETPOINT_READERS = ("radio", "dashboard", "ros2")
+"""Setpoints reach the radio bridge, which flies them, the dashboard, which records them, and the ROS 2 bridge,
+which shows them: no one else."""
 LEADER_STATE = Topic("leader/state", m.LeaderState, ("planner",), latest=False)
 LEADER_PATH = Topic("leader/path", m.LeaderPath, ("planner",), latest=True)
 DRONE_POSE = Topic("drone/*/pose", m.Pose, ("mocap",), latest=True)

@@ -21,7 +21,7 @@ COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
 SERVICES = COMPOSE["services"]
 ENTRY_POINTS = {"swarmpath-planner": "services.planner", "swarmpath-follower": "services.follower",
                 "swarmpath-mocap": "services.mocap_bridge", "swarmpath-radio": "services.radio_bridge",
-                "swarmpath-dashboard": "services.dashboard"}
+                "swarmpath-dashboard": "services.dashboard", "swarmpath-ros2": "services.ros2_bridge"}
 LAB = "/etc/swarmpath/lab/"
 HOSTS = {"mocap": "10.0.0.2", "radio": "10.0.0.3", "ws": "10.0.0.4"}  # as the file's header says to init
 
@@ -36,6 +36,8 @@ def test_the_file_follows_the_compose_specification() -> None:
 @pytest.mark.parametrize("name", [n for n in SERVICES if not n.startswith("router")])
 def test_each_service_command_parses_with_its_own_flags(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     command = SERVICES[name]["command"]
+    if command[0] == "swarmpath-ros2":
+        pytest.importorskip("rclpy", reason="ROS 2 is an extra: make test installs it (pip install '.[ros2]')")
     module = importlib.import_module(ENTRY_POINTS[command[0]] + ".__main__")
     seen = {}
     monkeypatch.setattr(module, "run_service", lambda service, args, make: seen.setdefault("args", args) and 0)

@@ -4,7 +4,10 @@ sessions prove who may connect, publish and receive (mutual TLS, the routers' ac
 from __future__ import annotations
 
 import datetime
+import importlib.util
 import json
+import os
+import re
 import stat
 import subprocess
 import sys
@@ -21,7 +24,7 @@ from shared.zenoh_config import zenoh_config
 from swarmpath.live.processes import ProcessGroup, free_port
 from swarmpath.live.router import READY_LINE
 from swarmpath.secure.acl import ROLES, SERVICE_ROLES
-from swarmpath.secure.certificates import check_certificates, init
+from swarmpath.secure.certificates import check_certificates, init, lab_grants_ros2_commands
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.support.zenoh_helpers import Liveliness, query_status, wait_until
 
@@ -69,6 +72,21 @@ def test_an_expired_or_missing_certificate_is_one_clear_line(keys_dir: Path, tmp
     missing = run_cli("run", str(GATE), "--secure", str(tmp_path / "nothing"))
     assert missing.returncode == 2 and "missing (run swarmpath secure init" in missing.stderr
     assert missing.stderr.count("\n") == 1
+
+
+def test_only_a_lab_made_so_lets_the_ros2_bridge_command_and_run_says_so_in_one_line(keys_dir: Path,
+                                                                                      tmp_path: Path) -> None:
+    granting = tmp_path / "lab"
+    made = run_cli("secure", "init", str(granting), "--ros2-commands")
+    assert made.returncode == 0, made.stderr
+    assert lab_grants_ros2_commands(granting) and not lab_grants_ros2_commands(keys_dir)
+    rules = json.loads((granting / "router.json5").read_text().split("\n", 1)[1])["access_control"]
+    ros2 = next(p for p in rules["policies"] if p["subjects"] == ["ros2"])
+    granted = [r for r in rules["rules"] if r["id"] in ros2["rules"] and r["flows"] == ["ingress"]]
+    assert any("swarm/cmd" in r["key_exprs"] for r in granted)
+    refused = run_cli("run", str(GATE), "--secure", str(keys_dir), "--ros2", "--ros2-commands")
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1, refused.stderr
+    assert "secure init --ros2-commands" in refused.stderr
 
 
 class SecureBus:
@@ -143,12 +161,13 @@ def test_without_a_certificate_nothing_connects(bus: SecureBus, keys_dir: Path) 
 
 
 def test_each_role_publishes_only_its_own_topics_and_the_radio_bridge_never_sees_a_forgery(bus: SecureBus) -> None:
-    """The dashboard's certificate cannot publish a setpoint or a pose, nor declare another service's presence;
-    the radio bridge (a real one) counts none of them, while a follower's setpoints reach it."""
+    """The dashboard's certificate cannot publish a setpoint or a pose, nor declare another service's presence, nor
+    the planner's or the ROS 2 bridge's a command; the radio bridge (a real one) counts none of them, while a
+    follower's setpoints reach it."""
     bus.service("radio", "services.radio_bridge", "radio")
     received: dict[str, int] = {"setpoint": 0, "batch": 0, "pose": 0, "frame": 0, "cmd": 0}
     with bus.session("radio") as radio_eye, bus.session("dashboard") as dashboard, \
-            bus.session("follower") as follower, bus.session("planner") as planner:
+            bus.session("follower") as follower, bus.session("planner") as planner, bus.session("ros2") as ros2:
         subs = [radio_eye.declare_subscriber(key, counter(received, name)) for name, key in
                 (("setpoint", "swarm/drone/*/setpoint"), ("batch", "swarm/follower/*/setpoints"),
                  ("pose", "swarm/drone/*/pose"),
@@ -160,8 +179,9 @@ def test_each_role_publishes_only_its_own_topics_and_the_radio_bridge_never_sees
             dashboard.put("swarm/follower/cf1/setpoints", _batch(seq))
             dashboard.put("swarm/drone/cf1/pose", _pose(seq))
             follower.put("swarm/mocap/main/frame", _frame(seq))   # a follower reads frames, never writes them
-            planner.put("swarm/cmd", m.encode(m.Command(stamp_ns=time.time_ns(), seq=seq, command="estop",
-                                                        drones=())))
+            for commander in (planner, ros2):  # the ROS 2 bridge commands only in a lab made to let it
+                commander.put("swarm/cmd", m.encode(m.Command(stamp_ns=time.time_ns(), seq=seq, command="estop",
+                                                              drones=())))
         token = dashboard.liveliness().declare_token("swarm/alive/radio/forged")
         time.sleep(1.0)  # what was refused cannot be waited for: give it the time a delivery takes, many times over
         forged_seen = "swarm/alive/radio/forged" in presence.alive()
@@ -179,8 +199,8 @@ def test_each_role_publishes_only_its_own_topics_and_the_radio_bridge_never_sees
         presence.close()
 
 
-def test_setpoints_reach_only_the_radio_bridge_and_the_recorder(bus: SecureBus) -> None:
-    got: dict[str, int] = {"radio": 0, "dashboard": 0, "planner": 0, "mocap": 0}
+def test_setpoints_reach_only_the_radio_bridge_the_recorder_and_the_ros2_bridge(bus: SecureBus) -> None:
+    got: dict[str, int] = {"radio": 0, "dashboard": 0, "ros2": 0, "planner": 0, "mocap": 0}
     sessions = {role: bus.session(role) for role in got}
     try:
         subs = [s.declare_subscriber(key, counter(got, role)) for role, s in sessions.items()
@@ -191,7 +211,7 @@ def test_setpoints_reach_only_the_radio_bridge_and_the_recorder(bus: SecureBus) 
                 assert wait_until(lambda: publisher.matching_status.matching, 10)  # noqa: B023
                 for seq in range(20):
                     publisher.put(payload(seq))
-            assert wait_until(lambda: got["radio"] == 40 and got["dashboard"] == 40, 10), got
+            assert wait_until(lambda: got["radio"] == got["dashboard"] == got["ros2"] == 40, 10), got
             time.sleep(0.5)  # the refused deliveries, had they happened, would have arrived with the others
         assert got["planner"] == 0 and got["mocap"] == 0, got
         for sub in subs:
@@ -201,14 +221,25 @@ def test_setpoints_reach_only_the_radio_bridge_and_the_recorder(bus: SecureBus) 
             s.close()
 
 
+ROS2 = importlib.util.find_spec("rclpy") is not None
+"""With ROS 2 installed (make test installs it), the secured flight runs the ROS 2 bridge too, under its role."""
+
+
 def test_swarmpath_run_flies_the_gate_over_mutual_tls_with_access_control(keys_dir: Path, tmp_path: Path) -> None:
     record = tmp_path / "secure.mcap"
+    ros2 = ["--ros2"] if ROS2 else []
+    env = {**os.environ, "ROS_DOMAIN_ID": str(40 + os.getpid() % 50), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     result = subprocess.run([sys.executable, "-m", "swarmpath", "run", str(GATE), "--secure", str(keys_dir), "--json",
-                             "--record", str(record)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                             "--record", str(record), *ros2], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                            env=env)
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads(result.stdout)
     assert summary["reached_goal"] and summary["collisions"] == 0
-    assert "tls/127.0.0.1" in Path(summary["log"]).read_text()  # the router's ready line: TLS only
+    log = Path(summary["log"]).read_text()
+    assert "tls/127.0.0.1" in log  # the router's ready line: TLS only
+    if ROS2:  # its role's certificate let it in and its frames reach it
+        took = re.search(r"ros2\S* INFO (\d+) mocap frames in", log)
+        assert took and int(took[1]) > 500, log[-3000:]
 
 
 def _listening(pid: int) -> list[str]:

@@ -51,7 +51,7 @@ from swarmpath.live.router import READY_LINE
 from swarmpath.live.timing_health import TimingHealth, TimingWatch
 from swarmpath.mission import PHASE_NAMES, UNKNOWN, MissionSequence, MissionTimes, MissionView
 from swarmpath.secure.acl import SERVICE_ROLES
-from swarmpath.secure.certificates import role_files_problem
+from swarmpath.secure.certificates import lab_grants_ros2_commands, role_files_problem
 
 log = logging.getLogger("swarmpath.live.run")
 
@@ -513,7 +513,8 @@ def refusal(args: argparse.Namespace) -> str | None:
     if args.secure:
         if args.zenoh_config:
             return "--secure and --zenoh-config exclude each other (--secure picks each role's config)"
-        problem = role_files_problem(Path(args.secure), SERVICE_ROLES if args.connect else ("router", *SERVICE_ROLES))
+        roles = [r for r in SERVICE_ROLES if r != "ros2" or args.ros2]  # a lab made before the role still flies
+        problem = role_files_problem(Path(args.secure), roles if args.connect else ["router", *roles])
         if problem:
             return f"--secure: {problem}"
     if args.ros2_commands and not args.ros2:
@@ -523,8 +524,9 @@ def refusal(args: argparse.Namespace) -> str | None:
     if args.mocap == "ros2" and (missing := ros2_missing()) is not None:
         return f"--mocap ros2: {missing}"
     if args.ros2:
-        if args.secure:
-            return "--ros2 is not available with --secure yet (the ROS 2 bridge has no role in the access rules)"
+        if args.secure and args.ros2_commands and not lab_grants_ros2_commands(Path(args.secure)):
+            return (f"--ros2-commands: the lab in {args.secure} does not let the ROS 2 bridge send commands "
+                    "(swarmpath secure init --ros2-commands makes one that does)")
         if (missing := ros2_missing()) is not None:
             return f"--ros2: {missing}"
     if args.record and Path(args.record).exists():

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from shared.keys import DEFAULT_NAMESPACE, Keys
 from shared.zenoh_config import MAX_MESSAGE_BYTES
-from swarmpath.secure.acl import ROLES, SERVICE_ROLES, access_control
+from swarmpath.secure.acl import ROLES, SERVICE_ROLES, access_control, grants_ros2_commands
 
 CN_PREFIX = "swarmpath-"
 ROUTER_PORT = 7447
@@ -133,7 +133,8 @@ def service_config(directory: Path, role: str) -> dict:
                                    "rx": {"max_message_size": MAX_MESSAGE_BYTES}}}}
 
 
-def router_config(directory: Path, keys: Keys, listen: list[str], peers: list[str]) -> dict:
+def router_config(directory: Path, keys: Keys, listen: list[str], peers: list[str],
+                  ros2_commands: bool = False) -> dict:
     """A router's configuration: TLS only, mutual authentication, the access rules, the other routers."""
     return {"mode": "router",
             "listen": {"endpoints": listen},
@@ -141,7 +142,7 @@ def router_config(directory: Path, keys: Keys, listen: list[str], peers: list[st
             "scouting": {"multicast": {"enabled": False}},
             "transport": {"link": {"protocols": ["tls"], "tls": _tls(directory, "router"),
                                    "rx": {"max_message_size": MAX_MESSAGE_BYTES}}},
-            "access_control": access_control(keys, common_name)}
+            "access_control": access_control(keys, common_name, ros2_commands)}
 
 
 def _json5(config: dict) -> str:
@@ -150,8 +151,9 @@ def _json5(config: dict) -> str:
 
 
 def init(directory: Path, hosts: dict[str, str], namespace: str = DEFAULT_NAMESPACE,
-         days: int = DEFAULT_DAYS) -> list[Path]:
-    """Write the authority, certificates and configurations into ``directory`` (new or empty); the files."""
+         days: int = DEFAULT_DAYS, ros2_commands: bool = False) -> list[Path]:
+    """Write the authority, certificates and configurations into ``directory`` (new or empty); the files.
+    ``ros2_commands``: the routers let the ROS 2 bridge send mission commands."""
     keys = Keys(namespace)
     if directory.exists() and any(directory.iterdir()):
         raise SecureError(f"{directory} is not empty; secure init never overwrites keys")
@@ -164,10 +166,10 @@ def init(directory: Path, hosts: dict[str, str], namespace: str = DEFAULT_NAMESP
     for role in SERVICE_ROLES:
         (directory / f"{role}.json5").write_text(_json5(service_config(directory, role)))
     loopback = f"tls/127.0.0.1:{ROUTER_PORT}"  # router.json5: one machine (swarmpath run --secure)
-    (directory / "router.json5").write_text(_json5(router_config(directory, keys, [loopback], [])))
+    (directory / "router.json5").write_text(_json5(router_config(directory, keys, [loopback], [], ros2_commands)))
     for name, addr in hosts.items():
         others = [f"tls/{a}:{ROUTER_PORT}" for n, a in hosts.items() if n != name]
-        config = router_config(directory, keys, [f"tls/{addr}:{ROUTER_PORT}", loopback], others)
+        config = router_config(directory, keys, [f"tls/{addr}:{ROUTER_PORT}", loopback], others, ros2_commands)
         (directory / f"router-{name}.json5").write_text(_json5(config))
     return sorted(directory.iterdir())
 
@@ -190,6 +192,16 @@ def check_certificates(directory: Path, role: str, now: datetime.datetime | None
         if now < cert.not_valid_before_utc:
             return f"{path}: not valid before {cert.not_valid_before_utc:%Y-%m-%d %H:%M} UTC (check this host's clock)"
     return None
+
+
+def lab_grants_ros2_commands(directory: Path) -> bool:
+    """Whether the lab in ``directory`` (its ``router.json5``) lets the ROS 2 bridge send mission commands."""
+    try:
+        text = (directory / "router.json5").read_text()
+        config = json.loads("\n".join(line for line in text.splitlines() if not line.lstrip().startswith("//")))
+    except (OSError, ValueError):
+        return False
+    return grants_ros2_commands(config)
 
 
 def role_files_problem(directory: Path, roles: tuple[str, ...] | list[str]) -> str | None:
@@ -215,13 +227,17 @@ def add_secure_args(parser: argparse.ArgumentParser) -> None:
                              help="certificate lifetime [days] (default %(default)s)")
     init_parser.add_argument("--namespace", default=DEFAULT_NAMESPACE,
                              help="key expression prefix (default %(default)s)")
+    init_parser.add_argument("--ros2-commands", action="store_true",
+                             help="let the ROS 2 bridge send mission commands (swarmpath run --ros2-commands): "
+                                  "DDS authenticates no caller, so whoever reaches the lab's DDS may then command "
+                                  "the swarm")
 
 
 def secure(args: argparse.Namespace) -> int:
     """Entry point of ``swarmpath secure``; returns the exit code."""
     try:
         hosts = parse_hosts(args.hosts)
-        files = init(Path(args.directory), hosts, args.namespace, args.days)
+        files = init(Path(args.directory), hosts, args.namespace, args.days, args.ros2_commands)
     except (SecureError, ValueError, OSError) as exc:
         print(f"swarmpath secure init: {exc}", file=sys.stderr)
         return 2
