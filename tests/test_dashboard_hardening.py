@@ -284,23 +284,31 @@ def test_a_full_disk_stops_recording_and_the_dashboard_keeps_serving_and_command
     assert len(list(read_records(small_disk / "r.mcap"))) > 100  # the part on disk stays readable
 
 
+PORT_TRIES = 3
+"""Dashboards started on a port ``free_port`` found free, until one is not taken meanwhile by another process."""
+
+
 def test_a_token_given_is_never_logged_a_generated_one_is_printed(router: str) -> None:
     """The token was logged even when it came from $SWARMPATH_TOKEN."""
     secret = "operator-secret-token-42"
     logs = {}
     for label, env in (("given", {"SWARMPATH_TOKEN": secret}), ("generated", {})):
-        procs = ProcessGroup()
         child_env = {k: v for k, v in os.environ.items() if k != "SWARMPATH_TOKEN"} | env
-        proc = subprocess.Popen([sys.executable, "-m", "services.dashboard", "--connect", router, "--port",
-                                 str(free_port()), "--namespace", f"tok{label}"], env=child_env,
-                                stderr=subprocess.PIPE, text=True)
-        try:
+        for _ in range(PORT_TRIES):
+            proc = subprocess.Popen([sys.executable, "-m", "services.dashboard", "--connect", router, "--port",
+                                     str(free_port()), "--namespace", f"tok{label}"], env=child_env,
+                                    stderr=subprocess.PIPE, text=True)
+            token = f"tok{label}/alive/dashboard/main"
             with open_session(router) as session:
-                assert Liveliness(session, f"tok{label}").wait(f"tok{label}/alive/dashboard/main")
-        finally:
+                presence = Liveliness(session, f"tok{label}")
+                wait_until(lambda: token in presence.alive() or proc.poll() is not None, 30)  # noqa: B023
+                up = token in presence.alive()
+                presence.close()
             proc.terminate()
             _, logs[label] = proc.communicate(timeout=10)
-            procs.stop()
+            if "address already in use" not in logs[label]:
+                break  # (else free_port's port was taken before the dashboard bound it: another try)
+        assert up, logs[label][-2000:]
     assert secret not in logs["given"] and "control token as given" in logs["given"]
     assert "control token " in logs["generated"] and "as given" not in logs["generated"]
 
