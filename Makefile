@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test quick lint setup clean browser safety scenes bench load
+.PHONY: demo test quick lint setup clean browser docker-engine image image-ros2 safety scenes bench load
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,9 +29,28 @@ browser:
 	  else echo "note: no /usr/bin/chromium, the browser test will be skipped (apt-get install chromium)"; fi; \
 	fi
 
+# The compose test brings docker-compose.yml up in a Docker engine; as root (CI), install one when missing
+# (Debian's docker.io, mmdebstrap for a base image without a registry, docker-compose)
+docker-engine:
+	@if ! command -v dockerd >/dev/null || ! command -v mmdebstrap >/dev/null || ! command -v docker-compose >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing Debian's docker.io, mmdebstrap and docker-compose for the compose test"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq docker.io mmdebstrap docker-compose >/dev/null) \
+	      || echo "note: could not install a Docker engine; the compose test will be skipped"; \
+	  else echo "note: no dockerd, mmdebstrap or docker-compose: the compose test will be skipped (apt-get install docker.io mmdebstrap docker-compose)"; fi; \
+	fi
+
+# SwarmPath's image (the registry's python:3.11-slim as its base, else one made from Debian's packages)
+image: $(STAMP)
+	docker/build-image.sh swarmpath:latest
+
+# The ROS 2 bridge's image (docker-compose.yml's ros2 service)
+image-ros2: $(STAMP)
+	docker/build-image.sh swarmpath-ros2:latest ros2
+
 # Flights one at a time on one worker, the other tests beside them on a second, the timing tests last, alone
 # (tests/conftest.py)
-test: $(STAMP) browser
+test: $(STAMP) browser docker-engine
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup

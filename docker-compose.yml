@@ -7,13 +7,14 @@
 # Then, on each machine:
 #   docker compose --profile mocap up -d        # next to the motion-capture system
 #   docker compose --profile radio up -d        # the machine with the Crazyradios
-#   docker compose --profile workstation up -d  # the dashboard: http://127.0.0.1:8080 on that machine,
-#                                               # and the swarm in ROS 2 on that machine's DDS (RViz, ros2 bag)
+#   docker compose --profile workstation up -d  # the dashboard: http://127.0.0.1:8080 on that machine
+#   docker compose --profile ros2 up -d         # and, on it, the swarm in ROS 2 on its DDS (RViz, ros2 bag)
 # Fly from the workstation:
 #   swarmpath cmd takeoff --zenoh-config /etc/swarmpath/lab/operator.json5    (start, land, estop)
 # The routers listen only on their host's lab address and loopback, TLS only; services listen nowhere.
-# See README "Deploying across lab machines". (Validated by tests/test_compose.py, not run: no Docker
-# engine on the development machines.)
+# See README "Deploying across lab machines". Without a registry: `make image` builds swarmpath:latest on a base
+# made from Debian's packages, and docker-compose.sim.yml runs the routers from it. tests/test_compose.py checks
+# this file against the Compose specification; tests/test_compose_up.py brings it up (with docker-compose.sim.yml).
 
 x-swarmpath: &swarmpath
   build: .
@@ -22,9 +23,10 @@ x-swarmpath: &swarmpath
   restart: unless-stopped
   volumes: ["/etc/swarmpath:/etc/swarmpath:ro"]
   # the flight-critical services run SCHED_RR with their memory locked (shared/realtime.py); the dashboard
-  # does not use it. Without these they fly at normal priority and say so (README "Timing on a busy machine")
+  # does not use it. Without these they fly at normal priority and say so (README "Timing on a busy machine").
+  # The capabilities alone suffice (they override RLIMIT_RTPRIO and RLIMIT_MEMLOCK); raising those limits
+  # instead fails to start the container where the engine itself may not raise them (seen on a CI machine)
   cap_add: [SYS_NICE, IPC_LOCK]
-  ulimits: {rtprio: 30, memlock: -1}
 
 x-router: &router
   image: eclipse/zenoh:1.10.2
@@ -49,7 +51,7 @@ services:
       test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
              "--require", "mocap"]
       interval: 10s
-      timeout: 5s
+      timeout: 15s  # swarmpath status takes 4-5 s in a container here (its start, TLS, the query)
       retries: 3
 
   router-radio:
@@ -70,7 +72,7 @@ services:
       test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
              "--require", "radio"]
       interval: 10s
-      timeout: 5s
+      timeout: 15s  # swarmpath status takes 4-5 s in a container here (its start, TLS, the query)
       retries: 3
 
   router-ws:
@@ -88,7 +90,7 @@ services:
       test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
              "--require", "planner"]
       interval: 10s
-      timeout: 5s
+      timeout: 15s  # swarmpath status takes 4-5 s in a container here (its start, TLS, the query)
       retries: 3
 
   follower:
@@ -101,7 +103,7 @@ services:
       test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
              "--require", "follower"]
       interval: 10s
-      timeout: 5s
+      timeout: 15s  # swarmpath status takes 4-5 s in a container here (its start, TLS, the query)
       retries: 3
 
   dashboard:
@@ -116,12 +118,12 @@ services:
       test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
              "--require", "dashboard"]
       interval: 10s
-      timeout: 5s
+      timeout: 15s  # swarmpath status takes 4-5 s in a container here (its start, TLS, the query)
       retries: 3
 
-  ros2:
+  ros2:  # on the workstation, beside its router; a profile of its own: its image is 240 MB larger
     <<: *swarmpath
-    profiles: [workstation]
+    profiles: [ros2]
     build: {context: ., args: {EXTRAS: ros2}}  # the image with ROS 2 Jazzy's rclpy and messages (about 240 MB more)
     image: swarmpath-ros2:latest
     depends_on: [router-ws]
@@ -131,12 +133,11 @@ services:
     # this machine's DDS only, on the lab's domain; --ros2-network reaches the subnet (README "With ROS 2")
     environment: {ROS_DOMAIN_ID: "0", ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST}
     cap_add: []
-    ulimits: {}
     command: ["swarmpath-ros2", "--zenoh-config", "/etc/swarmpath/lab/ros2.json5",
               "--scenario", "/etc/swarmpath/scenario.yaml"]
     healthcheck:
       test: ["CMD", "swarmpath", "status", "--zenoh-config", "/etc/swarmpath/lab/operator.json5",
              "--require", "ros2"]
       interval: 10s
-      timeout: 5s
+      timeout: 15s  # swarmpath status takes 4-5 s in a container here (its start, TLS, the query)
       retries: 3

@@ -24,7 +24,7 @@ SCENARIOS = ROOT / "scenarios"
 
 FLIGHT_FILES = {
     "test_bench.py", "test_campaign_faults.py", "test_campaign_hostile.py", "test_cflib_backend.py",
-    "test_cli_commands.py", "test_clock_offsets.py", "test_dashboard_browser.py", "test_load.py",
+    "test_cli_commands.py", "test_compose_up.py", "test_clock_offsets.py", "test_dashboard_browser.py", "test_load.py",
     "test_multihost.py", "test_radio_link.py", "test_realtime.py", "test_ros2_bridge.py", "test_run.py",
     "test_safety_live.py", "test_scenes.py", "test_secure.py"}
 """Files whose tests fly the live stack (``swarmpath run`` or its services on a router): marked ``flight``.

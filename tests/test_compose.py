@@ -1,4 +1,4 @@
-"""docker-compose.yml is validated, not run (no Docker engine here): against the Compose specification
+"""docker-compose.yml is validated (tests/test_compose_up.py runs it): against the Compose specification
 (check-jsonschema's vendored copy), every SwarmPath command and healthcheck parses with its own flags, every
 router and service names a file ``swarmpath secure init`` writes, and nothing publishes a port."""
 
@@ -70,4 +70,5 @@ def test_every_machine_has_its_router_and_every_file_named_is_one_secure_init_wr
         if name.startswith("router"):
             assert service["image"].startswith("eclipse/zenoh:") and service["command"][0] == "-c"
     assert {p: sorted(n for n in names if n.startswith("router")) for p, names in profiles.items()} == {
-        "mocap": ["router-mocap"], "radio": ["router-radio"], "workstation": ["router-ws"]}
+        "mocap": ["router-mocap"], "radio": ["router-radio"], "workstation": ["router-ws"], "ros2": []}
+    assert SERVICES["ros2"]["depends_on"] == ["router-ws"]  # the ROS 2 bridge runs on the workstation
