@@ -63,11 +63,37 @@ NOT_FLIGHT_CRITICAL, OFF = "not flight-critical", "--realtime off"
 
 
 def _not_permitted(priority: int, why: str) -> str:
+    if _has_capability(CAP_SYS_NICE) and (budget := _cgroup_rt_budget_us()) == 0:
+        # permitted, but its control group may spend no time in the real-time class (a container's default
+        # where the kernel groups real-time time, as on cgroup v1)
+        return (f"SCHED_RR {priority} {why}: CAP_SYS_NICE is held, but this control group's real-time budget "
+                f"(cpu.rt_runtime_us) is {budget}: give it one (dockerd --cpu-rt-runtime, the container's "
+                "cpu_rt_runtime)")
     limit, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
     return f"SCHED_RR {priority} {why}: needs CAP_SYS_NICE or an rtprio limit of at least {priority}, which is {limit}"
 
 
-CAP_IPC_LOCK = 14
+CAP_SYS_NICE, CAP_IPC_LOCK = 23, 14
+CPU_CGROUPS = Path("/sys/fs/cgroup/cpu")
+"""cgroup v1's cpu hierarchy, where the kernel gives each control group a real-time budget."""
+
+
+def _cgroup_rt_budget_us() -> int | None:
+    """The real-time budget per period of this process's control group [us] (None where there is none to read).
+    Its path in the hierarchy, or the hierarchy's root where a container sees only its own group there."""
+    try:
+        lines = Path("/proc/self/cgroup").read_text().splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        _, controllers, path = line.split(":", 2)
+        if "cpu" in controllers.split(","):
+            for group in (CPU_CGROUPS / path.lstrip("/"), CPU_CGROUPS):
+                try:
+                    return int((group / "cpu.rt_runtime_us").read_text())
+                except (OSError, ValueError):
+                    continue
+    return None
 
 
 def _has_capability(bit: int) -> bool:

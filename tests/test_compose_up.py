@@ -31,7 +31,7 @@ from swarmpath.live.processes import free_port
 from swarmpath.live.run import MissionWatch
 from swarmpath.secure.certificates import init
 from tests.conftest import ROOT, SCENARIOS
-from tests.support.docker_engine import Engine, EngineUnavailable
+from tests.support.docker_engine import Engine, EngineUnavailable, mounts_under
 
 GATE = SCENARIOS / "gate.yaml"
 HOSTS = {"mocap": "127.0.0.2", "radio": "127.0.0.3", "ws": "127.0.0.4"}
@@ -192,7 +192,8 @@ def deployment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Deployment]
                                                 ).stdout.split()
         started_here = engine.folder
         engine.close()
-        deployment.seen["engine_left"] = _processes_naming(str(started_here)) if started_here else []
+        deployment.seen["engine_left"] = ([*_processes_naming(str(started_here)), *mounts_under(started_here)]
+                                          if started_here else [])
     yield deployment
 
 
@@ -240,6 +241,12 @@ def test_down_with_the_swarm_in_the_air_lands_it_within_the_grace_period(deploym
     assert set(seen["hover_before_down"].values()) == {m.DroneState.FLYING}, seen["hover_before_down"]
     log = seen["radio_log"]
     assert seen["down"] == 0 and "landing them first" in log and "every drone is down" in log, log[-3000:]
+
+
+def test_the_radio_bridge_in_its_container_has_its_real_time_class_or_says_why_not(deployment: Deployment) -> None:
+    said = [line for line in deployment.seen["radio_log"].splitlines() if "radio: " in line and "priority" in line]
+    assert said and ("real-time priority 30" in said[0] or "CAP_SYS_NICE is held" in said[0]), said
+    print(said[0])
 
 
 def test_the_recording_is_whole_and_nothing_is_left_behind(deployment: Deployment) -> None:

@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from shared import messages as m
+from shared import realtime
 from shared.realtime import PRIORITY, Realtime, raise_priority
 from swarmpath.live.processes import ProcessGroup, free_port
 from swarmpath.live.router import READY_LINE
@@ -71,6 +72,18 @@ def test_without_the_privilege_the_router_runs_as_before_and_says_why_in_one_war
         assert procs.stop() == {"router": 0}
     said = [line for line in lines if "normal priority" in line]
     assert len(said) == 1 and "WARNING" in said[0] and "CAP_SYS_NICE" in said[0], lines
+
+
+def test_with_the_capability_but_a_control_group_without_real_time_budget_the_line_says_which(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A container given CAP_SYS_NICE on a kernel that budgets real-time time per control group (cgroup v1) was
+    told it needed CAP_SYS_NICE."""
+    monkeypatch.setattr(realtime, "_has_capability", lambda bit: bit == realtime.CAP_SYS_NICE)
+    monkeypatch.setattr(realtime, "_cgroup_rt_budget_us", lambda: 0)
+    line = realtime._not_permitted(30, "not permitted")
+    assert "CAP_SYS_NICE is held" in line and "cpu.rt_runtime_us" in line and "--cpu-rt-runtime" in line, line
+    monkeypatch.setattr(realtime, "_has_capability", lambda bit: False)
+    assert "needs CAP_SYS_NICE or an rtprio limit" in realtime._not_permitted(30, "not permitted")
 
 
 def test_a_service_that_is_not_flight_critical_or_told_off_is_left_alone() -> None:

@@ -67,6 +67,14 @@ class Engine:
             self.log.close()
             self.proc = None
         if self.folder is not None:
-            subprocess.run(["umount", "-R", str(self.folder / "data")], capture_output=True)  # (if any is left)
+            for point in sorted(mounts_under(self.folder), reverse=True):  # dockerd leaves exec/netns/default
+                subprocess.run(["umount", point], capture_output=True, timeout=30)
             shutil.rmtree(self.folder, ignore_errors=True)
             self.folder = None
+
+
+def mounts_under(folder: Path) -> list[str]:
+    """The mount points in ``folder`` (from /proc/mounts)."""
+    prefix = f"{folder}/"
+    with open("/proc/mounts") as mounts:
+        return [fields[1] for line in mounts if (fields := line.split())[1].startswith(prefix)]
