@@ -12,7 +12,7 @@
 # Fly from the workstation:
 #   swarmpath cmd takeoff --zenoh-config /etc/swarmpath/lab/operator.json5    (start, land, estop)
 # The routers listen only on their host's lab address and loopback, TLS only; services listen nowhere.
-# See README "Deploying across lab machines". Without a registry: `make image` builds swarmpath:latest on a base
+# See docs/deployment.md. Without a registry: `make image` builds swarmpath:latest on a base
 # made from Debian's packages, and docker-compose.sim.yml runs the routers from it. tests/test_compose.py checks
 # this file against the Compose specification; tests/test_compose_up.py brings it up (with docker-compose.sim.yml).
 
@@ -23,7 +23,7 @@ x-swarmpath: &swarmpath
   restart: unless-stopped
   volumes: ["/etc/swarmpath:/etc/swarmpath:ro"]
   # the flight-critical services run SCHED_RR with their memory locked (shared/realtime.py); the dashboard
-  # does not use it. Without these they fly at normal priority and say so (README "Timing on a busy machine").
+  # does not use it. Without these they fly at normal priority and say so (docs/timing.md).
   # The capabilities alone suffice (they override RLIMIT_RTPRIO and RLIMIT_MEMLOCK); raising those limits
   # instead fails to start the container where the engine itself may not raise them (seen on a CI machine)
   cap_add: [SYS_NICE, IPC_LOCK]
@@ -130,7 +130,7 @@ services:
     # Fast DDS passes messages between processes of one host through shared memory: a container in the host's
     # network but not its IPC namespace is seen as on this host, and then hears nothing
     ipc: host
-    # this machine's DDS only, on the lab's domain; --ros2-network reaches the subnet (README "With ROS 2")
+    # this machine's DDS only, on the lab's domain; --ros2-network reaches the subnet (docs/ros2.md)
     environment: {ROS_DOMAIN_ID: "0", ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST}
     cap_add: []
     command: ["swarmpath-ros2", "--zenoh-config", "/etc/swarmpath/lab/ros2.json5",

@@ -1,4 +1,4 @@
-"""How long each step of bringing real drones up takes (README, "Real hardware"): connect (its log and parameter
+"""How long each step of bringing real drones up takes (docs/hardware.md): connect (its log and parameter
 tables from cflib's cache or downloaded), the fleet file's parameters written and read back, the first status
 reading, the estimator reset, and all ready.
 

@@ -5,7 +5,7 @@ On a busy workstation (a browser, a build, the next sweep) the flight path must 
 service in a real-time class (``SCHED_RR``) runs before every normal process the moment it wakes, and its
 memory is locked so a page of it is never evicted and faulted back in from disk. Both need a privilege
 (root, ``CAP_SYS_NICE`` / ``CAP_IPC_LOCK``, or ``RLIMIT_RTPRIO`` / ``RLIMIT_MEMLOCK``); without it a service
-flies at normal priority as it always has, and says so in one line. README, "Timing on a busy machine",
+flies at normal priority as it always has, and says so in one line. docs/timing.md
 says how a lab grants it (limits.d for ``swarmpath run``, systemd, docker-compose).
 
 Must be called before the Zenoh session opens: threads inherit their creator's class, so Zenoh's own
@@ -55,7 +55,7 @@ class Realtime:
         if self.priority:
             return (f"{service}: real-time priority {self.priority} (SCHED_RR)"
                     + (", memory locked" if self.memory_locked else f"; memory not locked: {self.problem}"))
-        advice = "" if self.by_choice else "; see README, Timing on a busy machine"
+        advice = "" if self.by_choice else "; see docs/timing.md"
         return f"{service}: normal priority ({self.problem}){advice}"
 
 

@@ -3,7 +3,7 @@
 (tests/support/fake_crazyflie.py ``--air``). What each drone received is counted on the drones' side.
 
 The gate on one dongle runs in the suite; 8 drones on one dongle and 24 on three are the campaign's
-(``SWARMPATH_CAMPAIGN=full``, README "Campaigns")."""
+(``SWARMPATH_CAMPAIGN=full``, README "Development")."""
 
 from __future__ import annotations
 

@@ -38,7 +38,7 @@ STATUS_PERIOD_MS = 100
 """The status log block's period [ms]: battery and supervisor state at 10 Hz."""
 FIRST_READING_TIMEOUT_S = 2.0
 """How long a drone's first status reading may take after its log block started [s]: 20 periods, enough for a
-busy shared radio (measured: README, "Real hardware")."""
+busy shared radio (measured: docs/hardware.md)."""
 STALE_READING_S = 0.5
 """A status reading older than this (5 periods) is no reading: the battery is unknown, the link is late [s]."""
 PARAMS_CONFIRM_TIMEOUT_S = 10.0

@@ -555,7 +555,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"log: {console.log_path}", flush=True, file=sys.stderr if args.json else sys.stdout)
     if args.realtime == "auto" and (problem := realtime_problem()):
         console.say(f"swarmpath run: the flight services run at normal priority ({problem}); a busy machine "
-                    "can delay them: see README, Timing on a busy machine")
+                    "can delay them: see docs/timing.md")
         os.environ[SAID_ENV] = "1"  # the services' own line about it goes to the log file only
     try:
         return _fly_and_report(args, Mission(args, scenario, console, record))

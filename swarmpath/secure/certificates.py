@@ -146,7 +146,7 @@ def router_config(directory: Path, keys: Keys, listen: list[str], peers: list[st
 
 
 def _json5(config: dict) -> str:
-    header = "// written by swarmpath secure init; see the README, 'Deploying across lab machines'\n"
+    header = "// written by swarmpath secure init; see docs/deployment.md\n"
     return header + json.dumps(config, indent=2) + "\n"
 
 
