@@ -13,7 +13,7 @@
 #   swarmpath cmd takeoff --zenoh-config /etc/swarmpath/lab/operator.json5    (start, land, estop)
 # The routers listen only on their host's lab address and loopback, TLS only; services listen nowhere.
 # See docs/deployment.md. Without a registry: `make image` builds swarmpath:latest on a base
-# made from Debian's packages, and docker-compose.sim.yml runs the routers from it. tests/test_compose.py checks
+# made from Debian's packages, and docker-compose.router.yml runs the routers from it. tests/test_compose.py checks
 # this file against the Compose specification; tests/test_compose_up.py brings it up (with docker-compose.sim.yml).
 
 x-swarmpath: &swarmpath

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -31,6 +32,20 @@ def test_the_file_follows_the_compose_specification() -> None:
                              "vendor.compose-spec", str(ROOT / "docker-compose.yml")], capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_router_override_runs_our_router_on_the_same_config_files() -> None:
+    """docker-compose.router.yml, for a lab that cannot pull eclipse/zenoh: each router the file has, from our
+    image, with the config file the official image is given."""
+    override = yaml.safe_load((ROOT / "docker-compose.router.yml").read_text())["services"]
+    assert set(override) == {n for n in SERVICES if n.startswith("router")}
+    for name, service in override.items():
+        assert service["image"] == "swarmpath:latest"
+        assert service["command"] == ["swarmpath", "router", "--zenoh-config", SERVICES[name]["command"][1]]
+    merged = subprocess.run(["docker-compose", "-f", "docker-compose.yml", "-f", "docker-compose.router.yml",
+                             "--profile", "radio", "config", "-q"], cwd=ROOT, capture_output=True, text=True,
+                            timeout=60) if shutil.which("docker-compose") else None
+    assert merged is None or merged.returncode == 0, merged.stderr
 
 
 @pytest.mark.parametrize("name", [n for n in SERVICES if not n.startswith("router")])
