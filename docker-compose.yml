@@ -8,7 +8,7 @@
 #   docker compose --profile mocap up -d        # next to the motion-capture system
 #   docker compose --profile radio up -d        # the machine with the Crazyradios
 #   docker compose --profile workstation up -d  # the dashboard: http://127.0.0.1:8080 on that machine
-#   docker compose --profile ros2 up -d         # and, on it, the swarm in ROS 2 on its DDS (RViz, ros2 bag)
+#   docker compose --profile workstation --profile ros2 up -d   # with the swarm in ROS 2 on its DDS (RViz, ros2 bag)
 # Fly from the workstation:
 #   swarmpath cmd takeoff --zenoh-config /etc/swarmpath/lab/operator.json5    (start, land, estop)
 # The routers listen only on their host's lab address and loopback, TLS only; services listen nowhere.
