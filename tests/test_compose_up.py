@@ -60,10 +60,13 @@ class Deployment:
         self.operator = self.etc / "lab" / "operator.json5"
         self.seen: dict[str, object] = {}
 
+    def compose_argv(self, *args: str) -> list[str]:
+        """``docker-compose`` on the project with the three machines' profiles, then ``args``."""
+        return ["docker-compose", "-p", self.project, "-f", "docker-compose.yml", "-f", "docker-compose.sim.yml",
+                "--profile", "mocap", "--profile", "radio", "--profile", "workstation", *args]
+
     def compose(self, *args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(["docker-compose", "-p", self.project, "-f", "docker-compose.yml", "-f",
-                               "docker-compose.sim.yml", "--profile", "mocap", "--profile", "radio", "--profile",
-                               "workstation", *args], cwd=ROOT, env=self.env, capture_output=True, text=True,
+        return subprocess.run(self.compose_argv(*args), cwd=ROOT, env=self.env, capture_output=True, text=True,
                               timeout=timeout)
 
     def container(self, service: str) -> str:
@@ -141,9 +144,8 @@ def _down_in_the_air(deployment: Deployment, watch: MissionWatch) -> None:
     seen = deployment.seen
     deployment.cmd("takeoff")
     seen["hover_before_down"] = _wait_states(watch, m.DroneState.FLYING)
-    logs = subprocess.Popen(["docker-compose", "-p", deployment.project, "-f", "docker-compose.yml", "-f",
-                             "docker-compose.sim.yml", "--profile", "radio", "logs", "--no-color", "-f", "radio"],
-                            cwd=ROOT, env=deployment.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    logs = subprocess.Popen(deployment.compose_argv("logs", "--no-color", "-f", "radio"), cwd=ROOT,
+                            env=deployment.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     started = time.monotonic()
     down = deployment.compose("down", "--timeout", "25")
     seen["down"], seen["down_s"] = down.returncode, time.monotonic() - started
