@@ -34,7 +34,9 @@ def test_bench_flies_four_drones_and_reports_latency_losses_cpu_and_a_page() -> 
         assert topic["lost"] == 0, (name, topic)
     assert {"planner", "radio", "mocap", "router", "dashboard"} <= {n.split("/")[0] for n in result["cpu_cores"]}
     assert 3.0 < result["page_snapshots_per_s"] <= 10.5, result["page_snapshots_per_s"]
-    assert 0 < result["page_pose_age_p99_s"] < 0.5, result["page_pose_age_p99_s"]
+    ages = {k: result[k] for k in ("page_pose_age_p99_s", "page_built_pose_age_p99_s", "page_transit_p99_s")}
+    assert 0 < ages["page_pose_age_p99_s"] < 0.5, ages  # the parts say which side was slow
+    assert 0 < ages["page_built_pose_age_p99_s"] <= ages["page_pose_age_p99_s"] + 1e-6, ages
     assert 0 < result["total_cores"] < 2.0 and all(v > 0 for v in result["rss_mb"].values())
 
 

@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from pathlib import Path
@@ -15,6 +16,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from services.dashboard.app import create_app
+from services.dashboard.node import DashboardNode, SampleQueue
 from services.dashboard.recordings import Recordings, StorageLimits
 from services.dashboard.settings import DashboardSettings
 from services.dashboard.state import SwarmState
@@ -169,24 +171,60 @@ def test_two_recordings_started_in_the_same_second_get_their_own_files(tmp_path:
 
 def test_only_valid_contract_samples_are_recorded(tmp_path: Path) -> None:
     """Five 20 MB junk samples on an unknown key made a 104 MB file."""
-    from services.dashboard.node import DashboardNode
-
     state = SwarmState(KEYS, ["cf1"])
     recordings = Recordings(tmp_path, KEYS, 0.0, 10_000_000)
     recordings.start(tmp_path / "r.mcap")
-    node = DashboardNode.__new__(DashboardNode)  # only its ingest step, on a queue we fill ourselves
-    node.state, node.recordings = state, recordings
-    samples = [("swarm/junk/key", b"\x00" * 1_000_000), ("swarm/drone/cf1/pose", b"not msgpack"),
-               ("swarm/drone/cf9/pose", pose()), ("swarm/drone/cf1/pose", pose(7))]
-    node.samples = type("Q", (), {"drain": lambda self: [(k, p, 1) for k, p in samples], "dropped": 0,
-                                  "oversize": 0})()
-    node.ctx = type("C", (), {"counters": type("K", (), {"msgs_in": 0, "bad_inputs": 0})()})()
+    node = _ingest_only(state, recordings)
+    for key, payload in [("swarm/junk/key", b"\x00" * 1_000_000), ("swarm/drone/cf1/pose", b"not msgpack"),
+                         ("swarm/drone/cf9/pose", pose()), ("swarm/drone/cf1/pose", pose(7))]:
+        node.samples.put_local(key, payload, 1)
     node._ingest()
+    node._write_recording()  # the recorder thread's step
     recordings.stop()
     recorded = list(read_records(tmp_path / "r.mcap"))
     assert [(r.topic, m.decode(m.Pose, r.data).seq) for r in recorded] == [("swarm/drone/cf1/pose", 7)]
     assert (tmp_path / "r.mcap").stat().st_size < 10_000
     assert state.bad_inputs == 1 and state.ignored == 2
+
+
+def _ingest_only(state: SwarmState, recordings: Recordings) -> DashboardNode:
+    """A dashboard node with only its queues, state and recordings: its ingest and recorder steps, called here."""
+    node = DashboardNode.__new__(DashboardNode)
+    node.state, node.recordings = state, recordings
+    node.samples, node.to_record = SampleQueue(), SampleQueue()
+    node.ctx = type("C", (), {"counters": type("K", (), {"msgs_in": 0, "bad_inputs": 0})()})()
+    return node
+
+
+def test_a_stalled_disk_holds_back_the_recording_never_what_the_page_shows(tmp_path: Path) -> None:
+    """The recorder writes on a thread of its own: while a write blocks (a build's writeback beside a flight),
+    the ingest step still takes every pose into the state, and the recording gets them once the disk answers."""
+    state = SwarmState(KEYS, ["cf1"])
+    recordings = Recordings(tmp_path, KEYS, 0.0, 10_000_000)
+    recordings.start(tmp_path / "r.mcap")
+    node = _ingest_only(state, recordings)
+    disk = threading.Event()
+    written = recordings.write
+
+    def stalled_write(key: str, payload: bytes, log_time_ns: int) -> None:
+        disk.wait(10.0)
+        written(key, payload, log_time_ns)
+
+    recordings.write = stalled_write  # type: ignore[method-assign]
+    recorder = threading.Thread(target=node._write_recording)
+    node.samples.put_local("swarm/drone/cf1/pose", pose(1), 1)
+    node._ingest()
+    recorder.start()  # blocks on the disk with pose 1
+    for seq in range(2, 6):
+        node.samples.put_local("swarm/drone/cf1/pose", pose(seq), seq)
+        node._ingest()
+        assert state.swarm()["drones"]["cf1"]["pose"]["seq"] == seq
+    assert recorder.is_alive()
+    disk.set()
+    recorder.join(10.0)
+    node._write_recording()
+    recordings.stop()
+    assert [m.decode(m.Pose, r.data).seq for r in read_records(tmp_path / "r.mcap")] == [1, 2, 3, 4, 5]
 
 
 def test_the_total_size_cap_and_the_free_space_floor_stop_recording(tmp_path: Path) -> None:

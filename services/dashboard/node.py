@@ -7,6 +7,7 @@ import collections
 import itertools
 import threading
 import time
+from pathlib import Path
 
 import uvicorn
 import zenoh
@@ -31,6 +32,9 @@ arrive one by one; waking for each cost more than decoding it. Adds at most this
 WS_MAX_MESSAGE_BYTES = 4096
 """Longest message a live client may send (it only ever says "next")."""
 SERVER_START_TIMEOUT_S = 10.0
+RECORDER_STOP_S = 10.0
+"""How long stopping waits for the recorder thread's last write [s] (a slow disk's; then the rest is written
+from the stopping thread)."""
 
 
 class SampleQueue:
@@ -51,12 +55,13 @@ class SampleQueue:
             return
         self._append(str(sample.key_expr), sample.payload.to_bytes())
 
-    def put_local(self, key: str, payload: bytes) -> None:
-        """A record made here (a service's presence) queued beside the bus's samples, in receipt order."""
-        self._append(key, payload)
+    def put_local(self, key: str, payload: bytes, recv_ns: int | None = None) -> None:
+        """A record made here (a service's presence, or a sample passed on with its receipt time [ns, wall])
+        queued beside the bus's samples, in receipt order."""
+        self._append(key, payload, recv_ns)
 
-    def _append(self, key: str, payload: bytes) -> None:
-        item = (key, payload, wall_ns())
+    def _append(self, key: str, payload: bytes, recv_ns: int | None = None) -> None:
+        item = (key, payload, wall_ns() if recv_ns is None else recv_ns)
         with self._lock:
             if len(self._items) >= MAX_BACKLOG or self._bytes + len(payload) > MAX_BACKLOG_BYTES:
                 self.dropped += 1
@@ -86,6 +91,10 @@ class DashboardNode:
         self.recordings = Recordings(settings.record_dir, ctx.keys, settings.flush_period_s, settings.rotate_bytes,
                                      metadata, settings.storage)
         self.samples = SampleQueue()
+        self.to_record = SampleQueue()
+        """Valid samples on their way to the recorder thread: a slow disk holds back the recording only, never
+        what the page shows (a build beside a flight once kept the page's poses 0.5 s old)."""
+        self._recorder_stop = threading.Event()
         self._cmd_lock = threading.Lock()
         self._cmd_seq = 0
         self._presence_seq = itertools.count()
@@ -105,10 +114,12 @@ class DashboardNode:
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, name="dashboard-http", daemon=True)
         self.thread.start()
+        self.recorder = threading.Thread(target=self._record, name="dashboard-recorder", daemon=True)
+        self.recorder.start()
         deadline = time.monotonic() + SERVER_START_TIMEOUT_S
         while not self.server.started:
             if not self.thread.is_alive() or time.monotonic() > deadline:
-                self.recordings.stop()
+                self._stop_recorder()
                 raise ValueError(f"cannot serve HTTP on {settings.host}:{settings.port}")
             time.sleep(0.01)
         # a token from --token or $SWARMPATH_TOKEN is the operator's secret: never written to a log
@@ -142,10 +153,29 @@ class DashboardNode:
         for key, payload, recv_ns in self.samples.drain():
             self.ctx.counters.msgs_in += 1
             if self.state.ingest(key, payload, recv_ns):  # only valid contract messages are recorded
-                self.recordings.write(key, payload, recv_ns)
+                self.to_record.put_local(key, payload, recv_ns)
         self.ctx.counters.bad_inputs = self.state.bad_inputs + self.samples.oversize
-        self.recordings.dropped = self.samples.dropped
+        self.recordings.dropped = self.samples.dropped + self.to_record.dropped
+
+    def _write_recording(self) -> None:
+        for key, payload, recv_ns in self.to_record.drain():
+            self.recordings.write(key, payload, recv_ns)
         self.recordings.tick()
+
+    def _record(self) -> None:
+        """The recorder thread: what the ingest thread passed on, to the file, and the file flushed in time."""
+        while not self._recorder_stop.is_set():
+            self.to_record.arrived.wait(WAIT_S)
+            self._write_recording()
+            self._recorder_stop.wait(INGEST_PERIOD_S)
+
+    def _stop_recorder(self) -> Path | None:
+        """Stop the recorder thread, write what it had left and close the recording; returns its path."""
+        self._recorder_stop.set()
+        if self.recorder.is_alive():
+            self.recorder.join(timeout=RECORDER_STOP_S)
+        self._write_recording()
+        return self.recordings.stop()
 
     def run(self) -> None:
         try:
@@ -156,7 +186,7 @@ class DashboardNode:
         finally:
             self.server.should_exit = True
             self._ingest()
-            closed = self.recordings.stop()
+            closed = self._stop_recorder()
             if closed:
                 self.ctx.log.info("recording closed: %s", closed)
             self.thread.join(timeout=2.0)

@@ -1,9 +1,10 @@
 """Recordings the dashboard makes: start, stop, rotate by size, list, find for download.
 
-Writes happen on the ingest thread; start/stop come from HTTP handlers; one lock orders them. A recording
-can never hurt flight: a full disk, an unwritable directory, the total size cap or the free-space floor
-stops it (``error`` says why, ``/api/health`` and the page show it) and the dashboard goes on serving and
-commanding. Files are created exclusively, so two recordings never share a name.
+Writes happen on the dashboard's recorder thread (never the one that feeds the page); start/stop come from
+HTTP handlers; one lock orders them. A recording can never hurt flight: a full disk, an unwritable
+directory, the total size cap or the free-space floor stops it (``error`` says why, ``/api/health`` and the
+page show it) and the dashboard goes on serving and commanding. Files are created exclusively, so two
+recordings never share a name.
 """
 
 from __future__ import annotations

@@ -113,7 +113,11 @@ class SizeResult:
     page_snapshots_per_s: float = 0.0
     """Snapshots a page (swarmpath/bench/page_client.py) received a second; 0 without the dashboard."""
     page_pose_age_p99_s: float = 0.0
-    """p99 of every drone's pose age as the page received it [s]."""
+    """p99 of every drone's pose age as the page received it [s]: the two parts below, added per snapshot."""
+    page_built_pose_age_p99_s: float = 0.0
+    """p99 of every drone's pose age when the dashboard built the snapshot [s]: how long since a pose came in."""
+    page_transit_p99_s: float = 0.0
+    """p99 of a snapshot's age when the page received it [s]: the dashboard's sending and the page's receiving."""
 
     @property
     def total_cores(self) -> float:
@@ -240,6 +244,8 @@ def _fold_page(result: SizeResult, figures: PageFigures, elapsed_s: float) -> No
         raise RuntimeError(figures.problem or "the page client received no pose")
     result.page_snapshots_per_s = figures.snapshots / elapsed_s
     result.page_pose_age_p99_s = float(np.percentile(figures.pose_ages_s, 99))
+    result.page_built_pose_age_p99_s = float(np.percentile(figures.built_pose_ages_s, 99))
+    result.page_transit_p99_s = float(np.percentile(figures.transits_s, 99))
 
 
 PING = r"""
@@ -350,7 +356,7 @@ def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
              f" / max {ms(floor_s['max_s'])} ms{speed}", "",
              "| drones | dashboard | setpoint at radio p50/p99/max [ms] | pose at radio p50/p99/max [ms] | "
              "pose at followers p99 [ms] | p99 / floor | lost | late | CPU [cores] | by process [cores] | "
-             "memory [MB] | safety events | page: snapshots/s, pose age p99 [ms] |",
+             "memory [MB] | safety events | page: snapshots/s, pose age p99 (built, transit) [ms] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         if r.problem:
@@ -361,7 +367,8 @@ def format_table(results: list[SizeResult], floor_s: dict[str, float]) -> str:
         lost = sum(t.lost for t in r.topics.values()) + r.dropped
         late = sum(t.late for t in r.topics.values())
         ratio = max(sp.p99_s, pose.p99_s) / max(floor_s["p99_s"], 1e-9)
-        page = f"{r.page_snapshots_per_s:.1f}, {ms(r.page_pose_age_p99_s)}" if r.dashboard else "-"
+        page = (f"{r.page_snapshots_per_s:.1f}, {ms(r.page_pose_age_p99_s)} ({ms(r.page_built_pose_age_p99_s)}, "
+                f"{ms(r.page_transit_p99_s)})" if r.dashboard else "-")
         by = ", ".join(f"{k} {v:.2f}" for k, v in sorted(_group_cpu(r).items(), key=lambda kv: -kv[1]))
         lines.append(f"| {r.drones} | {'yes' if r.dashboard else 'no'} | {ms(sp.p50_s)} / {ms(sp.p99_s)} / "
                      f"{ms(sp.max_s)} | {ms(pose.p50_s)} / {ms(pose.p99_s)} / {ms(pose.max_s)} | "
@@ -414,7 +421,8 @@ def bench(args: argparse.Namespace) -> int:
             {"drones": r.drones, "dashboard": r.dashboard, "problem": r.problem, "cpu_cores": r.cpu_cores,
              "total_cores": r.total_cores, "rss_mb": r.rss_mb, "dropped": r.dropped, "safety_events": r.safety_events,
              "topics": {k: vars(v) for k, v in r.topics.items()},
-             "page_snapshots_per_s": r.page_snapshots_per_s, "page_pose_age_p99_s": r.page_pose_age_p99_s}
+             "page_snapshots_per_s": r.page_snapshots_per_s, "page_pose_age_p99_s": r.page_pose_age_p99_s,
+             "page_built_pose_age_p99_s": r.page_built_pose_age_p99_s, "page_transit_p99_s": r.page_transit_p99_s}
             for r in results]}))
     else:
         print(format_table(results, floor_s))
