@@ -109,3 +109,9 @@ def test_each_parameter_remembers_the_level_that_won_the_merge() -> None:
     assert cf2.param_origins["stabilizer.controller"] == "robots.cf2.firmware_params.stabilizer.controller"
     assert cf2.param_origins["ring.effect"] == "all.firmware_params.ring.effect"
     assert fleet.source.endswith("crazyswarm2_every_key.yaml")
+
+
+def test_a_drone_without_a_battery_monitor_is_not_asked_for_pm_vbat() -> None:
+    """The firmware in simulation has no ``pm`` group: with ``battery.monitored: false`` that is no problem."""
+    assert check_log_variables("cf1", ["supervisor.info"], battery_monitored=False) == []
+    assert [p.subject for p in check_log_variables("cf1", ["supervisor.info"])] == ["pm.vbat"]

@@ -43,6 +43,7 @@ from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflig
 from services.radio_bridge.cflib_link import (
     FIRST_READING_TIMEOUT_S,
     PARAMS_CONFIRM_TIMEOUT_S,
+    STALE_READING_S,
     Link,
     firmware_problems,
     param_table,
@@ -186,6 +187,10 @@ class CflibBackend:
         if missing:
             log.warning("%s: the firmware has no log variable supervisor.info: arming and lock state unknown, "
                         "take-off without waiting to be armed", ", ".join(missing))
+        unmonitored = [k.drone.id for k in up if not k.drone.battery_monitored]
+        if unmonitored:
+            log.warning("%s: no battery monitor (the fleet file's battery.monitored: false): no battery checks",
+                        ", ".join(unmonitored))
 
     def _start_broadcasts(self) -> None:
         """A broadcaster per Crazyradio, on its links' channel and rate (cflib's instance of that dongle)."""
@@ -290,10 +295,13 @@ class CflibBackend:
         if not link.estimator_reset:
             return "no mocap pose yet"
         now = time.monotonic()
+        reading = "battery" if link.drone.battery_monitored else "status"  # unmonitored: supervisor state only
         if link.reading_s is None:
-            return "battery not read yet"
-        if not link.battery_fresh(now):
-            return f"battery reading {link.reading_age_s(now):.1f} s old (link late)"
+            return f"{reading} not read yet"
+        if link.reading_age_s(now) > STALE_READING_S:
+            return f"{reading} reading {link.reading_age_s(now):.1f} s old (link late)"
+        if not link.drone.battery_monitored:
+            return ""
         warning = link.drone.voltage_warning
         if not link.battery_v >= warning:
             return f"battery {link.battery_v:.2f} V below {warning:.2f} V"
@@ -413,14 +421,16 @@ class CflibBackend:
         if link.state not in (TAKING_OFF, FLYING):
             link.low_since_s, link.stale_said = None, False
             return
-        if not link.battery_fresh(now):
+        if link.reading_age_s(now) > STALE_READING_S or (link.drone.battery_monitored and not link.battery_fresh(now)):
             if not link.stale_said:
                 link.stale_said = True
                 link.reason = (f"{SAFETY_REASON_PREFIX}no status reading for {link.reading_age_s(now):.1f} s (link "
-                               "late): battery unknown")
+                               "late)" + (": battery unknown" if link.drone.battery_monitored else ""))
                 log.warning("%s: %s", link.drone.id, link.reason)
             return
         link.stale_said = False
+        if not link.drone.battery_monitored:
+            return
         if not link.battery_v < link.drone.voltage_critical:
             link.low_since_s = None
             return
@@ -481,7 +491,9 @@ class CflibBackend:
             problems += link.problems
             if link.unheard:
                 problems.append(link.unheard)
-            elif not link.lost and not link.problems:
+            elif not link.lost and not link.problems and link.reading_s is None:
+                problems.append("status not read")
+            elif not link.lost and not link.problems and link.drone.battery_monitored:
                 if not link.battery_fresh(now):
                     problems.append("battery not read" if link.reading_s is None else
                                     f"battery reading {link.reading_age_s(now):.1f} s old (link late)")

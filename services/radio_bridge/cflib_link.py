@@ -22,6 +22,7 @@ import numpy as np
 from services.radio_bridge.cflib_radio import LinkWriter
 from services.radio_bridge.crazyflies import Drone
 from services.radio_bridge.firmware import (
+    BATTERY_VARIABLE,
     STATUS_VARIABLES,
     FirmwareProblem,
     ParamEntry,
@@ -185,7 +186,7 @@ def firmware_problems(link: Link, wanted: dict[str, float]) -> list[FirmwareProb
     checked = {**wanted, RESET_PARAM: 1}
     problems = check_params(link.drone.id, checked, link.drone.param_origins, params)
     logged = log_table(link.cf)
-    missing_log = check_log_variables(link.drone.id, logged)
+    missing_log = check_log_variables(link.drone.id, logged, link.drone.battery_monitored)
     link.has_supervisor = "supervisor.info" in logged
     # a firmware with no supervisor state has no arming either: said at connect, not a problem to fly
     return problems + [p for p in missing_log if p.subject != "supervisor.info"]
@@ -242,7 +243,7 @@ def start_status_log(link: Link) -> None:
 
     logged = set(log_table(link.cf))
     conf = LogConfig(name="status", period_in_ms=STATUS_PERIOD_MS)
-    names = [n for n in STATUS_VARIABLES if n in logged]
+    names = [n for n in STATUS_VARIABLES if n in logged and (link.drone.battery_monitored or n != BATTERY_VARIABLE)]
     for name in names:
         conf.add_variable(name, "float" if name == "pm.vbat" else "uint16_t")
 

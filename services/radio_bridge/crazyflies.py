@@ -65,6 +65,8 @@ class Drone:
     param_origins: Mapping[str, str] = field(default_factory=dict)
     """Where in the fleet file each of its parameters was set, ``group.name``: ``all.firmware_params.group.name``
     (or its type's, or its own robot entry's, whichever won the merge)."""
+    battery_monitored: bool = True
+    """Whether its firmware reports its battery (``battery.monitored``): if not, no battery check, said once."""
 
     @property
     def dongle(self) -> str:
@@ -171,7 +173,8 @@ def _check(parsed: FleetFile, scenario: Scenario, source: str) -> Fleet:
                                 (f"robots.{drone_id}.firmware_params", robot.firmware_params))
         drones.append(Drone(drone_id, robot.uri, robot.initial_position, kind.battery.voltage_warning,
                             kind.battery.voltage_critical, params,
-                            kind.motion_capture is not None and kind.motion_capture.gives_orientation, origins))
+                            kind.motion_capture is not None and kind.motion_capture.gives_orientation, origins,
+                            kind.battery.monitored))
     _check_links(drones, source)
     return Fleet(tuple(drones), unused_keys_set(parsed), source)
 

@@ -29,7 +29,8 @@ NEAREST_CUTOFF = 0.6
 SUPERVISOR_PROTOCOL = 12
 """The CRTP protocol version cflib's supervisor commands (arming, emergency stop) need; below it cflib sends the
 older platform and localization packets."""
-STATUS_VARIABLES = {"pm.vbat": "battery checks need it", "supervisor.info": "arming and lock state come from it"}
+BATTERY_VARIABLE = "pm.vbat"
+STATUS_VARIABLES = {BATTERY_VARIABLE: "battery checks need it", "supervisor.info": "arming and lock state come from it"}
 """The status log block's variables, and why each matters."""
 
 
@@ -103,11 +104,14 @@ def check_params(drone_id: str, wanted: Mapping[str, float], origins: Mapping[st
     return problems
 
 
-def check_log_variables(drone_id: str, toc: Iterable[str]) -> list[FirmwareProblem]:
-    """The status block's variables looked up in the firmware's log table ``toc`` (``group.name``)."""
+def check_log_variables(drone_id: str, toc: Iterable[str], battery_monitored: bool = True) -> list[FirmwareProblem]:
+    """The status block's variables looked up in the firmware's log table ``toc`` (``group.name``); without a
+    battery monitor (the fleet file's ``battery.monitored: false``) ``pm.vbat`` is not looked for."""
     known = set(toc)
     problems = []
     for name, why in STATUS_VARIABLES.items():
+        if name == BATTERY_VARIABLE and not battery_monitored:
+            continue
         if name not in known:
             close = nearest(name, known)
             problems.append(FirmwareProblem(drone_id, name, f"{name} (the status log block)",

@@ -95,6 +95,8 @@ class MotionCapture(_Strict):
 class Battery(_Strict):
     voltage_warning: float = Field(3.8, gt=2.5, lt=5.0, description="no take-off below this [V]")
     voltage_critical: float = Field(3.7, gt=2.5, lt=5.0, description="land after 2 s below this [V]")
+    monitored: bool = Field(True, description="the firmware reports pm.vbat; false for one that has no battery "
+                                              "monitor (the firmware in simulation): no battery checks, said once")
 
 
 class Broadcasts(_Strict):
