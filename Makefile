@@ -3,8 +3,12 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# The Crazyflie firmware's SITL source (CrazySim's fork; swarmpath/sitl/build.py says where to get it): the one
+# beside this repository when there is one, unless the environment names another
+SWARMPATH_FIRMWARE_SRC ?= $(wildcard $(abspath ../shared/crazyflie-firmware-sitl))
+export SWARMPATH_FIRMWARE_SRC
 
-.PHONY: demo test quick lint setup clean browser docker-engine image image-ros2 safety scenes bench load
+.PHONY: demo test quick lint setup clean browser docker-engine image image-ros2 safety scenes bench load firmware
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -39,6 +43,10 @@ docker-engine:
 	      || echo "note: could not install a Docker engine; the compose test will be skipped"; \
 	  else echo "note: no dockerd, mmdebstrap or docker-compose: the compose test will be skipped (apt-get install docker.io mmdebstrap docker-compose)"; fi; \
 	fi
+
+# The real Crazyflie firmware built for Linux (cf2), once per source and patch set, into ~/.cache/swarmpath/firmware
+firmware: $(STAMP)
+	$(BIN)/python -m swarmpath.sitl.build
 
 # SwarmPath's image (the registry's python:3.11-slim as its base, else one made from Debian's packages)
 image: $(STAMP)

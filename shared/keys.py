@@ -56,6 +56,9 @@ DRONE_POSE = Topic("drone/*/pose", m.Pose, ("mocap",), latest=True)
 DRONE_SETPOINT = Topic("drone/*/setpoint", m.Setpoint, ("follower",), latest=True, control=True,
                        readers=SETPOINT_READERS)
 DRONE_STATUS = Topic("drone/*/status", m.DroneStatus, ("radio",), latest=True)
+DRONE_ESTIMATE = Topic("drone/*/estimate", m.Estimate, ("radio",), latest=True)
+"""Where the drone's own estimator puts it (its firmware's ``stateEstimate``, logged with its status): beside
+mocap's pose, how well the drone fuses it."""
 DRONE_LINK = Topic("drone/*/link", m.Link, ("follower",), latest=True)
 SETPOINT_BATCH = Topic("follower/*/setpoints", m.SetpointBatch, ("follower",), latest=True, control=True,
                        readers=SETPOINT_READERS)
@@ -66,8 +69,8 @@ COMMAND = Topic("cmd", m.Command, ("dashboard", "operator"), latest=False, contr
 SIM_TRUTH = Topic("sim/truth", m.SimTruth, ("radio",), latest=True)
 SERVICE_PRESENCE = Topic("presence/*/change", m.ServicePresence, (), latest=False)
 """Written by a recording dashboard (``*``: its instance) into its recording, never published: no role may."""
-TOPICS: tuple[Topic, ...] = (LEADER_STATE, LEADER_PATH, DRONE_POSE, DRONE_SETPOINT, DRONE_STATUS, DRONE_LINK,
-                             SETPOINT_BATCH, MOCAP_FRAME, MOCAP_STATUS, OBSTACLE_POSE, COMMAND, SIM_TRUTH,
+TOPICS: tuple[Topic, ...] = (LEADER_STATE, LEADER_PATH, DRONE_POSE, DRONE_SETPOINT, DRONE_STATUS, DRONE_ESTIMATE,
+                             DRONE_LINK, SETPOINT_BATCH, MOCAP_FRAME, MOCAP_STATUS, OBSTACLE_POSE, COMMAND, SIM_TRUTH,
                              SERVICE_PRESENCE)
 """Every topic of the contract. Liveliness tokens (``alive/{service}/{instance}``) and status queryables
 (``svc/{service}/{instance}/status``) are not topics: :class:`Keys` writes them too."""
@@ -159,6 +162,9 @@ class Keys:
 
     def link(self, drone_id: str) -> str:
         return self.of(DRONE_LINK, drone_id)
+
+    def estimate(self, drone_id: str) -> str:
+        return self.of(DRONE_ESTIMATE, drone_id)
 
     def obstacle_pose(self, name: str) -> str:
         return self.of(OBSTACLE_POSE, name)

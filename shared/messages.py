@@ -248,6 +248,15 @@ class DroneStatus(Message):
     MAX_BYTES: ClassVar[int] = 2048
 
 
+@dataclass(frozen=True, slots=True)
+class Estimate(Message):
+    """Where a drone's own estimator puts it (its firmware's ``stateEstimate``), published by the radio bridge."""
+
+    position: Vec3 = _spec("vec3", "estimated position [m, world]", POSITION_LIMIT_M)
+
+    TYPE: ClassVar[str] = "Estimate"
+
+
 class LinkKind(StrEnum):
     """What a drone's impedance link ties it to."""
 
@@ -418,7 +427,7 @@ class ServiceStatus(Message):
 
 ALL_TYPES: tuple[type[Message], ...] = (
     LeaderState, LeaderPath, Pose, MocapFrame, Setpoint, SetpointBatch, DroneStatus, Link, ObstaclePose, Command,
-    SimTruth, MocapStatus, ServiceStatus, ServicePresence,
+    SimTruth, MocapStatus, ServiceStatus, ServicePresence, Estimate,
 )
 
 M = TypeVar("M", bound=Message)

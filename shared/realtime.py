@@ -21,8 +21,9 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-PRIORITY = {"radio": 30, "mocap": 29, "router": 28, "follower": 27, "planner": 26}
-"""SCHED_RR priority per service: the radio bridge (the last line before the drones) above its inputs. At
+PRIORITY = {"radio": 30, "mocap": 29, "router": 28, "follower": 27, "planner": 26, "sitl": 30}
+"""SCHED_RR priority per service: the radio bridge (the last line before the drones) above its inputs; the
+firmware in simulation and its physics bridge (``swarmpath sitl``, the drones' own processors) level with it. At
 most ``MAX_PRIORITY``, so a lab's ``rtprio`` limit of that suffices."""
 MAX_PRIORITY = 30
 POLICY = os.SCHED_RR

@@ -13,6 +13,7 @@
     swarmpath status                                    every service's counters
     swarmpath bench [--drones 4,16,50,200]              the live stack's latency, losses and CPU
     swarmpath secure init DIR [--hosts NAME=ADDR ...]   certificates and configs for a secured bus
+    swarmpath sitl SCENARIO --crazyflies-out F          the real firmware in the loop, for --backend cflib
     swarmpath planner|follower|mocap|radio|dashboard    run one service (same flags as swarmpath-<name>)
 """
 
@@ -54,6 +55,8 @@ COMMANDS = {
               "measure the live stack: latency, losses and CPU at 4-200 drones, against the bus's floor"),
     "check": ("swarmpath.live.check", "add_check_args", "check",
               "preflight: every Crazyflie and the mocap, not flying"),
+    "sitl": ("swarmpath.sitl.cli", "add_sitl_args", "sitl",
+             "the real Crazyflie firmware in the loop: a firmware process and physics bridge per drone, on udp://"),
     "secure": ("swarmpath.secure.certificates", "add_secure_args", "secure",
                "write certificates and Zenoh configs for a bus with mutual TLS and access control"),
 }

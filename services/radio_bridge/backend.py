@@ -102,6 +102,14 @@ class HasTruth(Protocol):
 
 
 @runtime_checkable
+class HasEstimates(Protocol):
+    """A backend whose drones say where their own estimator puts them (real ones, from their firmware)."""
+
+    def estimates(self) -> list[tuple[int, np.ndarray]]:
+        """Each drone index with an estimate [m, world] new since the last call."""
+
+
+@runtime_checkable
 class HasReadiness(Protocol):
     """A backend whose drones may not be ready to fly at once (real ones: connected, mocap live)."""
 

@@ -440,6 +440,15 @@ class CflibBackend:
                          f"{SAFETY_REASON_PREFIX}battery {link.battery_v:.2f} V below "
                          f"{link.drone.voltage_critical:.2f} V for 2 s, landing")
 
+    def estimates(self) -> list[tuple[int, np.ndarray]]:
+        """Each drone's position estimate [m, world] read since the last call (cflib's thread sets them)."""
+        out = []
+        for i, link in enumerate(self.links):
+            if link.estimate_new and link.estimate is not None and not link.lost:
+                link.estimate_new = False
+                out.append((i, link.estimate))
+        return out
+
     def snapshot(self, i: int) -> DroneSnapshot:
         """Its battery is 0 V while there is no fresh reading (none yet, or stale: see ``DroneStatus``)."""
         link = self.links[i]

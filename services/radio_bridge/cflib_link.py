@@ -52,6 +52,8 @@ ARMED_BIT = 1
 READ_BACK_SHOWN = 3
 """Parameters read back wrong that a problem names (the rest counted)."""
 LANDED = DroneState.LANDED
+ESTIMATE_VARIABLES = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z")
+"""The drone's own position estimate [m, world], logged in the status block when its firmware has it."""
 
 
 @dataclass
@@ -94,6 +96,9 @@ class Link:
     state: str = LANDED
     reason: str = ""
     battery_v: float = float("nan")
+    estimate: np.ndarray | None = None
+    """Its estimator's position [m, world] at the last status reading (None: its firmware does not log it)."""
+    estimate_new: bool = False
     reading_s: float | None = None
     """When the last status reading arrived [s, monotonic] (None: none yet): the link's heartbeat too (UDP and
     broadcasts have no acks)."""
@@ -246,6 +251,10 @@ def start_status_log(link: Link) -> None:
     names = [n for n in STATUS_VARIABLES if n in logged and (link.drone.battery_monitored or n != BATTERY_VARIABLE)]
     for name in names:
         conf.add_variable(name, "float" if name == "pm.vbat" else "uint16_t")
+    estimating = all(n in logged for n in ESTIMATE_VARIABLES)  # 12 bytes more: the block still fits one packet
+    if estimating:
+        for name in ESTIMATE_VARIABLES:
+            conf.add_variable(name, "float")
 
     def on_log(_timestamp: int, data: dict, _conf: object) -> None:  # cflib's thread: record only
         now = time.monotonic()
@@ -253,6 +262,9 @@ def start_status_log(link: Link) -> None:
             link.battery_v = float(data["pm.vbat"])
         if "supervisor.info" in data:
             link.supervisor = int(data["supervisor.info"])
+        if estimating:
+            link.estimate = np.array([float(data[n]) for n in ESTIMATE_VARIABLES])
+            link.estimate_new = True
         link.reading_s = now
         if link.timeline.first_reading_s is None:
             link.timeline.first_reading_s = now

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from services.radio_bridge.backend import DroneBackend, HasReadiness, HasTruth
+from services.radio_bridge.backend import DroneBackend, HasEstimates, HasReadiness, HasTruth
 from services.radio_bridge.core import RadioCore
 from services.radio_bridge.safety import SafetyLimits
 from shared import keys as topics
@@ -102,6 +102,8 @@ class RadioNode:
         self.simulated = backend if isinstance(backend, HasTruth) else None
         self.truth_out = ctx.outlet(ctx.keys.sim_truth) if self.simulated is not None else None
         self.status_out = {d: ctx.outlet(ctx.keys.status(d)) for d in sc.drone_ids}
+        self.estimating = backend if isinstance(backend, HasEstimates) else None
+        self.estimate_out = {d: ctx.outlet(ctx.keys.estimate(d)) for d in sc.drone_ids} if self.estimating else {}
         self._not_ready_logged_s = -1e9
         self._status_turns = Turns(len(backend.ids), STATUS_PERIOD_S)
         self._previous: list[tuple[str, str] | None] = [None] * len(backend.ids)  # the first tick tells all
@@ -204,6 +206,9 @@ class RadioNode:
             self.truth_out.publish(m.SimTruth, now_ns, ids=truth.ids, positions=truth.positions,
                                    velocities=truth.velocities)
         self._publish_status(now_s, now_ns)
+        if self.estimating is not None:
+            for i, position in self.estimating.estimates():
+                self.estimate_out[self.drones.ids[i]].publish(m.Estimate, now_ns, position=tuple(position.tolist()))
 
     def run(self) -> None:
         loop = RateLoop(self.rate_hz, self.ctx)
