@@ -81,6 +81,12 @@ SUPERVISOR_BITS = {0: "can be armed", 1: "armed", 2: "auto-arm", 3: "can fly", 4
                    6: "locked", 7: "crashed"}
 BAD_SUPERVISOR_BITS = (5, 6, 7)
 """Supervisor states a drone must not take off in."""
+SUPERVISOR_ADVICE = {6: " (restart the drone: its firmware locks when its link or its setpoints stop in flight)",
+                     7: " (it crashed: set it upright; the firmware wants a crash recovery or a restart)"}
+SUPERVISOR_SETTLE_S = 3.0
+"""How long closing waits for a landed drone's supervisor to stop counting it flying [s]: its 2 s hysteresis
+after the motors stop, and a status period or two."""
+SUPERVISOR_POLL_S = 0.05
 BASE_PARAMS = {"stabilizer": {"estimator": 2}, "commander": {"enHighLevel": 1},
                "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05}}
 TOC_CACHE = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "swarmpath" / "cflib-toc"
@@ -508,7 +514,7 @@ class CflibBackend:
                                     f"battery reading {link.reading_age_s(now):.1f} s old (link late)")
                 elif not link.battery_v >= d.voltage_warning:
                     problems.append(f"battery {link.battery_v:.2f} V below {d.voltage_warning:.2f} V")
-            problems += [f"supervisor: {SUPERVISOR_BITS[b]}" for b in BAD_SUPERVISOR_BITS
+            problems += [f"supervisor: {SUPERVISOR_BITS[b]}{SUPERVISOR_ADVICE.get(b, '')}" for b in BAD_SUPERVISOR_BITS
                          if bits is not None and bits >> b & 1]
             fresh = link.battery_fresh(now)
             report.append(Preflight(
@@ -531,11 +537,29 @@ class CflibBackend:
             log.info("%s: %d broadcast frames, %d packets%s", plan.dongle, broadcaster.frames, broadcaster.packets,
                      f"; {broadcaster.left_out} positions out of int16 mm range left out" if broadcaster.left_out
                      else "")
+        self._wait_supervisors_landed()
         for link in self.links:
             try:
                 link.cf.close_link()
             except Exception:  # a link already gone
                 pass
+
+    def _wait_supervisors_landed(self) -> None:
+        """Before the links close: a landed drone whose supervisor still counts it flying (for 2 s after its
+        motors stop) is waited for, up to ``SUPERVISOR_SETTLE_S``. cflib's close sends a last zero setpoint; its
+        watchdog then fires while the supervisor says flying, and the firmware locks until it is restarted
+        (measured against the real firmware: docs/hardware.md, "Against the real firmware")."""
+        deadline = time.monotonic() + SUPERVISOR_SETTLE_S
+        waiting = [k for k in self.links if not k.lost and k.state == LANDED and k.supervisor_flying]
+        if waiting:
+            log.info("%s: waiting for the supervisor to see the drone landed before closing the link",
+                     ", ".join(k.drone.id for k in waiting))
+        while waiting and time.monotonic() < deadline:
+            time.sleep(SUPERVISOR_POLL_S)
+            waiting = [k for k in waiting if not k.lost and k.supervisor_flying]
+        if waiting:
+            log.warning("%s: the supervisor still counts it flying; closing the link may lock it (restart it then)",
+                        ", ".join(k.drone.id for k in waiting))
 
 
 def fleet_plans(fleet: Fleet) -> list[DonglePlan]:

@@ -48,6 +48,9 @@ RESET_PARAM = "kalman.resetEstimation"
 TRIGGER_PARAMS = frozenset({RESET_PARAM})
 """Parameters the firmware clears once it has acted on them: their read-back is not compared."""
 ARMED_BIT = 1
+FLYING_BIT = 4
+"""``supervisor.info``'s bits: armed; flying (which stays set for 2 s after the motors stop, the firmware's
+hysteresis)."""
 """``supervisor.info`` bit: the drone is armed (bit 0: can be armed; bit 3: can fly)."""
 READ_BACK_SHOWN = 3
 """Parameters read back wrong that a problem names (the rest counted)."""
@@ -141,6 +144,11 @@ class Link:
     """What the firmware reported of each written parameter since: the write's echo, then the read's answer."""
     confirmed: threading.Event = field(default_factory=threading.Event)
     heard: threading.Event = field(default_factory=threading.Event)
+
+    @property
+    def supervisor_flying(self) -> bool:
+        """Whether its supervisor still counts it flying (None-safe: no supervisor state is not flying)."""
+        return self.has_supervisor and self.supervisor is not None and bool(self.supervisor >> FLYING_BIT & 1)
 
     @property
     def armed(self) -> bool:
