@@ -24,7 +24,7 @@ SCENARIOS = ROOT / "scenarios"
 
 FLIGHT_FILES = {
     "test_bench.py", "test_campaign_faults.py", "test_campaign_hostile.py", "test_cflib_backend.py",
-    "test_cli_commands.py", "test_compose_up.py", "test_clock_offsets.py", "test_dashboard_browser.py", "test_load.py",
+    "test_firmware_sitl.py", "test_cli_commands.py", "test_compose_up.py", "test_clock_offsets.py", "test_dashboard_browser.py", "test_load.py",
     "test_multihost.py", "test_radio_link.py", "test_realtime.py", "test_ros2_bridge.py", "test_run.py",
     "test_safety_live.py", "test_scenes.py", "test_secure.py"}
 """Files whose tests fly the live stack (``swarmpath run`` or its services on a router): marked ``flight``.
@@ -59,6 +59,8 @@ def flies(item: pytest.Item) -> bool:
 
 
 BROWSER_FILES = {"test_dashboard_browser.py"}
+FIRMWARE_FILES = {"test_firmware_sitl.py"}
+"""Files that fly the real Crazyflie firmware (``$SWARMPATH_FIRMWARE_SRC``): marked ``firmware`` too."""
 CAMPAIGN_FILES = {"test_campaign_faults.py", "test_campaign_hostile.py", "test_load.py", "test_scenes.py"}
 """Files of campaigns: many flights or many offline runs, each a short version of a ``make`` target's."""
 PROCESS_FIXTURES = {"router", "lab", "gate_flight", "flight", "flight_over_cflib", "radio_flight", "bus", "small_disk",
@@ -140,6 +142,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     alone."""
     for item in items:
         item.add_marker(getattr(pytest.mark, _kind(item)))
+        if item.path.name in FIRMWARE_FILES:
+            item.add_marker(pytest.mark.firmware)
         solo = getattr(item, "originalname", item.name) in SOLO
         if solo:
             item.add_marker(pytest.mark.solo)

@@ -12,6 +12,7 @@ of their ``udp://`` links, publishes the bodies' truth on ``{ns}/sim/truth`` for
 from __future__ import annotations
 
 import argparse
+import ctypes
 import logging
 import signal
 import socket
@@ -43,6 +44,7 @@ CALIBRATED_TIMEOUT_S = 20.0
 """How long a firmware may take to say hello and find its gyro's bias (about 1 s of still IMU; more beside a
 busy flight) [s]."""
 STOP_TIMEOUT_S = 5.0
+PR_SET_PDEATHSIG = 1
 CONTROLLERS = {"pid": 1, "mellinger": 2}
 """The firmware's ``stabilizer.controller`` values."""
 
@@ -81,6 +83,13 @@ def fleet_file(drones: Sequence[SitlDrone], controller: str) -> dict:
     }
 
 
+def _killed_with_us() -> None:
+    """In the child before it runs: SIGKILL when ``swarmpath sitl`` dies however it dies (a firmware on an assert
+    spins forever rather than exiting, and nothing else would end it)."""
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 class Firmwares:
     """The ``cf2`` processes, one per drone, each in a session of its own; stopped by pid (an assert in the
     firmware spins instead of exiting)."""
@@ -93,7 +102,7 @@ class Firmwares:
         with open(self.log_dir / f"{drone.drone_id}.log", "wb") as out:
             self.procs[drone.drone_id] = subprocess.Popen(
                 [str(self.binary), str(drone.firmware_port), drone.host], stdin=subprocess.DEVNULL, stdout=out,
-                stderr=subprocess.STDOUT, cwd=self.log_dir, start_new_session=True)
+                stderr=subprocess.STDOUT, cwd=self.log_dir, start_new_session=True, preexec_fn=_killed_with_us)
 
     def exited(self) -> list[str]:
         return [f"{i} (exit {p.returncode})" for i, p in self.procs.items() if p.poll() is not None]
