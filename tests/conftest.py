@@ -24,9 +24,10 @@ SCENARIOS = ROOT / "scenarios"
 
 FLIGHT_FILES = {
     "test_bench.py", "test_campaign_faults.py", "test_campaign_hostile.py", "test_cflib_backend.py",
-    "test_firmware_sitl.py", "test_cli_commands.py", "test_compose_up.py", "test_clock_offsets.py", "test_dashboard_browser.py", "test_load.py",
-    "test_multihost.py", "test_radio_link.py", "test_realtime.py", "test_ros2_bridge.py", "test_run.py",
-    "test_safety_live.py", "test_scenes.py", "test_secure.py"}
+    "test_firmware_sitl.py", "test_firmware_failures.py", "test_cli_commands.py", "test_compose_up.py",
+    "test_clock_offsets.py", "test_dashboard_browser.py", "test_load.py", "test_multihost.py", "test_radio_link.py",
+    "test_realtime.py", "test_ros2_bridge.py", "test_run.py", "test_safety_live.py", "test_scenes.py",
+    "test_secure.py"}
 """Files whose tests fly the live stack (``swarmpath run`` or its services on a router): marked ``flight``.
 ``make test`` runs them one at a time on one pytest-xdist worker (two flights at once would share this
 machine's two cores), the other tests beside them on the other worker; ``make quick`` leaves them out."""
@@ -59,7 +60,7 @@ def flies(item: pytest.Item) -> bool:
 
 
 BROWSER_FILES = {"test_dashboard_browser.py"}
-FIRMWARE_FILES = {"test_firmware_sitl.py"}
+FIRMWARE_FILES = {"test_firmware_sitl.py", "test_firmware_failures.py"}
 """Files that fly the real Crazyflie firmware (``$SWARMPATH_FIRMWARE_SRC``): marked ``firmware`` too."""
 CAMPAIGN_FILES = {"test_campaign_faults.py", "test_campaign_hostile.py", "test_load.py", "test_scenes.py"}
 """Files of campaigns: many flights or many offline runs, each a short version of a ``make`` target's."""

@@ -389,10 +389,12 @@ class CflibBackend:
     def step(self, dt: float) -> None:
         self.now_s += dt
         now = time.monotonic()
-        for link in self.links:
+        for i, link in enumerate(self.links):
             if not link.lost and link.reading_s is not None and now - link.reading_s > LINK_SILENT_S:
-                link.lost = True
+                link.lost, link.silent_from = True, (link.state, link.reading_s)
                 log.warning("%s: link lost (no status reading for %.1f s)", link.drone.id, now - link.reading_s)
+            if link.lost and link.silent_from is not None and link.reading_age_s(now) <= STALE_READING_S:
+                self._link_back(i, link, now)
             if link.lost:
                 if link.state != EMERGENCY:
                     link.state, link.reason = EMERGENCY, f"{SAFETY_REASON_PREFIX}link lost"
@@ -410,6 +412,20 @@ class CflibBackend:
                                                                            IDENTITY_QUATERNION, 0.0, 0.0, 0.0))
                 link.streaming, link.fresh_setpoint = True, False
             self._watch_battery(link, now)
+
+    def _link_back(self, i: int, link: Link, now: float) -> None:
+        """A link that fell silent is heard again (radio interference, or this process stalled): a drone that was
+        up is landed at once, before the firmware's watchdog cuts its motors (2 s without setpoints); one on the
+        ground stays there. Given up on instead, the drone would fall."""
+        before, last_heard_s = link.silent_from or (LANDED, now)
+        link.lost, link.silent_from = False, None
+        gap = f"link back after {now - last_heard_s:.1f} s"
+        log.warning("%s: %s", link.drone.id, gap)
+        if before in (TAKING_OFF, FLYING, LANDING):
+            link.state = FLYING
+            self.command(MissionCommand.LAND, [i], f"{SAFETY_REASON_PREFIX}{gap}, landing")
+        else:
+            link.state, link.reason = before, f"{SAFETY_REASON_PREFIX}{gap}"
 
     def _setpoint_due(self, link: Link) -> bool:
         """At its dongle's setpoint rate (every step off the radio)."""

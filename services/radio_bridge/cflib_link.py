@@ -99,6 +99,9 @@ class Link:
     state: str = LANDED
     reason: str = ""
     battery_v: float = float("nan")
+    silent_from: tuple[DroneState, float] | None = None
+    """Set when the bridge called the link lost for silence: the drone's state then, and when it was last heard
+    [s, monotonic] (a link lost by cflib's own error is never back)."""
     estimate: np.ndarray | None = None
     """Its estimator's position [m, world] at the last status reading (None: its firmware does not log it)."""
     estimate_new: bool = False
