@@ -7,7 +7,7 @@
   commander (take-off, hover) the drone hovers on by itself; under streamed setpoints (the mission) the
   firmware's watchdog cuts the motors, the drone falls, the supervisor locks, and ``check`` says to restart it;
 - the setpoint stream stops for a second (the radio bridge frozen, link and all): past 0.5 s the firmware
-  levels out and sinks, and it flies on when the stream comes back.
+  levels out; the bridge, hearing the link again, lands the drone before the firmware's 2 s cut-off.
 
 What was measured is in docs/hardware.md, "Against the real firmware".
 """
@@ -117,8 +117,9 @@ def test_a_link_lost_while_streaming_drops_the_drone_and_check_says_restart_it(t
 
 def test_a_radio_bridge_frozen_for_a_second_gets_its_link_back_and_lands_the_drone(tmp_path: Path) -> None:
     """The radio bridge frozen for 1 s (link and all: a stalled machine, or interference): past 0.5 s without
-    setpoints the firmware's watchdog levels the drone out and it sinks. The bridge calls the link lost after
-    1 s of silence; heard again, it lands the drone before the firmware's 2 s cut-off, instead of giving it up."""
+    setpoints the firmware's watchdog levels the drone out (measured: it held its height). The bridge calls the
+    link lost after 1 s of silence; heard again, it lands the drone before the firmware's 2 s cut-off, instead of
+    giving it up."""
     with SitlStack(LINE, tmp_path) as stack:
         hover = hovering(stack)
         stream = stack.stream_setpoints(stack.position())
@@ -137,5 +138,5 @@ def test_a_radio_bridge_frozen_for_a_second_gets_its_link_back_and_lands_the_dro
     soon = [h for t, h in heights if t < FROZEN_S + 0.5]
     print(f"radio bridge frozen {FROZEN_S:.1f} s: lowest {min(soon):.3f} m from a hover at {hover:.3f} m; {reasons}")
     assert landed and any("link back after" in r and "landing" in r for r in reasons), reasons
-    assert min(soon) > hover - 0.3, (min(soon), hover)  # it sank while levelled out, it did not fall
+    assert min(soon) > hover - 0.3, (min(soon), hover)  # levelled out, it did not fall
     assert "locked" not in after["drones"]["cf1"]["supervisor"], after
