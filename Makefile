@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 SWARMPATH_FIRMWARE_SRC ?= $(wildcard $(abspath ../shared/crazyflie-firmware-sitl))
 export SWARMPATH_FIRMWARE_SRC
 
-.PHONY: demo test quick lint setup clean browser docker-engine image image-ros2 safety scenes bench load firmware
+.PHONY: demo test quick lint setup clean browser docker-engine image image-ros2 safety scenes bench load firmware sitl
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -47,6 +47,11 @@ docker-engine:
 # The real Crazyflie firmware built for Linux (cf2), once per source and patch set, into ~/.cache/swarmpath/firmware
 firmware: $(STAMP)
 	$(BIN)/python -m swarmpath.sitl.build
+
+# Flights against the real firmware: the pole three times, the paper's two cases with PID and Mellinger against
+# the offline experiment (about 6 minutes) -> docs/results.md, "Against the real firmware"
+sitl: firmware
+	$(BIN)/python -m swarmpath.sitl.campaign --flights 3 --drones 2
 
 # SwarmPath's image (the registry's python:3.11-slim as its base, else one made from Debian's packages)
 image: $(STAMP)

@@ -41,12 +41,12 @@ def estimate_errors(path: str | Path, keys: Keys) -> dict[str, EstimateErrors]:
         if isinstance(msg, m.Command) and msg.command == m.MissionCommand.START and start_ns is None:
             start_ns = msg.stamp_ns
         if isinstance(msg, m.Estimate):
-            estimates.setdefault(record.topic.split("/")[-2], []).append((msg.stamp_ns, np.asarray(msg.position)))
+            estimates.setdefault(keys.name_in(record.topic), []).append((msg.stamp_ns, np.asarray(msg.position)))
         elif isinstance(msg, m.SimTruth):
             truth_t.append(msg.stamp_ns)
             truth.append((msg.ids, np.asarray(msg.positions)))
         elif isinstance(msg, m.DroneStatus):
-            flying.setdefault(record.topic.split("/")[-2], []).append((msg.stamp_ns, msg.state == m.DroneState.FLYING))
+            flying.setdefault(keys.name_in(record.topic), []).append((msg.stamp_ns, msg.state == m.DroneState.FLYING))
     out: dict[str, EstimateErrors] = {}
     if not truth:
         return out
