@@ -21,11 +21,12 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-PRIORITY = {"radio": 30, "mocap": 29, "router": 28, "follower": 27, "planner": 26, "sitl": 20}
+PRIORITY = {"radio": 30, "mocap": 29, "router": 28, "follower": 27, "planner": 26, "sitl": 30}
 """SCHED_RR priority per service: the radio bridge (the last line before the drones) above its inputs. The
-firmware in simulation and its physics bridge (``swarmpath sitl``: the drones' own processors, each firmware
-busy 0.4 of a core) below every flight service, which it starved at their level (setpoints 0.3 s late), and
-above the workstation's other work. At most ``MAX_PRIORITY``, so a lab's ``rtprio`` limit of that suffices."""
+firmware in simulation and its physics bridge (``swarmpath sitl``: the drones' own processors) level with the
+radio: below the flight services (20, 27) the firmware ran late, its estimate went 15-45 cm off and drones left
+the arena (docs/hardware.md, "Against the real firmware"). At most ``MAX_PRIORITY``, so a lab's ``rtprio``
+limit of that suffices."""
 MAX_PRIORITY = 30
 POLICY = os.SCHED_RR
 """Round-robin rather than FIFO: the followers share one priority, and a runaway among them is sliced."""

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -58,13 +58,6 @@ def thrust_of_pwm(pwm: np.ndarray, p: BodyParams) -> np.ndarray:
     return p.pwm_to_thrust_a * r * r + p.pwm_to_thrust_b * r
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
-
-
 def rotation(q: np.ndarray) -> np.ndarray:
     """Body-to-world rotation matrix of the unit quaternion ``q`` (w, x, y, z)."""
     w, x, y, z = q
@@ -73,90 +66,108 @@ def rotation(q: np.ndarray) -> np.ndarray:
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
-@dataclass
 class RigidBody:
     """One Crazyflie: position [m, world], velocity [m/s, world], attitude (w, x, y, z; body to world), body rates
-    [rad/s, body], the motors' thrust [N] (M1 front right, M2 back right, M3 back left, M4 front left)."""
+    [rad/s, body], the motors' thrust [N] (M1 front right, M2 back right, M3 back left, M4 front left).
 
-    params: BodyParams
-    position: np.ndarray
-    seed: int = 0
-    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    attitude: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
-    rates: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    motors: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    on_ground: bool = True
+    Stepped 1000 times a second per drone, so in plain floats: NumPy's per-call cost on 3-vectors made a step
+    126 us, a third of a core for two drones. Read the state through the array properties."""
 
-    def __post_init__(self) -> None:
-        self.position = np.asarray(self.position, dtype=float).copy()
-        self._rng = np.random.default_rng(self.seed)
-        self._inertia = np.asarray(self.params.inertia)
-        half_diagonal = self.params.arm * math.sqrt(0.5)
-        # rows: roll, pitch, yaw torque per motor thrust (the firmware's force-torque mixing, inverted)
-        self._torque_of_thrust = np.array([[-half_diagonal, -half_diagonal, half_diagonal, half_diagonal],
-                                           [-half_diagonal, half_diagonal, half_diagonal, -half_diagonal],
-                                           [-1.0, 1.0, -1.0, 1.0]])
-        self._torque_of_thrust[2] *= self.params.thrust_to_torque
+    def __init__(self, params: BodyParams, position: np.ndarray, seed: int = 0, on_ground: bool = True) -> None:
+        self.params = params
+        self._p = [float(v) for v in position]
+        self._v = [0.0, 0.0, 0.0]
+        self._q = [1.0, 0.0, 0.0, 0.0]
+        self._w = [0.0, 0.0, 0.0]
+        self._a = [0.0, 0.0, 0.0]
+        self._f = [0.0, 0.0, 0.0, 0.0]
+        self.on_ground = on_ground
+        self._rng = np.random.default_rng(seed)
+        self._noise = np.zeros((0, 6))
+        self._arm = params.arm * math.sqrt(0.5)
+        self._alpha_up = 1.0 - math.exp(-STEP_S / params.motor_tau_up_s)  # exact first-order lag per step
+        self._alpha_down = 1.0 - math.exp(-STEP_S / params.motor_tau_down_s)
+
+    position = property(lambda self: np.array(self._p))
+    velocity = property(lambda self: np.array(self._v))
+    attitude = property(lambda self: np.array(self._q))
+    rates = property(lambda self: np.array(self._w))
+    motors = property(lambda self: np.array(self._f))
 
     def step(self, pwm: np.ndarray, dt: float = STEP_S) -> None:
         """Advance ``dt`` [s] with the motors commanded to ``pwm`` (4, 0-65535)."""
         p = self.params
-        target = thrust_of_pwm(np.asarray(pwm, dtype=float), p)
-        tau = np.where(target > self.motors, p.motor_tau_up_s, p.motor_tau_down_s)
-        self.motors += (target - self.motors) * (1.0 - np.exp(-dt / tau))  # exact for any dt > 0
-        thrust = float(self.motors.sum())
-        torque = self._torque_of_thrust @ self.motors
-        body_to_world = rotation(self.attitude)
-        accel = body_to_world[:, 2] * (thrust / p.mass)
-        accel[2] -= GRAVITY
+        up, down = (self._alpha_up, self._alpha_down) if dt == STEP_S else \
+            (1.0 - math.exp(-dt / p.motor_tau_up_s), 1.0 - math.exp(-dt / p.motor_tau_down_s))
+        f = self._f
+        for i in range(4):
+            r = min(max(float(pwm[i]), 0.0), PWM_MAX) / PWM_MAX
+            target = p.pwm_to_thrust_a * r * r + p.pwm_to_thrust_b * r
+            f[i] += (target - f[i]) * (up if target > f[i] else down)
+        thrust = f[0] + f[1] + f[2] + f[3]
+        w, x, y, z = self._q
+        body_z = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+        accel = [body_z[0] * thrust / p.mass, body_z[1] * thrust / p.mass, body_z[2] * thrust / p.mass - GRAVITY]
         if self.on_ground and accel[2] <= 0.0:  # resting: the ground pushes back, level, still
-            self.acceleration = np.zeros(3)
-            self.velocity[:] = 0.0
-            self.rates[:] = 0.0
-            self._level()
+            self._rest()
             return
         self.on_ground = False
-        self.acceleration = accel
-        self.velocity += accel * dt
-        self.position += self.velocity * dt
-        omega = self.rates
-        self.rates = omega + dt * (torque - np.cross(omega, self._inertia * omega)) / self._inertia
-        self._rotate(self.rates * dt)
-        if self.position[2] <= p.ground_z and self.velocity[2] <= 0.0:  # touched down
-            self.position[2] = p.ground_z
+        self._a = accel
+        v, pos = self._v, self._p
+        for k in range(3):
+            v[k] += accel[k] * dt
+            pos[k] += v[k] * dt
+        arm, ixx, iyy, izz = self._arm, *p.inertia
+        torque = (arm * (-f[0] - f[1] + f[2] + f[3]), arm * (-f[0] + f[1] + f[2] - f[3]),
+                  p.thrust_to_torque * (-f[0] + f[1] - f[2] + f[3]))
+        wx, wy, wz = self._w
+        # Euler's equations: I w' = torque - w x (I w)
+        self._w = [wx + dt * (torque[0] - (wy * izz * wz - wz * iyy * wy)) / ixx,
+                   wy + dt * (torque[1] - (wz * ixx * wx - wx * izz * wz)) / iyy,
+                   wz + dt * (torque[2] - (wx * iyy * wy - wy * ixx * wx)) / izz]
+        self._rotate(self._w[0] * dt, self._w[1] * dt, self._w[2] * dt)
+        if pos[2] <= p.ground_z and v[2] <= 0.0:  # touched down
+            pos[2] = p.ground_z
             self.on_ground = True
-            self.velocity[:] = 0.0
-            self.rates[:] = 0.0
-            self.acceleration = np.zeros(3)
-            self._level()
+            self._rest()
 
-    def _rotate(self, angle: np.ndarray) -> None:
-        """Turn the attitude by the body-frame rotation vector ``angle`` [rad] (exact exponential map)."""
-        norm = float(np.linalg.norm(angle))
+    def _rest(self) -> None:
+        self._v, self._w, self._a = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        w, x, y, z = self._q  # only the yaw kept: a drone on the ground sits flat
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        self._q = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+    def _rotate(self, ax: float, ay: float, az: float) -> None:
+        """Turn the attitude by the body-frame rotation vector (ax, ay, az) [rad] (exact exponential map)."""
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
         if norm < 1e-12:
             return
-        half = 0.5 * norm
-        turn = np.concatenate([[math.cos(half)], angle / norm * math.sin(half)])
-        q = _quat_mul(self.attitude, turn)
-        self.attitude = q / np.linalg.norm(q)
+        s = math.sin(0.5 * norm) / norm
+        bw, bx, by, bz = math.cos(0.5 * norm), ax * s, ay * s, az * s
+        aw, qx, qy, qz = self._q
+        q = [aw * bw - qx * bx - qy * by - qz * bz, aw * bx + qx * bw + qy * bz - qz * by,
+             aw * by - qx * bz + qy * bw + qz * bx, aw * bz + qx * by - qy * bx + qz * bw]
+        n = math.sqrt(sum(c * c for c in q))
+        self._q = [c / n for c in q]
 
-    def _level(self) -> None:
-        """Keep only the yaw of the attitude (a drone on the ground sits flat)."""
-        w, x, y, z = self.attitude
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        self.attitude = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-    def imu(self) -> tuple[np.ndarray, np.ndarray]:
+    def imu(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Specific force [m/s^2, body] and body rates [rad/s] as the IMU measures them now, noise included."""
-        world_to_body = rotation(self.attitude).T
-        specific_force = world_to_body @ (self.acceleration + np.array([0.0, 0.0, GRAVITY]))
-        return (specific_force + self._rng.normal(0.0, self.params.acc_noise, 3),
-                self.rates + self._rng.normal(0.0, self.params.gyro_noise, 3))
+        if not len(self._noise):  # drawn a second at a time: one draw per step cost more than the step
+            p = self.params
+            self._noise = self._rng.normal(0.0, 1.0, (1000, 6)) * np.array([p.acc_noise] * 3 + [p.gyro_noise] * 3)
+        noise, self._noise = self._noise[0].tolist(), self._noise[1:]
+        w, x, y, z = self._q
+        a = (self._a[0], self._a[1], self._a[2] + GRAVITY)
+        # world to body: the transpose of the attitude's rotation
+        fx = (1 - 2 * (y * y + z * z)) * a[0] + 2 * (x * y + w * z) * a[1] + 2 * (x * z - w * y) * a[2]
+        fy = 2 * (x * y - w * z) * a[0] + (1 - 2 * (x * x + z * z)) * a[1] + 2 * (y * z + w * x) * a[2]
+        fz = 2 * (x * z + w * y) * a[0] + 2 * (y * z - w * x) * a[1] + (1 - 2 * (x * x + y * y)) * a[2]
+        return ((fx + noise[0], fy + noise[1], fz + noise[2]),
+                (self._w[0] + noise[3], self._w[1] + noise[4], self._w[2] + noise[5]))
 
 
-def _int16(values: np.ndarray) -> list[int]:
-    return [int(v) for v in np.clip(np.rint(values), *INT16)]
+def _int16(value: float) -> int:
+    return min(max(round(value), INT16[0]), INT16[1])
 
 
 SIM_HEADER = 0x90
@@ -164,10 +175,10 @@ SIM_HEADER = 0x90
 IMU_TYPE, BARO_TYPE = 0, 2
 
 
-def imu_packet(specific_force: np.ndarray, rates: np.ndarray) -> bytes:
+def imu_packet(specific_force: tuple[float, float, float], rates: tuple[float, float, float]) -> bytes:
     """The firmware's IMU datagram: header, type 0, acc x/y/z and gyro x/y/z as int16 LSBs."""
-    acc = _int16(np.asarray(specific_force) / GRAVITY / ACC_G_PER_LSB)
-    gyro = _int16(np.degrees(np.asarray(rates)) / GYRO_DEG_PER_LSB)
+    acc = [_int16(v / GRAVITY / ACC_G_PER_LSB) for v in specific_force]
+    gyro = [_int16(math.degrees(v) / GYRO_DEG_PER_LSB) for v in rates]
     return struct.pack("<BB6h", SIM_HEADER, IMU_TYPE, *acc, *gyro)
 
 
