@@ -51,7 +51,7 @@ firmware: $(STAMP)
 # Flights against the real firmware: the pole three times, the paper's two cases with PID and Mellinger against
 # the offline experiment (about 6 minutes) -> docs/results.md, "Against the real firmware"
 sitl: firmware
-	$(BIN)/python -m swarmpath.sitl.campaign --flights 3 --drones 2
+	$(BIN)/python -m swarmpath.sitl.campaign --flights 3 --drones 2 --docs docs/results.md
 
 # SwarmPath's image (the registry's python:3.11-slim as its base, else one made from Debian's packages)
 image: $(STAMP)

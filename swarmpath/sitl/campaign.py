@@ -8,7 +8,10 @@ firmware".
   costs about 0.4 core), flown with the firmware's PID and Mellinger controllers and compared with
   ``swarmpath experiment`` of the same scenario (``swarmpath report --compare``: the paper's Table V, APE).
 
-    python -m swarmpath.sitl.campaign [--flights 3] [--drones 2]
+    python -m swarmpath.sitl.campaign [--flights 3] [--drones 2] [--docs docs/results.md]
+
+With ``--docs`` the section "Against the real firmware" of that file is rewritten (from its heading to the next
+``## ``; added before "Clutter that fights back" if it has none).
 """
 
 from __future__ import annotations
@@ -31,6 +34,15 @@ from swarmpath.sitl.cli import READY_LINE as SITL_READY
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
+HEADING = "## Against the real firmware"
+BEFORE = "## Clutter that fights back"
+INTRO = """The same missions flown against the Crazyflie firmware itself (`swarmpath sitl`: CrazySim's Linux build,
+its Kalman filter, controllers and supervisor, behind our physics bridge; docs/hardware.md, "Against the real
+firmware"), through unmodified cflib, each flight from a fresh firmware. The second table is the paper's Table V
+against the firmware instead of real drones: `swarmpath report --compare` of each flight against `swarmpath
+experiment` of the same scenario, so it says how far the project's simulator is from the firmware's own control
+before any real flight. Two drones of each case: what this 2-core machine holds beside the stack (each firmware
+costs about 0.45 of a core)."""
 PAPER_APE = {"gate": (6.31, {"cf1": 5.24, "cf2": 6.36, "cf3": 6.01, "cf4": 7.60}),
              "gate_and_obstacles": (7.37, {"cf1": 7.49, "cf2": 3.00, "cf3": 8.55, "cf4": 10.00})}
 """The paper's Table V: total and per-drone APE between its simulated and flown trajectories [%]."""
@@ -100,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m swarmpath.sitl.campaign", description=__doc__.splitlines()[0])
     parser.add_argument("--flights", type=int, default=3, help="pole flights in a row (default %(default)s)")
     parser.add_argument("--drones", type=int, default=2, help="drones in the paper's cases (default %(default)s)")
+    parser.add_argument("--docs", metavar="FILE.md", help="rewrite the section \"Against the real firmware\" there")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="swarmpath-sitl-campaign-") as tmp:
         folder = Path(tmp)
@@ -127,7 +140,22 @@ def main(argv: list[str] | None = None) -> int:
                            f"{'yes' if flown['reached_goal'] else 'no'} | {flown['collisions']} | {per} | {total} | "
                            f"{PAPER_APE[case][0]:.2f} |")
     print("\n".join(out))
+    if args.docs:
+        write_section(Path(args.docs), "\n".join([HEADING, "", INTRO, "", *out]) + "\n")
     return 0
+
+
+def write_section(path: Path, section: str) -> None:
+    text = path.read_text()
+    if HEADING in text:
+        head, rest = text.split(HEADING, 1)
+        tail = rest[rest.index("\n## "):] if "\n## " in rest else ""
+        path.write_text(head + section + tail)
+    elif BEFORE in text:
+        head, rest = text.split(BEFORE, 1)
+        path.write_text(head + section + "\n" + BEFORE + rest)
+    else:
+        path.write_text(text.rstrip() + "\n\n" + section)
 
 
 if __name__ == "__main__":
