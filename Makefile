@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 SWARMPATH_FIRMWARE_SRC ?= $(wildcard $(abspath ../shared/crazyflie-firmware-sitl))
 export SWARMPATH_FIRMWARE_SRC
 
-.PHONY: demo test quick lint setup clean browser docker-engine image image-ros2 safety scenes bench load firmware sitl
+.PHONY: demo test quick lint setup clean browser docker-engine image image-ros2 safety scenes bench load firmware sitl firmware-tools
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -44,6 +44,16 @@ docker-engine:
 	  else echo "note: no dockerd, mmdebstrap or docker-compose: the compose test will be skipped (apt-get install docker.io mmdebstrap docker-compose)"; fi; \
 	fi
 
+# The firmware tests build cf2 with the host's compiler; as root (CI), install the tools when missing
+firmware-tools:
+	@if [ -n "$(SWARMPATH_FIRMWARE_SRC)" ] && { ! command -v cmake >/dev/null || ! command -v gcc >/dev/null || ! command -v patch >/dev/null || ! command -v git >/dev/null; }; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing cmake, build-essential, patch and git for the firmware tests"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq cmake build-essential patch git >/dev/null) \
+	      || echo "note: could not install them; the firmware tests will fail to build cf2"; \
+	  else echo "note: cmake, gcc, patch or git missing: the firmware tests cannot build cf2 (apt-get install cmake build-essential patch git)"; fi; \
+	fi
+
 # The real Crazyflie firmware built for Linux (cf2), once per source and patch set, into ~/.cache/swarmpath/firmware
 firmware: $(STAMP)
 	$(BIN)/python -m swarmpath.sitl.build
@@ -63,7 +73,7 @@ image-ros2: $(STAMP)
 
 # Flights one at a time on one worker, the other tests beside them on a second, the timing tests last, alone
 # (tests/conftest.py)
-test: $(STAMP) browser docker-engine
+test: $(STAMP) browser docker-engine firmware-tools
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
