@@ -15,31 +15,25 @@ What was measured is in docs/hardware.md, "Against the real firmware".
 from __future__ import annotations
 
 import json
-import os
 import signal
 import time
 from pathlib import Path
 
 import pytest
 
-from swarmpath.sitl.build import SOURCE_ENV, FirmwareBuildError, build
 from tests.conftest import SCENARIOS
-from tests.support.sitl_stack import SitlStack
+from tests.support.sitl_stack import SitlStack, built_firmware
 
 LINE = SCENARIOS / "line.yaml"
 HOVER_S = 2.0
 LINK_LOST_WATCH_S = 5.0
 FROZEN_S = 1.0
+STREAMING_S = 1.0
 
 
 @pytest.fixture(scope="module", autouse=True)
 def firmware() -> Path:
-    if not os.environ.get(SOURCE_ENV):
-        pytest.skip(f"{SOURCE_ENV} is not set (the firmware's source: swarmpath/sitl/build.py says where to get it)")
-    try:
-        return build()
-    except FirmwareBuildError as exc:
-        pytest.fail(str(exc))
+    return built_firmware()
 
 
 def hovering(stack: SitlStack) -> float:
@@ -97,7 +91,7 @@ def test_a_link_lost_while_streaming_drops_the_drone_and_check_says_restart_it(t
     with SitlStack(LINE, tmp_path) as stack:
         hover = hovering(stack)
         stream = stack.stream_setpoints(stack.position())
-        time.sleep(1.0)
+        time.sleep(STREAMING_S)  # nothing on the bus says the radio bridge streams them: give it 50 setpoints
         stack.services["radio"].proc.send_signal(signal.SIGKILL)
         t0 = time.monotonic()
         deadline = t0 + 10.0
@@ -123,7 +117,7 @@ def test_a_radio_bridge_frozen_for_a_second_gets_its_link_back_and_lands_the_dro
     with SitlStack(LINE, tmp_path) as stack:
         hover = hovering(stack)
         stream = stack.stream_setpoints(stack.position())
-        time.sleep(1.0)
+        time.sleep(STREAMING_S)  # as above
         radio = stack.services["radio"].proc
         t0 = time.monotonic()
         radio.send_signal(signal.SIGSTOP)

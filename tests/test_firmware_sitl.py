@@ -10,7 +10,6 @@ bridge's truth, the supervisor after landing, and nothing left running.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -23,40 +22,26 @@ from shared.keys import Keys
 from swarmpath.analysis.estimate import estimate_errors
 from swarmpath.live.processes import ProcessGroup, free_port
 from swarmpath.live.router import READY_LINE as ROUTER_READY
-from swarmpath.sitl.build import SOURCE_ENV, FirmwareBuildError, build
+from swarmpath.sitl.build import SOURCE_ENV
 from swarmpath.sitl.cli import READY_LINE as SITL_READY
 from tests.conftest import ROOT, SCENARIOS, run_cli
+from tests.support.sitl_stack import SITL_READY_S, built_firmware
+from tests.test_run import processes_mentioning
 
 LINE = SCENARIOS / "line.yaml"
 HOVER_BOUND_M = 0.05
 COURSE_BOUND_M = 0.15
 """The issue's bounds on the firmware's estimate against the truth: 5 cm in hover, 15 cm on the course."""
-SITL_READY_S = 90.0
-"""Building cf2 on a first run (about 10 s alone, 30 s beside the suite's other worker), then each firmware's
-hello and gyro calibration (about 2 s)."""
 
 
 @pytest.fixture(scope="module")
 def firmware() -> Path:
-    if not os.environ.get(SOURCE_ENV):
-        pytest.skip(f"{SOURCE_ENV} is not set (the firmware's source: swarmpath/sitl/build.py says where to get it)")
-    try:
-        return build()
-    except FirmwareBuildError as exc:
-        pytest.fail(str(exc))
+    return built_firmware()
 
 
 def firmware_processes(binary: Path) -> list[int]:
-    """Pids of every running process of ``binary`` (this session's build: its path is the session's own)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if os.readlink(entry / "exe") == str(binary):
-                    found.append(int(entry.name))
-            except OSError:
-                continue
-    return found
+    """Pids of every running firmware of this session's build (its path is the session's own)."""
+    return processes_mentioning(str(binary))
 
 
 @dataclass

@@ -43,7 +43,6 @@ from services.radio_bridge.backend import BackendOptions, DroneSnapshot, Preflig
 from services.radio_bridge.cflib_link import (
     FIRST_READING_TIMEOUT_S,
     PARAMS_CONFIRM_TIMEOUT_S,
-    STALE_READING_S,
     Link,
     firmware_problems,
     param_table,
@@ -304,7 +303,7 @@ class CflibBackend:
         reading = "battery" if link.drone.battery_monitored else "status"  # unmonitored: supervisor state only
         if link.reading_s is None:
             return f"{reading} not read yet"
-        if link.reading_age_s(now) > STALE_READING_S:
+        if not link.status_fresh(now):
             return f"{reading} reading {link.reading_age_s(now):.1f} s old (link late)"
         if not link.drone.battery_monitored:
             return ""
@@ -393,7 +392,7 @@ class CflibBackend:
             if not link.lost and link.reading_s is not None and now - link.reading_s > LINK_SILENT_S:
                 link.lost, link.silent_from = True, (link.state, link.reading_s)
                 log.warning("%s: link lost (no status reading for %.1f s)", link.drone.id, now - link.reading_s)
-            if link.lost and link.silent_from is not None and link.reading_age_s(now) <= STALE_READING_S:
+            if link.lost and link.silent_from is not None and link.status_fresh(now):
                 self._link_back(i, link, now)
             if link.lost:
                 if link.state != EMERGENCY:
@@ -417,7 +416,8 @@ class CflibBackend:
         """A link that fell silent is heard again (radio interference, or this process stalled): a drone that was
         up is landed at once, before the firmware's watchdog cuts its motors (2 s without setpoints); one on the
         ground stays there. Given up on instead, the drone would fall."""
-        before, last_heard_s = link.silent_from or (LANDED, now)
+        assert link.silent_from is not None
+        before, last_heard_s = link.silent_from
         link.lost, link.silent_from = False, None
         gap = f"link back after {now - last_heard_s:.1f} s"
         log.warning("%s: %s", link.drone.id, gap)
@@ -443,7 +443,7 @@ class CflibBackend:
         if link.state not in (TAKING_OFF, FLYING):
             link.low_since_s, link.stale_said = None, False
             return
-        if link.reading_age_s(now) > STALE_READING_S or (link.drone.battery_monitored and not link.battery_fresh(now)):
+        if not (link.battery_fresh(now) if link.drone.battery_monitored else link.status_fresh(now)):
             if not link.stale_said:
                 link.stale_said = True
                 link.reason = (f"{SAFETY_REASON_PREFIX}no status reading for {link.reading_age_s(now):.1f} s (link "

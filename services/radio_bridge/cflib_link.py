@@ -163,8 +163,12 @@ class Link:
         """How old its last status reading is [s, monotonic now] (inf: none yet)."""
         return float("inf") if self.reading_s is None else now_s - self.reading_s
 
+    def status_fresh(self, now_s: float) -> bool:
+        """Whether its last status reading is recent enough to count (supervisor state, and battery if any)."""
+        return self.reading_age_s(now_s) <= STALE_READING_S
+
     def battery_fresh(self, now_s: float) -> bool:
-        return self.reading_age_s(now_s) <= STALE_READING_S and np.isfinite(self.battery_v)
+        return self.status_fresh(now_s) and np.isfinite(self.battery_v)
 
 
 def watch_toc_cache(link: Link) -> None:

@@ -53,9 +53,10 @@ def estimate_errors(path: str | Path, keys: Keys) -> dict[str, EstimateErrors]:
     times = np.asarray(truth_t)
     for drone_id, rows in estimates.items():
         states = sorted(flying.get(drone_id, []))
+        state_stamps = np.array([t for t, _ in states])
         errors = out.setdefault(drone_id, EstimateErrors())
         for stamp, position in rows:
-            k = int(np.searchsorted([t for t, _ in states], stamp, side="right")) - 1
+            k = int(np.searchsorted(state_stamps, stamp, side="right")) - 1
             if k < 0 or not states[k][1]:
                 continue
             i = int(np.clip(np.searchsorted(times, stamp), 1, len(times) - 1))

@@ -12,6 +12,7 @@ port. The truth of every body is handed to ``on_truth`` every 10 steps (100 Hz) 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import select
 import socket
@@ -69,7 +70,7 @@ class SitlDrone:
 
     def __post_init__(self) -> None:
         start = np.asarray(self.start, dtype=float)
-        self.body = RigidBody(BodyParams(**{**vars(self.params), "ground_z": float(start[2])}), start, self.seed)
+        self.body = RigidBody(dataclasses.replace(self.params, ground_z=float(start[2])), start, self.seed)
         self.pwm = np.zeros(4)
         self.calibrated = False
         self.firmware_addr: tuple[str, int] | None = None

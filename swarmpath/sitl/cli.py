@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import itertools
 import logging
 import signal
 import socket
@@ -165,7 +166,7 @@ def sitl(args: argparse.Namespace) -> int:
         drones = [SitlDrone(i, starts[i], free_udp_port(), free_udp_port(), seed=n) for n, i in enumerate(ids)]
         firmwares = Firmwares(binary, log_dir)
         truth = session.declare_publisher(keys.sim_truth)
-        seq = iter(range(1 << 62))
+        seq = itertools.count()
 
         def publish(bodies: Sequence[SitlDrone]) -> None:
             truth.put(m.encode(m.SimTruth(stamp_ns=wall_ns(), seq=next(seq), ids=tuple(d.drone_id for d in bodies),

@@ -4,21 +4,37 @@ watches the truth and the statuses, so a failure can be injected into one proces
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
+import pytest
 import zenoh
 
 from shared import messages as m
 from swarmpath.live.processes import Child, ProcessGroup, free_port
 from swarmpath.live.router import READY_LINE as ROUTER_READY
+from swarmpath.sitl.build import SOURCE_ENV, FirmwareBuildError, build
 from swarmpath.sitl.cli import READY_LINE as SITL_READY
 from tests.support.zenoh_helpers import Liveliness, open_session, wait_until
 
 SITL_READY_S = 90.0
+"""Building cf2 on a first run (about 10 s alone, 30 s beside the suite's other worker), then each firmware's
+hello and gyro calibration (about 2 s)."""
+
+
+def built_firmware() -> Path:
+    """``cf2`` for a firmware test: built from ``$SWARMPATH_FIRMWARE_SRC``; a one-line skip without it, a failure
+    if it is set and the build fails."""
+    if not os.environ.get(SOURCE_ENV):
+        pytest.skip(f"{SOURCE_ENV} is not set (the firmware's source: swarmpath/sitl/build.py says where to get it)")
+    try:
+        return build()
+    except FirmwareBuildError as exc:
+        pytest.fail(str(exc))
 
 
 class SitlStack:
