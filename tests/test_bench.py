@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 from swarmpath.bench.live import bench_scenario
+from swarmpath.bench.page_client import PageFigures
 from tests.conftest import run_cli
 
 
@@ -15,6 +16,13 @@ def test_the_bench_scenario_spaces_the_ring_and_fits_the_arena() -> None:
         radius = sc["formation"]["radius"]
         assert radius >= 0.6 and 2 * 3.14159 * radius / drones >= 0.25    # neighbours at least 0.25 m apart
         assert sc["arena"]["max"][1] > radius and sc["mocap"]["latency_s"] == 0.0
+
+
+def test_the_page_rate_is_taken_between_builds_not_over_the_measuring_window() -> None:
+    """21 snapshots built 0.1 s apart are 10 a second, though a 2 s window may catch all 21 (10.5 a second)."""
+    figures = PageFigures(snapshots=21, first_built_s=1000.0, last_built_s=1002.0)
+    assert abs(figures.snapshots_per_s() - 10.0) < 1e-9
+    assert PageFigures(snapshots=1, first_built_s=5.0, last_built_s=5.0).snapshots_per_s() == 0.0
 
 
 def test_bench_flies_four_drones_and_reports_latency_losses_cpu_and_a_page() -> None:

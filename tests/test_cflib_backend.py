@@ -280,7 +280,10 @@ def test_a_misspelt_fleet_parameter_is_named_by_check_and_refused_by_run_before_
     assert flown.returncode == 2 and took_s < 60, (flown.returncode, took_s, flown.stderr[-2000:])
     assert "Traceback" not in flown.stderr + flown.stdout
     shown = [line for line in flown.stderr.splitlines() if line.strip() and not line.startswith(
-        ("starting:", "stopping:"))]  # the progress lines (one a phase when stderr is no terminal)
+        ("starting:", "stopping:"))  # the progress lines (one a phase when stderr is no terminal)
+             and not re.match(r"mocap WARNING: bod(y|ies) .* vanished", line)]
+    # The fakes' truth stands in for a mocap system here; when it pauses under load, the mocap bridge says so
+    # (once seen in CI), which is the mocap's own news, not part of the refusal.
     assert len(shown) <= 3, shown
     assert shown[0].endswith("/crazyflies.yaml: all.firmware_params.pid_attitude.ptch_kd: cf1, cf2, cf3, cf4: the "
                              "firmware has no such parameter (nearest: pid_attitude.pitch_kd, pid_attitude.pitch_kp, "

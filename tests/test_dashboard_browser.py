@@ -239,15 +239,15 @@ PAGE_AGE_MEDIAN_LIMIT_S = 0.5
 PAGE_AGE_P99_LIMIT_S = 1.0
 """What the pages show, held here (issue 12 saw 6 s, growing); docs/speed.md has what was measured."""
 API_POLL_PERIOD_S = 0.1
-"""The API's pose ages are sampled this often through the flight, by a process of its own: a percentile over
-time (90-110 polls of a ~10 s flight here), not over the ~50 polls the pages' slower loop made, where one
-stall of the machine was 2 % of them."""
+"""The API's pose ages are sampled this often through the flight, by a process of its own started before the
+pages load: a percentile over time (about 175 polls of the ~18 s flight here, alone or beside two busy loops),
+not over the pages' slower loop, where one stall of the machine was 2 % of them."""
 API_MIN_POLLS = 30
-"""Fewer polls of every drone than this and the percentile would say little. Alone the test makes 90-110; the
-poller shares the test's own session with whatever else the suite runs beside it (two busy loops there: 53-68
-polls), which makes it poll less often, not see fresher poses."""
+"""Fewer polls of every drone than this and the percentile would say little. CI once saw 24, from a poller
+that waited a period after each answer and started only once the pages had loaded."""
 PAGE_MIN_READS = 10
-"""Fewest reads of each page's table for its percentiles (alone: 40-60; beside two busy loops: 20-30)."""
+"""Fewest reads of each page's table for its percentiles (alone: about 100; beside two busy loops: 15-25, the
+pages loading side by side; one after the other they missed most of the flight there, 3-5)."""
 PAGE_AGES_JS = ("[...document.querySelectorAll('#drones tbody tr td:nth-child(5)')].map(td => td.textContent)"
                 ".filter(t => t.endsWith(' ms') || t.endsWith(' s'))"
                 ".map(t => t.endsWith(' ms') ? parseFloat(t) / 1000 : parseFloat(t))")  # '136 ms', '1.2 s'
@@ -283,18 +283,20 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     poller: subprocess.Popen[str] | None = None
     try:
         assert wait_until(lambda: _answers(port), 60), "the dashboard never answered"
+        # the API is watched from now on, the whole flight, however long the pages take to load beside it
+        poller = subprocess.Popen([sys.executable, "-m", "tests.support.api_poller", str(port),
+                                   str(API_POLL_PERIOD_S)], cwd=ROOT, stdout=subprocess.PIPE, text=True,
+                                  start_new_session=True)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[  # at normal priority
                 "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                 "--disable-component-update", "--disable-sync", "--no-first-run"])
             pages = [browser.new_page(viewport={"width": 1500, "height": 950}) for _ in range(PAGES)]
+            for page in pages:  # the three load side by side, as tabs do
+                page.goto(f"http://127.0.0.1:{port}/", wait_until="commit")
             for page in pages:
-                page.goto(f"http://127.0.0.1:{port}/")
                 page.wait_for_selector(f"#drones tbody tr[data-drone='cf{BIG_SWARM}']")
                 page.evaluate(PAGE_SAMPLER_JS)
-            poller = subprocess.Popen([sys.executable, "-m", "tests.support.api_poller", str(port),
-                                       str(API_POLL_PERIOD_S)], cwd=ROOT, stdout=subprocess.PIPE, text=True,
-                                      start_new_session=True)
             assert poller.stdout is not None and poller.stdout.readline().strip() == "flying", \
                 f"no drone flew: {run_log.read_text()[-2000:]}"
             for page in pages:  # each page samples what it shows, at its own pace, while the swarm is up
@@ -315,12 +317,14 @@ def test_three_pages_watch_fifty_drones_for_a_whole_mission_and_see_fresh_poses(
     api_ages = polled["ages"]
     # enough to speak of: a flight of ~10 s gives ~90 polls of every drone (a poll waits 0.1 s after the last)
     assert polled["polls"] > API_MIN_POLLS and all(len(a) > PAGE_MIN_READS * BIG_SWARM for a in page_ages), \
-        f"too few samples: API {polled['polls']} polls, pages {[len(ages) // BIG_SWARM for ages in page_ages]} reads"
+        f"too few samples: API {polled['polls']} polls in {polled['flying_s']:.1f} s of flight (answers took " \
+        f"{polled['answer_p50_s'] * 1e3:.0f} ms at the median), pages {[len(a) // BIG_SWARM for a in page_ages]} reads"
     api_p99 = float(np.percentile(api_ages, 99))
     page_p50 = [float(np.percentile(ages, 50)) for ages in page_ages]
     page_p99 = [float(np.percentile(ages, 99)) for ages in page_ages]
-    print(f"pose age: API p99 {api_p99 * 1e3:.0f} ms ({len(api_ages)} samples); "
-          f"pages p50 {', '.join(f'{a * 1e3:.0f}' for a in page_p50)} ms, "
+    print(f"pose age: API p99 {api_p99 * 1e3:.0f} ms ({polled['polls']} polls in {polled['flying_s']:.1f} s); "
+          f"pages ({', '.join(str(len(a) // BIG_SWARM) for a in page_ages)} reads) "
+          f"p50 {', '.join(f'{a * 1e3:.0f}' for a in page_p50)} ms, "
           f"p99 {', '.join(f'{a * 1e3:.0f}' for a in page_p99)} ms")
     assert api_p99 < API_AGE_P99_LIMIT_S, f"API pose age p99 {api_p99 * 1e3:.0f} ms"
     assert max(page_p50) < PAGE_AGE_MEDIAN_LIMIT_S, f"page pose age median {max(page_p50) * 1e3:.0f} ms"

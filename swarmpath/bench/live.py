@@ -195,7 +195,7 @@ class _Measurement:
         result.cpu_cores = {n: (cpu_seconds(p) - self.cpu0[n]) / elapsed for n, p in self.pids.items()}
         result.rss_mb = {n: rss_mb(p) for n, p in self.pids.items()}
         if self.page is not None:
-            _fold_page(result, self.page.close(), elapsed)
+            _fold_page(result, self.page.close())
             self.page = None
         _fold(result, _statuses(session, self.mission.keys, self.measured))
         result.safety_events = sum(1 for s in watch.status.values() if s.reason.startswith(m.SAFETY_REASON_PREFIX))
@@ -238,11 +238,11 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
     return result
 
 
-def _fold_page(result: SizeResult, figures: PageFigures, elapsed_s: float) -> None:
+def _fold_page(result: SizeResult, figures: PageFigures) -> None:
     """A page that saw nothing is a failed size: the dashboard is part of what is measured."""
     if figures.problem or not figures.pose_ages_s:
         raise RuntimeError(figures.problem or "the page client received no pose")
-    result.page_snapshots_per_s = figures.snapshots / elapsed_s
+    result.page_snapshots_per_s = figures.snapshots_per_s()
     result.page_pose_age_p99_s = float(np.percentile(figures.pose_ages_s, 99))
     result.page_built_pose_age_p99_s = float(np.percentile(figures.built_pose_ages_s, 99))
     result.page_transit_p99_s = float(np.percentile(figures.transits_s, 99))

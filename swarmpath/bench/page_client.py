@@ -29,13 +29,23 @@ CONNECT_TIMEOUT_S = 20.0
 class PageFigures:
     """What one page saw: snapshots received, and every drone's pose age on arrival [s] (the dashboard's own
     age of the pose plus the snapshot's age in transit, on one host's clock), and the two parts apart: each
-    snapshot's transit [s] and every drone's pose age when the dashboard built it [s]."""
+    snapshot's transit [s] and every drone's pose age when the dashboard built it [s]; the first and last
+    measured snapshots' build times [s, Unix] give the rate on the dashboard's own clock."""
 
     snapshots: int = 0
+    first_built_s: float = 0.0
+    last_built_s: float = 0.0
     pose_ages_s: list[float] = field(default_factory=list)
     built_pose_ages_s: list[float] = field(default_factory=list)
     transits_s: list[float] = field(default_factory=list)
     problem: str = ""
+
+    def snapshots_per_s(self) -> float:
+        """Snapshots a second between the first and the last measured build (0 with fewer than two): counting
+        over the measurement's own window would count a snapshot already on its way when it opened, or one
+        arriving as it closed, which in a 2 s window is 0.5 a second of error."""
+        span_s = self.last_built_s - self.first_built_s
+        return (self.snapshots - 1) / span_s if self.snapshots > 1 and span_s > 0 else 0.0
 
 
 class PageClient:
@@ -106,7 +116,10 @@ class PageClient:
                 snapshot = json.loads(text)
                 transit_s = max(0.0, arrived_s - snapshot["built_s"])
                 built_ages = [d["pose_age_s"] for d in snapshot["drones"].values() if "pose_age_s" in d]
+                if self.figures.snapshots == 0:
+                    self.figures.first_built_s = snapshot["built_s"]
                 self.figures.snapshots += 1
+                self.figures.last_built_s = snapshot["built_s"]
                 self.figures.transits_s.append(transit_s)
                 self.figures.built_pose_ages_s.extend(built_ages)
                 self.figures.pose_ages_s.extend(age + transit_s for age in built_ages)
