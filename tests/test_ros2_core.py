@@ -43,7 +43,8 @@ def test_every_frame_is_one_pose_array_in_the_scenarios_order_stamped_with_the_f
     record = arrays[0].record
     assert isinstance(record, PoseArray) and record.header.stamp_ns == T0 + 123 and record.header.frame_id == "world"
     # cf1 (row 1), cf2 (row 3), cf3 (row 0); a body not in the scenario is not a drone of it
-    assert [p[0] for p in record.poses] == [(1.0, -1.0, 0.5), (3.0, -3.0, 0.5), (0.0, 0.0, 0.5)]
+    assert record.poses[:, :3].tolist() == [[1.0, -1.0, 0.5], [3.0, -3.0, 0.5], [0.0, 0.0, 0.5]]
+    assert record.poses[:, 3:].tolist() == [[0.0, 0.0, 0.0, 1.0]] * 3
     assert ros_time(T0 + 123) == (1_766_000_000, 123)
 
 
@@ -72,6 +73,17 @@ def test_setpoints_and_the_leader_are_thinned_too_and_the_path_goes_out_whole() 
     [path] = core.leader_path(m.LeaderPath(stamp_ns=T0, seq=0, points=((0.0, 0.0, 0.5), (1.0, 0.0, 0.5))))
     assert path.topic == "leader/path" and [p.pose[0] for p in path.record.poses] == [(0.0, 0.0, 0.5),
                                                                                          (1.0, 0.0, 0.5)]
+
+
+def test_a_stream_nobody_reads_is_not_built_yet_the_markers_still_show_where_each_drone_is() -> None:
+    core = Ros2BridgeCore(gate_scenario())
+    core.read = frozenset()  # nobody reads any stream: the bridge builds none (the markers are latched: always)
+    assert core.frame(frame(T0, ("cf1", "cf2"), shift=0.25)) == []
+    assert core.setpoints(T0, ("cf1",), np.array([[1.0, 2.0, 3.0]])) == []
+    [markers] = [o.record for o in core.tick(T0) if o.topic == "markers"]
+    assert [mk.pose[0] for mk in markers.markers if mk.ns == "drones"] == [(0.25, 0.0, 0.5), (1.25, -1.0, 0.5)]
+    core.read = frozenset({"poses"})  # an RViz on the PoseArray alone
+    assert [o.topic for o in core.frame(frame(T0 + NS_PER_S, ("cf1", "cf2")))] == ["poses"]
 
 
 def test_markers_show_poles_with_both_rings_the_goal_drones_and_each_drones_link() -> None:
@@ -193,23 +205,39 @@ def test_the_shipped_rviz_config_shows_our_topics_with_their_own_qos() -> None:
             words[qos.reliability], words[qos.durability], qos.depth), pattern
 
 
-def test_poses_written_straight_to_cdr_are_what_rclpy_reads_back() -> None:
+def test_every_record_written_straight_to_cdr_is_what_rclpy_reads_back() -> None:
+    """Each of the core's records, in every alignment its strings can leave, against rclpy's own objects
+    (tests/support/ros2_messages.py): rclpy reads our bytes as it reads its own (float32 colours included:
+    both sides compared after one trip through CDR), and the lengths agree (padding bytes are not defined)."""
     pytest.importorskip("rclpy", reason="ROS 2 is an extra: make test installs it")
     from rclpy.serialization import deserialize_message, serialize_message
 
     from services.ros2_bridge import cdr
-    from services.ros2_bridge.mapping import Header, PoseStamped
-    from services.ros2_bridge.rclpy_adapter import message_types, to_ros_message
+    from services.ros2_bridge.mapping import DiagnosticArray, DiagnosticStatus, Header, MarkerArray, Path, PoseStamped
+    from tests.support.ros2_messages import message_types, to_ros_message
 
     types = message_types()
+    records: list[object] = [MarkerArray(()), Path(Header(T0), ()), DiagnosticArray(Header(T0), ())]
     for frame_id in ("world", "", "a", "abc", "a_frame_named_at_length"):  # every alignment of what follows
         header = Header(T0 + 123_456_789, frame_id)
         one = PoseStamped(header, ((1.0, -2.5, 0.3), (0.0, 0.1, 0.2, 0.97)))
-        expected = to_ros_message(types, one)
-        assert len(cdr.pose_stamped(one)) == len(serialize_message(expected))  # padding bytes are not defined
-        assert deserialize_message(cdr.pose_stamped(one), types[PoseStamped]) == expected
-        for count in (0, 1, 3):
-            many = PoseArray(header, tuple(((k, 2.0 * k, 0.5), (0.0, 0.0, 0.0, 1.0)) for k in range(count)))
-            expected = to_ros_message(types, many)
-            assert len(cdr.pose_array(many)) == len(serialize_message(expected))
-            assert deserialize_message(cdr.pose_array(many), types[PoseArray]) == expected
+        records += [one, Path(header, (one, PoseStamped(Header(T0, frame_id * 2), one.pose)))]
+        records += [PoseArray(header, np.array([[k, 2.0 * k, 0.5, 0.0, 0.0, 0.0, 1.0] for k in range(count)],
+                                               dtype=float).reshape(count, 7)) for count in (0, 1, 3)]
+        records.append(DiagnosticArray(header, (
+            DiagnosticStatus(DiagnosticLevel.WARN, f"swarmpath/drone/{frame_id}", frame_id, "cf1",
+                             (("state", frame_id), ("k" * len(frame_id), "v"))),
+            DiagnosticStatus(DiagnosticLevel.OK, "x", "", ""))))
+    core = Ros2BridgeCore(gate_scenario())  # the markers as the bridge builds them: poles, rings, links, text
+    core.frame(frame(T0, ("cf1", "cf2", "cf3")))
+    core.leader_state(m.LeaderState(stamp_ns=T0, seq=0, phase=m.LeaderPhase.RUNNING, position=(0.0, 0.0, 1.0),
+                                    velocity=(0.0, 0.0, 0.0), progress=0.5))
+    core.link("cf2", m.Link(stamp_ns=T0, seq=0, kind=m.LinkKind.OBSTACLE, target=core.scenario.obstacles[0].name,
+                          offset=(0.0, 0.0, 0.0)))
+    records += [core.markers(T0), core.diagnostics(T0)]
+    for record in records:
+        expected = to_ros_message(types, record)
+        ours = cdr.SERIALISERS[type(record)](record)
+        theirs = serialize_message(expected)
+        assert len(ours) == len(theirs), record
+        assert deserialize_message(ours, type(expected)) == deserialize_message(theirs, type(expected)), record

@@ -35,6 +35,7 @@ from shared.units import NS_PER_S
 
 MARKER_PERIOD_S = 0.5
 STATUS_PERIOD_S = 1.0
+DRONE_POSE = "{id}/pose"
 RATE_SLACK = 0.2
 """A per-drone message is due a fifth of its period early: mocap frames jitter, and at exactly the period a frame
 1 ms early would halve the rate."""
@@ -84,7 +85,13 @@ class Ros2BridgeCore:
         self.scenario = scenario
         self.order = {d: i for i, d in enumerate(scenario.drone_ids)}
         self.thin = _Thinner(pose_rate_hz)
-        self.positions: dict[str, PoseData] = {}
+        self.positions: dict[str, np.ndarray] = {}
+        """Per drone: its latest pose as a row (x, y, z [m, world], qx, qy, qz, qw)."""
+        self.read: frozenset[str] | None = None
+        """The streams (mapping.STREAMS) something reads now; None: all (a recording's export, a test)."""
+        self._frame_ids: tuple[str, ...] = ()
+        self._taken: list[int] = []
+        self._taken_ids: list[str] = []
         self.leader: PoseData | None = None
         self.links: dict[str, tuple[str, str]] = {}
         """Per drone: its link's kind and target (the leader, or a pole's name)."""
@@ -119,24 +126,27 @@ class Ros2BridgeCore:
 
     def frame(self, frame: m.MocapFrame) -> list[Out]:
         """A mocap frame: one PoseArray of its drones in the scenario's order, and, when due, each drone's own pose
-        (one schedule for the frames: their drones share a stamp)."""
+        (one schedule for the frames: their drones share a stamp). A stream nobody reads (:attr:`read`) is not
+        built; the poses are kept for the markers either way."""
+        if frame.ids != self._frame_ids:  # a frame's bodies rarely change: their order is worked out once
+            self._frame_ids = frame.ids
+            self._taken = [k for _, k in sorted((self.order[d], k) for k, d in enumerate(frame.ids) if d in self.order)]
+            self._taken_ids = [frame.ids[k] for k in self._taken]
+        rows = np.concatenate((frame.positions[self._taken], frame.orientations[self._taken]), axis=1)
+        self.positions.update(zip(self._taken_ids, rows, strict=True))
         header = Header(frame.stamp_ns)
-        rows = sorted((self.order[d], k) for k, d in enumerate(frame.ids) if d in self.order)
-        taken = [k for _, k in rows]
-        positions, orientations = frame.positions[taken].tolist(), frame.orientations[taken].tolist()
-        poses = tuple((tuple(p), tuple(q)) for p, q in zip(positions, orientations, strict=True))
-        out = [Out(POSES, PoseArray(header, poses))]  # type: ignore[arg-type]
-        due = self.thin.due("poses", frame.stamp_ns)
-        for k, pose in zip(taken, poses, strict=True):
-            drone = frame.ids[k]
-            self.positions[drone] = pose  # type: ignore[assignment]
-            if due:
-                out.append(Out("{id}/pose", PoseStamped(header, pose), drone))  # type: ignore[arg-type]
+        out = [Out(POSES, PoseArray(header, rows))] if self._reads(POSES) else []
+        if self._reads(DRONE_POSE) and self.thin.due("poses", frame.stamp_ns):
+            out += [Out(DRONE_POSE, PoseStamped(header, ((r[0], r[1], r[2]), (r[3], r[4], r[5], r[6]))), drone)
+                    for drone, r in zip(self._taken_ids, rows.tolist(), strict=True)]
         return out
+
+    def _reads(self, topic: str) -> bool:
+        return self.read is None or topic in self.read
 
     def leader_state(self, state: m.LeaderState) -> list[Out]:
         self.leader = _pose(state.position)
-        if not self.thin.due("leader", state.stamp_ns):
+        if not self._reads("leader/pose") or not self.thin.due("leader", state.stamp_ns):
             return []
         return [Out("leader/pose", PoseStamped(Header(state.stamp_ns), self.leader))]
 
@@ -147,7 +157,7 @@ class Ros2BridgeCore:
     def setpoints(self, stamp_ns: int, ids: tuple[str, ...], positions: np.ndarray, source: str = "") -> list[Out]:
         """A follower's setpoints (a batch, or one drone's; ``source``: where they came from, each on its own
         schedule): each drone's when due."""
-        if not self.thin.due(f"setpoints/{source}", stamp_ns):
+        if not self._reads("{id}/setpoint") or not self.thin.due(f"setpoints/{source}", stamp_ns):
             return []
         header = Header(stamp_ns)
         return [Out("{id}/setpoint", PoseStamped(header, _pose(p)), d)
@@ -202,9 +212,11 @@ class Ros2BridgeCore:
                                 LEADER_COLOR))
         to_leader, to_pole = [], []
         for drone in sc.drone_ids:
-            pose = self.positions.get(drone)
-            if pose is None:
+            row = self.positions.get(drone)
+            if row is None:
                 continue
+            x, y, z, qx, qy, qz, qw = row.tolist()
+            pose = ((x, y, z), (qx, qy, qz, qw))
             found.append(Marker(header, "drones", self.order[drone], MarkerType.SPHERE, pose,
                                 (DRONE_DIAMETER_M,) * 3, DRONE_COLOR, text=drone))
             kind, target = self.links.get(drone, (m.LinkKind.LEADER, ""))

@@ -1,7 +1,7 @@
 """SwarmPath's messages as ROS 2's standard ones, and the topic table of what the bridge offers. Pure: no rclpy,
-no Zenoh. The DDS side (services/ros2_bridge/rclpy_adapter.py) turns these plain records into
-``geometry_msgs``, ``nav_msgs``, ``visualization_msgs`` and ``diagnostic_msgs`` messages field by field, so a
-second transport (rmw_zenoh, a bag writer) would read the same records.
+no Zenoh. services/ros2_bridge/cdr.py writes these plain records as ``geometry_msgs``, ``nav_msgs``,
+``visualization_msgs`` and ``diagnostic_msgs`` messages in CDR, which the DDS side (rclpy_adapter.py) and the bag
+writer (swarmpath/analysis/rosbag_export.py) send as they are; a second transport (rmw_zenoh) would too.
 
 Frames follow REP 103/105: ``world`` is the scenario's frame (x forward, y left, z up, metres); stamps are our
 ``stamp_ns`` (the sender's clock, ns since the Unix epoch) as ROS ``builtin_interfaces/Time``.
@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
+
+import numpy as np
 
 NAMESPACE = "/swarmpath"
 WORLD_FRAME = "world"
@@ -45,8 +47,11 @@ class PoseStamped:
 
 @dataclass(frozen=True)
 class PoseArray:
+    """geometry_msgs/PoseArray: ``poses`` one row a pose, (x, y, z [m], qx, qy, qz, qw), float64 (N x 7): a mocap
+    frame's arrays as they come, written to CDR in one piece (docs/speed.md, "The ROS 2 bridge")."""
+
     header: Header
-    poses: tuple[PoseData, ...]
+    poses: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -169,6 +174,8 @@ TOPICS = (
     RosTopic("status", "diagnostic_msgs/msg/DiagnosticArray", STATUS,
              "each service's presence and each drone's state, battery, link quality and safety reason, at 1 Hz"),
 )
+STREAMS = tuple(t.name for t in TOPICS if t.qos.durability == Durability.VOLATILE)
+"""The topics sent only while something reads them (the latched ones always go out, for whoever joins later)."""
 COMMAND_SERVICES = ("takeoff", "start", "land", "estop")
 """std_srvs/srv/Trigger services under :data:`NAMESPACE`, with ``--ros2-commands`` only."""
 

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from services.ros2_bridge.core import Out, Ros2BridgeCore
-from services.ros2_bridge.mapping import POSES
+from services.ros2_bridge.mapping import POSES, STREAMS
 from shared import keys as topics
 from shared import messages as m
 from shared.clock import wall_ns
@@ -78,7 +78,8 @@ class Ros2Node:
 
     def _inputs(self) -> list[Out]:
         latest, queued = self.ctx.mailbox.take()
-        setpoints_read = self.port.wants("{id}/setpoint")
+        self.core.read = frozenset(t for t in STREAMS if self.port.wants(t))  # a stream nobody reads is not built
+        setpoints_read = "{id}/setpoint" in self.core.read
         out: list[Out] = []
         for key, payload in [*queued, *latest.items()]:  # the queued are mocap frames, each in order
             cls = self.ctx.keys.message_type(key)

@@ -15,18 +15,13 @@ from collections.abc import Callable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from geometry_msgs.msg import PoseArray as RosPoseArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from nav_msgs.msg import Path as RosPath
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import ColorRGBA
-from std_msgs.msg import Header as RosHeader
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import Marker
 from visualization_msgs.msg import MarkerArray as RosMarkerArray
 
 from services.ros2_bridge.cdr import SERIALISERS
@@ -35,18 +30,10 @@ from services.ros2_bridge.mapping import (
     COMMAND_SERVICES,
     NAMESPACE,
     TOPICS,
-    DiagnosticArray,
     Durability,
-    Header,
-    MarkerArray,
-    Path,
-    PoseArray,
-    PoseData,
-    PoseStamped,
     Qos,
     Reliability,
     qos_of,
-    ros_time,
     topic_name,
 )
 
@@ -69,7 +56,8 @@ class RclpyPort:
         self._listeners: dict[str, tuple[float, bool]] = {}
         self._patterns: dict[str, list[str]] = {}
         self._wanted: dict[str, tuple[float, bool]] = {}
-        self._types = message_types()
+        self._targets: dict[tuple[str, str], tuple[str, object, bool]] = {}
+        """Per (topic pattern, drone): its ROS name, publisher and whether it is a stream."""
         self.serves_commands = on_command is not None
         if on_command is not None:
             for name in COMMAND_SERVICES:
@@ -106,13 +94,16 @@ class RclpyPort:
 
     def publish(self, out: Out) -> bool:
         """Send ``out``; False if it was a stream nobody reads (not sent)."""
-        name = topic_name(out.topic, out.drone_id)
-        publisher = self._publisher(out.topic, name)
-        qos = qos_of(out.topic)
-        if qos.durability == Durability.VOLATILE and not self._listened(name, publisher):
+        target = self._targets.get((out.topic, out.drone_id))
+        if target is None:
+            name = topic_name(out.topic, out.drone_id)
+            target = (name, self._publisher(out.topic, name), qos_of(out.topic).durability == Durability.VOLATILE)
+            self._targets[(out.topic, out.drone_id)] = target
+        name, publisher, stream = target
+        if stream and not self._listened(name, publisher):
             return False  # a stream nobody reads costs nothing (a latched topic is kept for whoever joins later)
-        direct = SERIALISERS.get(type(out.record))  # poses as CDR bytes: no Python message objects to build
-        publisher.publish(direct(out.record) if direct else self._message(out.record))  # type: ignore[attr-defined]
+        # as CDR bytes: no Python message objects to build (services/ros2_bridge/cdr.py)
+        publisher.publish(SERIALISERS[type(out.record)](out.record))  # type: ignore[attr-defined]
         return True
 
     def _listened(self, name: str, publisher: object) -> bool:
@@ -142,9 +133,6 @@ class RclpyPort:
                           durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == Durability.TRANSIENT_LOCAL
                           else DurabilityPolicy.VOLATILE)
 
-    def _message(self, record: object) -> object:
-        return to_ros_message(self._types, record)
-
 
 def _trigger(name: str, on_command: Callable[[str], str]) -> Callable[[object, object], object]:
     def serve(_request: object, response: object) -> object:
@@ -159,61 +147,3 @@ ROS_TYPES: dict[str, type] = {"geometry_msgs/msg/PoseStamped": RosPoseStamped,
                               "visualization_msgs/msg/MarkerArray": RosMarkerArray,
                               "diagnostic_msgs/msg/DiagnosticArray": RosDiagnosticArray}
 """Each ROS 2 type the topic table names, as rclpy's class."""
-
-
-def message_types() -> dict[type, type]:
-    """Each of the core's records as rclpy's message class."""
-    return {PoseStamped: RosPoseStamped, PoseArray: RosPoseArray, Path: RosPath, MarkerArray: RosMarkerArray,
-            DiagnosticArray: RosDiagnosticArray}
-
-
-def _header(header: Header) -> object:
-    sec, nanosec = ros_time(header.stamp_ns)
-    msg = RosHeader(frame_id=header.frame_id)
-    msg.stamp.sec, msg.stamp.nanosec = sec, nanosec
-    return msg
-
-
-def _pose(pose: PoseData) -> object:
-    (x, y, z), (qx, qy, qz, qw) = pose
-    return Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
-
-
-def _pose_stamped(types: dict, record: PoseStamped) -> object:
-    return types[PoseStamped](header=_header(record.header), pose=_pose(record.pose))
-
-
-def _pose_array(types: dict, record: PoseArray) -> object:
-    return types[PoseArray](header=_header(record.header), poses=[_pose(p) for p in record.poses])
-
-
-def _path(types: dict, record: Path) -> object:
-    return types[Path](header=_header(record.header), poses=[_pose_stamped(types, p) for p in record.poses])
-
-
-def _marker_array(types: dict, record: MarkerArray) -> object:
-    markers = []
-    for mk in record.markers:
-        r, g, b, a = mk.color
-        markers.append(Marker(header=_header(mk.header), ns=mk.ns, id=mk.id, type=int(mk.type), action=Marker.ADD,
-                              pose=_pose(mk.pose), scale=Vector3(x=mk.scale[0], y=mk.scale[1], z=mk.scale[2]),
-                              color=ColorRGBA(r=r, g=g, b=b, a=a), text=mk.text,
-                              points=[Point(x=p[0], y=p[1], z=p[2]) for p in mk.points]))
-    return types[MarkerArray](markers=markers)
-
-
-def _diagnostic_array(types: dict, record: DiagnosticArray) -> object:
-    status = [DiagnosticStatus(level=bytes([int(s.level)]), name=s.name, message=s.message,
-                               hardware_id=s.hardware_id, values=[KeyValue(key=k, value=v) for k, v in s.values])
-              for s in record.status]
-    return types[DiagnosticArray](header=_header(record.header), status=status)
-
-
-_CONVERT: dict[type, Callable[[dict, object], object]] = {
-    PoseStamped: _pose_stamped, PoseArray: _pose_array, Path: _path, MarkerArray: _marker_array,
-    DiagnosticArray: _diagnostic_array}
-
-
-def to_ros_message(types: dict[type, type], record: object) -> object:
-    """The ROS 2 message of one of the core's records (``types``: :func:`message_types`)."""
-    return _CONVERT[type(record)](types, record)

@@ -4,11 +4,10 @@ info`` and Foxglove read: MCAP storage in the ``ros2`` profile (CDR messages, ``
 writes it).
 
 The topics are the live ROS 2 bridge's (``/swarmpath/poses``, ``/swarmpath/<id>/pose``, markers, diagnostics,
-...): the recording is fed, in its order, through the same core (services/ros2_bridge/core.py) and the same
-conversion to ROS messages (services/ros2_bridge/rclpy_adapter.py), each message logged at its record's time;
-poses go straight to CDR (services/ros2_bridge/cdr.py), the rest through rclpy's ``serialize_message``. Needs
-ROS 2 (``swarmpath[ros2]``). An offline run's recording (a pose per drone, not frames) gets one PoseArray for
-the poses of one stamp.
+...): the recording is fed, in its order, through the same core (services/ros2_bridge/core.py) and written in
+the same CDR (services/ros2_bridge/cdr.py), each message logged at its record's time. Needs ROS 2's message
+definitions (``swarmpath[ros2]``), which the bag carries as its schemas. An offline run's recording (a pose per
+drone, not frames) gets one PoseArray for the poses of one stamp.
 """
 
 from __future__ import annotations
@@ -140,13 +139,9 @@ def _records(src: Path, core: Ros2BridgeCore, keys: Keys):
 def export(src: Path, outdir: Path, scenario_file: str | None = None) -> dict[str, int]:
     """Write the bag of ``src`` into ``outdir`` (made here); messages per topic."""
     from mcap.writer import CompressionType, Writer
-    from rclpy.serialization import serialize_message
-
-    from services.ros2_bridge.rclpy_adapter import message_types, to_ros_message
 
     scenario, namespace = scenario_of(src, scenario_file)
     core = Ros2BridgeCore(scenario)
-    types = message_types()
     type_names = {t.name: t.type for t in TOPICS}
     outdir.mkdir(parents=False)
     storage = outdir / f"{outdir.name}_0.mcap"
@@ -168,9 +163,7 @@ def export(src: Path, outdir: Path, scenario_file: str | None = None) -> dict[st
                 channel = writer.register_channel(name, "cdr", schemas[kind], metadata={
                     "offered_qos_profiles": yaml.safe_dump([qos_profile(qos_of(out.topic))], sort_keys=False)})
                 channels[name] = channel
-            direct = SERIALISERS.get(type(out.record))
-            data = direct(out.record) if direct else serialize_message(to_ros_message(types, out.record))
-            writer.add_message(channel, log_time, data, log_time)
+            writer.add_message(channel, log_time, SERIALISERS[type(out.record)](out.record), log_time)
             counts[name] = counts.get(name, 0) + 1
             patterns[name] = out.topic
             first = log_time if first is None else first

@@ -32,6 +32,7 @@ import zenoh
 
 from shared import messages as m
 from shared.keys import Keys
+from shared.ros2 import discovery_range
 from shared.scenario import MAX_DRONES, Scenario, load_scenario
 from shared.zenoh_config import zenoh_config
 from swarmpath.bench.page_client import PageClient, PageFigures
@@ -118,6 +119,9 @@ class SizeResult:
     """p99 of every drone's pose age when the dashboard built the snapshot [s]: how long since a pose came in."""
     page_transit_p99_s: float = 0.0
     """p99 of a snapshot's age when the page received it [s]: the dashboard's sending and the page's receiving."""
+    ros2_received_per_s: dict[str, float] = field(default_factory=dict)
+    """With ``--ros2-reader``: messages a second the RViz stand-in (swarmpath/bench/ros2_reader.py) received, per
+    topic; empty without it."""
 
     @property
     def total_cores(self) -> float:
@@ -152,9 +156,11 @@ class _Measurement:
     """Watches a mission flown by ``swarmpath run``'s own sequence: ``WARM_UP_S`` into the mission it starts
     measuring, reads the services' statuses once a second, and after ``seconds`` has the swarm land."""
 
-    def __init__(self, result: SizeResult, mission: Mission, seconds: float, page_port: int | None) -> None:
+    def __init__(self, result: SizeResult, mission: Mission, seconds: float, page_port: int | None,
+                 reader: Ros2Reader | None = None) -> None:
         self.result, self.mission, self.seconds, self.page_port = result, mission, seconds, page_port
         self.page: PageClient | None = None
+        self.reader = reader
         self.started_s: float | None = None
         self.next_read_s = 0.0
         self.cpu0: dict[str, float] = {}
@@ -186,6 +192,8 @@ class _Measurement:
             now_s + 1.0
         if self.page is not None:
             self.page.measure()
+        if self.reader is not None:
+            self.reader.measure()
         services = sorted({tuple(k.split("/")[-2:]) for k in self.mission.expected})  # (service, instance)
         self.measured = [(s, i) for s, i in services if s in ("radio", "follower", "dashboard", "ros2")]
 
@@ -197,6 +205,8 @@ class _Measurement:
         if self.page is not None:
             _fold_page(result, self.page.close())
             self.page = None
+        if self.reader is not None:
+            result.ros2_received_per_s = self.reader.finish()
         _fold(result, _statuses(session, self.mission.keys, self.measured))
         result.safety_events = sum(1 for s in watch.status.values() if s.reason.startswith(m.SAFETY_REASON_PREFIX))
         self.done = True
@@ -205,12 +215,49 @@ class _Measurement:
         if self.page is not None:
             self.page.close()
             self.page = None
+        if self.reader is not None:
+            self.reader.close()
+
+
+class Ros2Reader:
+    """The RViz stand-in (swarmpath/bench/ros2_reader.py), a process in a session of its own (as RViz started
+    from its own terminal), subscribed before the flight; counts between :meth:`measure` and :meth:`finish`."""
+
+    def __init__(self) -> None:
+        discovery_range(network=False)  # the bridge's own DDS reach: this machine only, unless the user set it
+        self.proc = subprocess.Popen([sys.executable, "-m", "swarmpath.bench.ros2_reader"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, start_new_session=True)
+        assert self.proc.stdout is not None
+        if self.proc.stdout.readline().strip() != "ready":
+            self.close()
+            raise RuntimeError("the ROS 2 reader did not start")
+
+    def measure(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write("\n")
+        self.proc.stdin.flush()
+
+    def finish(self) -> dict[str, float]:
+        """Messages a second per topic (its name under /swarmpath/)."""
+        self.measure()  # the second line ends the count
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError("the ROS 2 reader ended without its figures")
+        got = json.loads(line)
+        return {topic.removeprefix("/swarmpath/"): n / got["seconds"] for topic, n in got["received"].items()}
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=10)
 
 
 def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, per_follower: int = 0,
-                 ros2: bool = False) -> SizeResult:
+                 ros2: bool = False, ros2_reader: bool = False) -> SizeResult:
     """Fly ``drones`` for ``seconds`` on the live stack (``swarmpath run``'s mission sequence, cut short once
-    measured) and measure it; with ``ros2``, the ROS 2 bridge too (``run --ros2``)."""
+    measured) and measure it; with ``ros2``, the ROS 2 bridge too (``run --ros2``), and with ``ros2_reader`` an
+    RViz stand-in watching it."""
     path = workdir / f"bench-{drones}.yaml"
     path.write_text(yaml.safe_dump(bench_scenario(drones, seconds)))
     scenario: Scenario = load_scenario(path)
@@ -226,6 +273,7 @@ def measure_size(drones: int, seconds: float, dashboard: bool, workdir: Path, pe
     result = SizeResult(drones, dashboard)
     measurement = _Measurement(result, mission, seconds, port if dashboard else None)
     try:
+        measurement.reader = Ros2Reader() if ros2 and ros2_reader else None
         mission.fly(mission.start_processes(), observer=measurement)
         if not measurement.done:
             result.problem = "the mission ended before the measurement did"
@@ -390,6 +438,9 @@ def add_bench_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--ros2", action="store_true", help="the ROS 2 bridge too (swarmpath run --ros2; needs "
                                                             "swarmpath[ros2]): its CPU in the table as ros2")
+    parser.add_argument("--ros2-reader", action="store_true",
+                        help="with --ros2: an RViz stand-in on docs/swarmpath.rviz's topics watches the bridge (its "
+                             "messages a second in the figures; its own CPU is not counted)")
 
 
 def bench(args: argparse.Namespace) -> int:
@@ -413,7 +464,7 @@ def bench(args: argparse.Namespace) -> int:
         for n in sizes:
             for dashboard in variants:
                 results.append(measure_size(n, args.seconds, dashboard, Path(tmp), args.drones_per_follower,
-                                            args.ros2))
+                                            args.ros2, args.ros2_reader))
                 if not args.json:
                     print(format_table(results[-1:], floor_s).splitlines()[-1], file=sys.stderr, flush=True)
     if args.json:
@@ -422,7 +473,8 @@ def bench(args: argparse.Namespace) -> int:
              "total_cores": r.total_cores, "rss_mb": r.rss_mb, "dropped": r.dropped, "safety_events": r.safety_events,
              "topics": {k: vars(v) for k, v in r.topics.items()},
              "page_snapshots_per_s": r.page_snapshots_per_s, "page_pose_age_p99_s": r.page_pose_age_p99_s,
-             "page_built_pose_age_p99_s": r.page_built_pose_age_p99_s, "page_transit_p99_s": r.page_transit_p99_s}
+             "page_built_pose_age_p99_s": r.page_built_pose_age_p99_s, "page_transit_p99_s": r.page_transit_p99_s,
+             "ros2_received_per_s": r.ros2_received_per_s}
             for r in results]}))
     else:
         print(format_table(results, floor_s))
