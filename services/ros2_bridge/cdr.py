@@ -1,9 +1,8 @@
 """The core's records in ROS 2's CDR (little-endian XCDR1, as rmw_fastrtps serialises them), written directly:
 ``geometry_msgs`` PoseStamped and PoseArray, ``nav_msgs/Path``, ``visualization_msgs/MarkerArray`` and
 ``diagnostic_msgs/DiagnosticArray``. Pure: ``struct`` and NumPy only. Through rclpy's message objects the
-markers, path and diagnostics were a third of the bridge's loop at 50 drones, and a 50-drone minute's export
-took 15 s, most of it making Python objects (docs/speed.md, "The ROS 2 bridge"). tests/test_ros2_core.py holds
-every form to what rclpy's ``deserialize_message`` reads back.
+markers, path and diagnostics were a third of the bridge's loop at 50 drones (docs/speed.md, "The ROS 2
+bridge"). tests/test_ros2_core.py holds every form to what rclpy's ``deserialize_message`` reads back.
 
 XCDR1's rule: each primitive starts on a multiple of its size (8 at most), counted from the end of the 4-byte
 encapsulation header; a sequence is its uint32 length, then its elements; a string its uint32 length with the
