@@ -130,8 +130,9 @@ services:
     # Fast DDS passes messages between processes of one host through shared memory: a container in the host's
     # network but not its IPC namespace is seen as on this host, and then hears nothing
     ipc: host
-    # this machine's DDS only, on the lab's domain; --ros2-network reaches the subnet (docs/ros2.md)
-    environment: {ROS_DOMAIN_ID: "0", ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST}
+    # this machine's DDS only, on the lab's domain (ROS_DOMAIN_ID, default 0); --ros2-network reaches the subnet
+    # (docs/ros2.md)
+    environment: {ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-0}", ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST}
     cap_add: []
     command: ["swarmpath-ros2", "--zenoh-config", "/etc/swarmpath/lab/ros2.json5",
               "--scenario", "/etc/swarmpath/scenario.yaml"]

@@ -1,9 +1,10 @@
-"""docker-compose.yml brought up for real: a Docker engine (started here if none runs), SwarmPath's image built
-without a registry (``make image``'s script), and the three machines' profiles on one host through
-docker-compose.sim.yml (simulated drones and poses, everything else the real file's: secure configs, mutual TLS,
-access rules, healthchecks, capabilities, volumes). From the host, as the operator: the gate flown to its goal,
-the radio machine's router restarted under a hovering swarm, and ``docker-compose down`` with the swarm in the
-air. One deployment shares every check; nothing is left behind."""
+"""docker-compose.yml brought up for real: a Docker engine (started here if none runs), SwarmPath's images built
+without a registry (``make image``'s and ``make image-ros2``'s script), and the three machines' profiles with the
+workstation's ROS 2 bridge on one host through docker-compose.sim.yml (simulated drones and poses, everything
+else the real file's: secure configs, mutual TLS, access rules, healthchecks, capabilities, volumes). From the
+host, as the operator: the gate flown to its goal while a ROS 2 node of the host's watches it, the radio
+machine's router restarted under a hovering swarm, and ``docker-compose down`` with the swarm in the air. One
+deployment shares every check; nothing is left behind."""
 
 from __future__ import annotations
 
@@ -37,7 +38,11 @@ GATE = SCENARIOS / "gate.yaml"
 HOSTS = {"mocap": "127.0.0.2", "radio": "127.0.0.3", "ws": "127.0.0.4"}
 """The three machines, as docker-compose.sim.yml places their routers."""
 WORKSTATION = f"tls/{HOSTS['ws']}:7447"
-SERVICES = ("mocap", "radio", "planner", "follower", "dashboard")
+SERVICES = ("mocap", "radio", "planner", "follower", "dashboard", "ros2")
+ROS_ENV = {"ROS_DOMAIN_ID": str(91 + os.getpid() % 10), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+           "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"}
+"""The bridge's domain and the host's node's: this run's own, discovery on this machine only."""
+LISTENER = ROOT / "tests" / "support" / "ros2_listener.py"
 HEALTHY_TIMEOUT_S = 120.0
 """Every healthcheck's first run comes an interval (10 s) after its container starts; a failing one is retried."""
 STATE_TIMEOUT_S = 60.0
@@ -56,14 +61,14 @@ class Deployment:
         self.port = free_port()
         self.project = f"swarmpath{os.getpid()}"
         self.env = {**engine.env, "SWARMPATH_ETC": str(self.etc), "SWARMPATH_RUNS": str(self.runs),
-                    "SWARMPATH_DASHBOARD_PORT": str(self.port)}
+                    "SWARMPATH_DASHBOARD_PORT": str(self.port), "ROS_DOMAIN_ID": ROS_ENV["ROS_DOMAIN_ID"]}
         self.operator = self.etc / "lab" / "operator.json5"
         self.seen: dict[str, object] = {}
 
     def compose_argv(self, *args: str) -> list[str]:
         """``docker-compose`` on the project with the three machines' profiles, then ``args``."""
         return ["docker-compose", "-p", self.project, "-f", "docker-compose.yml", "-f", "docker-compose.sim.yml",
-                "--profile", "mocap", "--profile", "radio", "--profile", "workstation", *args]
+                "--profile", "mocap", "--profile", "radio", "--profile", "workstation", "--profile", "ros2", *args]
 
     def compose(self, *args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
         return subprocess.run(self.compose_argv(*args), cwd=ROOT, env=self.env, capture_output=True, text=True,
@@ -105,7 +110,25 @@ def _wait_states(watch: MissionWatch, state: str, timeout_s: float = STATE_TIMEO
 
 
 def _fly(deployment: Deployment, watch: MissionWatch) -> None:
-    """The gate from the host: take off, start, reach the goal, land; what was seen along the way."""
+    """The gate from the host: take off, start, reach the goal, land; what was seen along the way, and what a
+    ROS 2 node on the host (tests/support/ros2_listener.py) received from the bridge's container meanwhile."""
+    scenario, seen = watch.scenario, deployment.seen
+    report = deployment.etc.parent / "ros2.json"
+    listener = subprocess.Popen([sys.executable, str(LISTENER), "--report", str(report), "--drones",
+                                 ",".join(scenario.drone_ids)], env={**os.environ, **ROS_ENV}, stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert listener.stdout is not None and listener.stdout.readline().strip() == "listener ready"
+        _fly_watched(deployment, watch, listener)
+        listener.communicate("report\n", timeout=30)
+        seen["ros2"] = json.loads(report.read_text())
+    finally:
+        if listener.poll() is None:
+            listener.kill()
+            listener.wait(timeout=10)
+
+
+def _fly_watched(deployment: Deployment, watch: MissionWatch, listener: subprocess.Popen[str]) -> None:
     scenario, seen = watch.scenario, deployment.seen
     deployment.cmd("takeoff")
     seen["took_off"] = _wait_states(watch, m.DroneState.FLYING)
@@ -122,6 +145,10 @@ def _fly(deployment: Deployment, watch: MissionWatch) -> None:
                 break
     seen["goal_error_m"], seen["goal_after_s"] = error, time.monotonic() - started
     seen["safety_reasons"] = reasons
+    assert listener.stdin is not None and listener.stdout is not None
+    listener.stdin.write("land\n")  # the graph as the host's node sees it, mid-flight; compose offers no commands
+    listener.stdin.flush()
+    seen["ros2_land"] = listener.stdout.readline().strip()
     deployment.cmd("land")
     seen["landed"] = _wait_states(watch, m.DroneState.LANDED)
 
@@ -166,12 +193,13 @@ def deployment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Deployment]
         pytest.skip(f"no Docker engine: {exc}")
     deployment = Deployment(engine, tmp_path_factory.mktemp("compose"))
     try:
-        built = subprocess.run([str(ROOT / "docker" / "build-image.sh"), "swarmpath:latest"], cwd=ROOT,
-                               env={**engine.env, "PIP": str(Path(sys.executable).with_name("pip"))},
-                               capture_output=True, text=True, timeout=600)
-        assert built.returncode == 0, built.stdout + built.stderr
-        deployment.seen["image"] = built.stdout.strip()
-        print(built.stdout.strip())
+        for tag, extras in (("swarmpath:latest", ()), ("swarmpath-ros2:latest", ("ros2",))):
+            built = subprocess.run([str(ROOT / "docker" / "build-image.sh"), tag, *extras], cwd=ROOT,
+                                   env={**engine.env, "PIP": str(Path(sys.executable).with_name("pip"))},
+                                   capture_output=True, text=True, timeout=600)
+            assert built.returncode == 0, built.stdout + built.stderr
+            deployment.seen[f"image {tag}"] = built.stdout.strip()
+            print(built.stdout.strip())
         up = deployment.compose("up", "-d")
         assert up.returncode == 0, up.stderr
         deployment.seen["healthy"] = deployment.wait_healthy()
@@ -214,7 +242,9 @@ def _processes_naming(text: str) -> list[str]:
 
 def test_every_service_is_healthy_and_the_dashboard_answers_on_loopback(deployment: Deployment) -> None:
     seen = deployment.seen
-    assert "made from Debian's packages" in seen["image"] or "base python" in seen["image"], seen["image"]
+    for image in ("swarmpath:latest", "swarmpath-ros2:latest"):
+        said = seen[f"image {image}"]
+        assert "made from Debian's packages" in said or "base python" in said, said
     assert set(seen["healthy"].values()) == {"healthy"}, seen["healthy"]
     status, body = seen["api_health"]
     assert status == 200 and body, body
@@ -227,6 +257,22 @@ def test_the_gate_is_flown_through_the_containers_to_its_goal_with_no_safety_eve
     print(f"goal reached {seen['goal_after_s']:.1f} s after start")
     assert not seen["safety_reasons"], seen["safety_reasons"]
     assert set(seen["landed"].values()) == {m.DroneState.LANDED}, seen["landed"]
+
+
+def test_a_ros2_node_on_the_host_sees_the_swarm_from_the_bridge_s_container(deployment: Deployment) -> None:
+    """The workstation's ``ros2`` profile (``ipc: host``: Fast DDS's shared memory) heard from the host, on the
+    test's own domain: the topics, a PoseArray a mocap frame of the four drones, no command service (compose
+    starts the bridge without ``--ros2-commands``)."""
+    seen = deployment.seen
+    ros2, flown_s = seen["ros2"], seen["goal_after_s"]
+    assert ros2["topics"].get("/swarmpath/poses") == ["geometry_msgs/msg/PoseArray"], ros2["topics"]
+    # the node's own client makes /swarmpath/land a name in the graph; no server answers it, nor is any other
+    offered = [name for name in ("takeoff", "start", "estop") if f"/swarmpath/{name}" in ros2["services"]]
+    assert offered == [] and "no /swarmpath/land service" in seen["ros2_land"], (ros2["services"], seen["ros2_land"])
+    frames = ros2["frames"]
+    assert len(frames) > 0.5 * 100 * flown_s, (len(frames), flown_s)  # the sim's mocap: 100 Hz
+    assert {len(f[2]) for f in frames} == {4} and {f[1] for f in frames} == {"world"}
+    assert ros2["markers"]["received"] >= 1, ros2["markers"]
 
 
 def test_the_radio_machine_s_router_restarted_under_a_hover_lands_the_swarm_and_everything_reconnects(
