@@ -3,9 +3,9 @@ and losses from the services' own status, the CPU of every process and the bus's
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
+from shared.ros2 import ros2_missing
 from swarmpath.bench.live import bench_scenario
 from swarmpath.bench.page_client import PageFigures
 from tests.conftest import run_cli
@@ -26,7 +26,7 @@ def test_the_page_rate_is_taken_between_builds_not_over_the_measuring_window() -
     assert PageFigures(snapshots=1, first_built_s=5.0, last_built_s=5.0).snapshots_per_s() == 0.0
 
 
-ROS2 = importlib.util.find_spec("rclpy") is not None
+ROS2 = ros2_missing() is None
 """make test installs the ros2 extra; without it the bench flies without the ROS 2 bridge."""
 
 

@@ -156,11 +156,11 @@ class _Measurement:
     """Watches a mission flown by ``swarmpath run``'s own sequence: ``WARM_UP_S`` into the mission it starts
     measuring, reads the services' statuses once a second, and after ``seconds`` has the swarm land."""
 
-    def __init__(self, result: SizeResult, mission: Mission, seconds: float, page_port: int | None,
-                 reader: Ros2Reader | None = None) -> None:
+    def __init__(self, result: SizeResult, mission: Mission, seconds: float, page_port: int | None) -> None:
         self.result, self.mission, self.seconds, self.page_port = result, mission, seconds, page_port
         self.page: PageClient | None = None
-        self.reader = reader
+        self.reader: Ros2Reader | None = None
+        """The RViz stand-in, with ``--ros2-reader``: started before the flight, by :func:`measure_size`."""
         self.started_s: float | None = None
         self.next_read_s = 0.0
         self.cpu0: dict[str, float] = {}
