@@ -281,7 +281,7 @@ def test_a_misspelt_fleet_parameter_is_named_by_check_and_refused_by_run_before_
     assert "Traceback" not in flown.stderr + flown.stdout
     shown = [line for line in flown.stderr.splitlines() if line.strip() and not line.startswith(
         ("starting:", "stopping:"))  # the progress lines (one a phase when stderr is no terminal)
-             and not re.match(r"mocap WARNING: bod(y|ies) .* vanished", line)]
+             and not re.search(r"\bmocap WARNING: bod(y|ies) .* vanished", line)]  # (after its time of day)
     # The fakes' truth stands in for a mocap system here; when it pauses under load, the mocap bridge says so
     # (once seen in CI), which is the mocap's own news, not part of the refusal.
     assert len(shown) <= 3, shown

@@ -139,8 +139,7 @@ def test_zenoh_works_on_one_thread_unless_the_environment_says_otherwise(router:
     base = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
     with open_session(router) as session:
         live = Liveliness(session)
-        for instance, extra, expected in (("one", {}, {"app-0"}),  # (and app-N blocking-pool threads)
-                                          ("own", {"ZENOH_RUNTIME": "(rx: (worker_threads: 3))"}, {"rx-0", "rx-2"})):
+        for instance, extra in (("one", {}), ("own", {"ZENOH_RUNTIME": "(rx: (worker_threads: 3))"})):
             proc = subprocess.Popen([sys.executable, "-m", "services.planner", "--connect", router, "--scenario",
                                      str(gate_path), "--instance", instance, "--log-level", "WARNING"],
                                     env={**base, **extra})
@@ -148,9 +147,12 @@ def test_zenoh_works_on_one_thread_unless_the_environment_says_otherwise(router:
                 assert live.wait(f"swarm/alive/planner/{instance}"), "the planner never became ready"
                 threads = _zenoh_threads(proc.pid)
                 if instance == "one":
-                    assert expected <= threads and all(t.startswith("app-") for t in threads), threads
+                    # (and app-N blocking-pool threads)
+                    assert "app-0" in threads and all(t.startswith("app-") for t in threads), threads
                 else:
-                    assert expected <= threads and "tx-0" in threads, threads
+                    # rx threads of the user's runtime (which of rx-N are alive varies: CI once saw rx-1 and
+                    # rx-2 without rx-0), none of which the default's one app runtime has
+                    assert any(t.startswith("rx-") for t in threads) and "tx-0" in threads, threads
             finally:
                 proc.terminate()
                 assert proc.wait(timeout=10) == 0
