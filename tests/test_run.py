@@ -19,7 +19,7 @@ from shared.mcap_reader import read_records
 from swarmpath.live.processes import ProcessGroup
 from tests.conftest import ROOT, SCENARIOS, run_cli
 from tests.support.recordings import last_frame_positions
-from tests.support.zenoh_helpers import Liveliness, open_session
+from tests.support.zenoh_helpers import Liveliness, open_session, query_status
 
 
 def processes_mentioning(text: str) -> list[int]:
@@ -277,15 +277,13 @@ def _followers_of(drone_id: str) -> set[int]:
     return set(processes_mentioning(f"--drones {drone_id} --instance {drone_id}"))
 
 
-def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_flight, router: str) -> None:
-    """Replay only the leader state and the poses into a new follower: its setpoints are the recorded ones."""
-    scenario, record, _, _ = gate_flight
-    recorded: dict[tuple[str, int], tuple[float, ...]] = {}
-    for r in read_records(record):
-        if r.topic.endswith("/setpoints"):
-            for drone_id, sp in m.decode(m.SetpointBatch, r.data).setpoints():
-                recorded[(drone_id, sp.stamp_ns)] = sp.position
+REPLAY_TRIES = 2
+"""A replay the machine stalled is run once more (see the test)."""
 
+
+def _replay_into_fresh_follower(scenario: Path, record: Path, router: str) -> tuple[dict, int]:
+    """Replay the recorded leader state and poses into a new follower group: its setpoints by (drone, stamp
+    [ns, replay's clock]) and how many ticks it refused as stale or skipped to catch up."""
     fresh: dict[tuple[str, int], tuple[float, ...]] = {}
     procs = ProcessGroup()
     with open_session(router) as session:
@@ -304,9 +302,33 @@ def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_f
                              "--namespace", "replay", "--rate", "1", "--wait-for-subscribers", "--connect", router,
                              timeout=120)
             assert result.returncode == 0, result.stderr
+            status = query_status(session, "replay/svc/follower/cf1_to_cf4/status")
         finally:
             procs.stop()
         sub.undeclare()
+    return fresh, status.stale_inputs + status.loop_overruns
+
+
+def test_golden_replay_a_fresh_follower_recomputes_the_recorded_setpoints(gate_flight, router: str) -> None:
+    """Replay only the leader state and the poses into a new follower: its setpoints are the recorded ones.
+
+    Exactly, given the same ticks: a follower refuses a tick that arrives stale and answers only the newest of
+    a backlog (both as in flight), so a replay the machine stalled past those limits (once in about ten CI
+    runs a tick arrived 0.6 s late) fed it different input. The follower counts both; such a replay is run
+    once more, saying so, and a difference with nothing counted fails at once."""
+    scenario, record, _, _ = gate_flight
+    recorded: dict[tuple[str, int], tuple[float, ...]] = {}
+    for r in read_records(record):
+        if r.topic.endswith("/setpoints"):
+            for drone_id, sp in m.decode(m.SetpointBatch, r.data).setpoints():
+                recorded[(drone_id, sp.stamp_ns)] = sp.position
+    for attempt in range(1, REPLAY_TRIES + 1):
+        fresh, refused = _replay_into_fresh_follower(scenario, record, router)
+        if not refused:
+            break
+        print(f"replay {attempt}: the follower refused or skipped {refused} tick(s) (the machine stalled)",
+              file=sys.stderr)
+    assert not refused, f"the follower refused or skipped ticks in each of {REPLAY_TRIES} replays"
     # replay moved the stamps onto its own clock by one exact shift (followers refuse stale stamps)
     shifts = Counter(f - r for (d, f) in list(fresh)[:20] for (e, r) in recorded if d == e)
     shift = shifts.most_common(1)[0][0]
