@@ -177,3 +177,22 @@ def test_a_signal_that_lands_on_another_thread_still_stops_a_wait_with_no_time_o
     result = subprocess.run([sys.executable, "-c", SIGNAL_ON_ANOTHER_THREAD], cwd=ROOT, capture_output=True,
                             text=True, timeout=30)
     assert result.returncode == 0 and result.stdout.strip() == "stopped", result.stdout + result.stderr
+
+
+def test_a_child_that_exits_before_its_ready_line_is_reported_with_what_it_last_said() -> None:
+    """CI once saw ``sitl exited with code 1 before it was ready`` and nothing more: the test had sent the
+    child's lines to a list of its own. The failure now quotes them."""
+    lines: list[str] = []
+    procs = ProcessGroup(on_line=lambda _name, line: lines.append(line))
+    child = procs.start("early", [sys.executable, "-c", "import sys; print('one', flush=True);"
+                                                        " print('two: why', file=sys.stderr);"
+                                                        " sys.exit(1)"], ready_prefix="never")
+    try:
+        procs.wait_ready_line(child, 20)
+    except RuntimeError as exc:
+        assert str(exc) == "early exited with code 1 before it was ready; its last lines: one | two: why"
+    else:
+        raise AssertionError("a child that exited was waited for as if ready")
+    finally:
+        procs.stop()
+    assert lines == ["one\n", "two: why\n"]

@@ -8,6 +8,7 @@ import socket
 import struct
 
 import numpy as np
+import pytest
 
 from swarmpath.sitl.bridge import HANDSHAKE, NULL_PACKET, SitlDrone
 from swarmpath.sitl.physics import (
@@ -71,13 +72,14 @@ def test_motor_datagrams_are_read_and_anything_else_is_not() -> None:
 
 
 def test_the_bridge_relays_crtp_but_keeps_the_simulator_port_to_itself() -> None:
-    drone = SitlDrone("cf1", np.zeros(3), 0, 0)
+    drone = SitlDrone("cf1", np.zeros(3))
     firmware, cflib = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
     try:
         for s in (firmware, cflib):
             s.bind(("127.0.0.1", 0))
             s.settimeout(2.0)
-        fw_port, lib_port = drone.firmware.getsockname()[1], drone.cflib.getsockname()[1]
+        fw_port, lib_port = drone.firmware_port, drone.cflib_port  # bound at once, read back
+        assert (fw_port, lib_port) == (drone.firmware.getsockname()[1], drone.cflib.getsockname()[1])
         firmware.sendto(HANDSHAKE, ("127.0.0.1", fw_port))
         drone.on_firmware(*drone.firmware.recvfrom(64))
         assert firmware.recv(64) == HANDSHAKE  # the hello answered in kind
@@ -103,3 +105,15 @@ def test_the_bridge_relays_crtp_but_keeps_the_simulator_port_to_itself() -> None
         drone.close()
         firmware.close()
         cflib.close()
+
+
+def test_a_port_already_taken_is_one_line_naming_the_drone_and_the_port() -> None:
+    """``swarmpath sitl`` found ports free and bound them later, and CI once saw it exit before its firmware
+    started: the ports are now bound at once, and a port taken anyway is an OSError of one line."""
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    try:
+        with pytest.raises(OSError, match=rf"^cf3: cannot bind UDP 127.0.0.1:{taken.getsockname()[1]}: "):
+            SitlDrone("cf3", np.zeros(3), cflib_port=taken.getsockname()[1])
+    finally:
+        taken.close()

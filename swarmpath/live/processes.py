@@ -21,6 +21,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -55,6 +56,11 @@ class Child:
     ready: threading.Event = field(default_factory=threading.Event)
     reader: threading.Thread | None = None
     """Forwards the child's lines; ends when the child (and anything holding its pipe) has exited."""
+    last_lines: deque[str] = field(default_factory=lambda: deque(maxlen=LAST_LINES))
+    """Its last lines, for a failure to quote (its lines may go where the reader of that failure is not)."""
+
+
+LAST_LINES = 5
 
 
 READER_DRAIN_S = 1.0
@@ -95,6 +101,7 @@ class ProcessGroup:
         for line in child.proc.stdout:
             if child.ready_prefix and line.startswith(child.ready_prefix):
                 child.ready.set()
+            child.last_lines.append(line.rstrip())
             self.on_line(child.name, line)
 
     def wait_ready_line(self, child: Child, timeout_s: float) -> None:
@@ -102,7 +109,11 @@ class ProcessGroup:
         deadline = time.monotonic() + timeout_s
         while not child.ready.wait(0.05):
             if child.proc.poll() is not None:
-                raise RuntimeError(f"{child.name} exited with code {child.proc.returncode} before it was ready")
+                if child.reader is not None:
+                    child.reader.join(READER_DRAIN_S)
+                said = " | ".join(child.last_lines) or "nothing"
+                raise RuntimeError(f"{child.name} exited with code {child.proc.returncode} before it was ready; "
+                                   f"its last lines: {said}")
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{child.name} did not become ready within {timeout_s:.0f} s")
 

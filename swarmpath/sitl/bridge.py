@@ -62,8 +62,10 @@ class SitlDrone:
 
     drone_id: str
     start: np.ndarray
-    firmware_port: int
-    cflib_port: int
+    firmware_port: int = 0
+    """UDP port the firmware sends to (0: any free one, bound at once and read back)."""
+    cflib_port: int = 0
+    """UDP port cflib's ``udp://`` link connects to (0: as above)."""
     seed: int = 0
     params: BodyParams = field(default_factory=BodyParams)
     host: str = "127.0.0.1"
@@ -76,12 +78,26 @@ class SitlDrone:
         self.firmware_addr: tuple[str, int] | None = None
         self.cflib_addr: tuple[str, int] | None = None
         self.counts = LinkCounts()
+        # bound here and the ports read back: a port found free and bound later may be taken in between
+        # (by the other socket, or any process), and then the bind fails
         self.firmware = self._bind(self.firmware_port)
-        self.cflib = self._bind(self.cflib_port)
+        try:
+            self.cflib = self._bind(self.cflib_port)
+        except OSError:
+            self.firmware.close()
+            raise
+        self.firmware_port = self.firmware.getsockname()[1]
+        self.cflib_port = self.cflib.getsockname()[1]
 
     def _bind(self, port: int) -> socket.socket:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind((self.host, port))
+        try:
+            sock.bind((self.host, port))
+        except OSError as exc:
+            sock.close()
+            problem = OSError(f"{self.drone_id}: cannot bind UDP {self.host}:{port}: {exc.strerror}")
+            problem.errno = exc.errno
+            raise problem from None
         sock.setblocking(False)
         return sock
 

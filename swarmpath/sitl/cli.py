@@ -16,7 +16,6 @@ import ctypes
 import itertools
 import logging
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -62,12 +61,6 @@ def add_sitl_args(parser: argparse.ArgumentParser) -> None:
                                                          "(default: a temporary folder, removed at the end)")
     add_realtime_arg(parser)  # the bridge and the firmware stand for the drones' own processors
     add_zenoh_args(parser)
-
-
-def free_udp_port(host: str = "127.0.0.1") -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
 
 
 def fleet_file(drones: Sequence[SitlDrone], controller: str) -> dict:
@@ -163,7 +156,14 @@ def sitl(args: argparse.Namespace) -> int:
         log_dir = Path(args.log_dir or tmp)
         log_dir.mkdir(parents=True, exist_ok=True)
         starts = dict(zip(scenario.drone_ids, scenario.start_slots(), strict=True))
-        drones = [SitlDrone(i, starts[i], free_udp_port(), free_udp_port(), seed=n) for n, i in enumerate(ids)]
+        drones: list[SitlDrone] = []
+        try:
+            drones.extend(SitlDrone(i, starts[i], seed=n) for n, i in enumerate(ids))
+        except OSError as exc:
+            for drone in drones:
+                drone.close()
+            print(f"{PROG}: {exc}", file=sys.stderr)
+            return 1
         firmwares = Firmwares(binary, log_dir)
         truth = session.declare_publisher(keys.sim_truth)
         seq = itertools.count()
