@@ -47,11 +47,6 @@ def _real_time_class_for_flights_only(request: pytest.FixtureRequest, monkeypatc
         monkeypatch.setenv(REALTIME_ENV, "off")
 
 
-FIRST_FILES = {"test_images.py"}
-"""Files run first: the images' build (2.5 minutes, no flight) beside the flights, not on their worker in the
-compose test (tests/support/images.py)."""
-
-
 OFFLINE_IN_FLIGHT_FILES = {"test_scenes.py": "test_swarmpath_run_"}
 """In these files only the tests whose names start so fly; the others are offline (CPU-bound, no services)."""
 
@@ -70,11 +65,11 @@ FIRMWARE_FILES = {"test_firmware_sitl.py", "test_firmware_failures.py"}
 CAMPAIGN_FILES = {"test_campaign_faults.py", "test_campaign_hostile.py", "test_load.py", "test_scenes.py"}
 """Files of campaigns: many flights or many offline runs, each a short version of a ``make`` target's."""
 PROCESS_FIXTURES = {"router", "lab", "gate_flight", "flight", "flight_over_cflib", "radio_flight", "bus", "small_disk",
-                    "exported", "watched_flight", "images"}
+                    "exported", "watched_flight"}
 PROCESS_WORDS = ("run_cli(", "subprocess", "Popen", "ProcessGroup", "sync_playwright", "run_runs(", "Pool(",
-                 "MotionCaptureSource(", "mount", "Engine(")
+                 "MotionCaptureSource(", "mount")
 """What in a test's source (or a helper of its module that it calls) says it starts a process: a router, a
-service, the CLI, the offline pool's workers, libmotioncapture's connect child, a Docker engine."""
+service, the CLI, the offline pool's workers, libmotioncapture's connect child."""
 _HELPER_WORDS: dict[str, tuple[str, ...]] = {}
 
 
@@ -156,9 +151,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         if flies(item) or solo:
             item.add_marker(pytest.mark.flight)
             item.add_marker(pytest.mark.xdist_group("flights"))
-    # stable: the rest keep their order; the image build first of all, so that pytest-xdist hands it to the worker
-    # beside the flights at the start (it sends the flights' group first, then single tests in this order)
-    items.sort(key=lambda item: (item.get_closest_marker("solo") is not None, item.path.name not in FIRST_FILES))
+    items.sort(key=lambda item: item.get_closest_marker("solo") is not None)  # stable: the rest keep their order
 
 
 class _UnitStartedAProcess(AssertionError):

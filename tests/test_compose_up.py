@@ -1,10 +1,10 @@
-"""docker-compose.yml brought up for real: a Docker engine (started here if none runs), SwarmPath's images
-(built once a session without a registry by ``make image``'s script: tests/test_images.py), and the three
-machines' profiles with the workstation's ROS 2 bridge on one host through docker-compose.sim.yml (simulated
-drones and poses, everything else the real file's: secure configs, mutual TLS, access rules, healthchecks,
-capabilities, volumes). From the host, as the operator: the gate flown to its goal while a ROS 2 node of the
-host's watches it, the radio machine's router restarted under a hovering swarm, and ``docker-compose down``
-with the swarm in the air. One deployment shares every check; nothing is left behind."""
+"""docker-compose.yml brought up for real: a Docker engine (started here if none runs), SwarmPath's images built
+without a registry (``make image``'s and ``make image-ros2``'s script), and the three machines' profiles with the
+workstation's ROS 2 bridge on one host through docker-compose.sim.yml (simulated drones and poses, everything
+else the real file's: secure configs, mutual TLS, access rules, healthchecks, capabilities, volumes). From the
+host, as the operator: the gate flown to its goal while a ROS 2 node of the host's watches it, the radio
+machine's router restarted under a hovering swarm, and ``docker-compose down`` with the swarm in the air. One
+deployment shares every check; nothing is left behind."""
 
 from __future__ import annotations
 
@@ -33,7 +33,6 @@ from swarmpath.live.run import MissionWatch
 from swarmpath.secure.certificates import init
 from tests.conftest import ROOT, SCENARIOS
 from tests.support.docker_engine import Engine, EngineUnavailable, mounts_under
-from tests.support.images import project_images
 
 GATE = SCENARIOS / "gate.yaml"
 HOSTS = {"mocap": "127.0.0.2", "radio": "127.0.0.3", "ws": "127.0.0.4"}
@@ -194,7 +193,13 @@ def deployment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Deployment]
         pytest.skip(f"no Docker engine: {exc}")
     deployment = Deployment(engine, tmp_path_factory.mktemp("compose"))
     try:
-        deployment.seen["images"] = project_images(engine)  # built by tests/test_images.py, or here
+        for tag, extras in (("swarmpath:latest", ()), ("swarmpath-ros2:latest", ("ros2",))):
+            built = subprocess.run([str(ROOT / "docker" / "build-image.sh"), tag, *extras], cwd=ROOT,
+                                   env={**engine.env, "PIP": str(Path(sys.executable).with_name("pip"))},
+                                   capture_output=True, text=True, timeout=600)
+            assert built.returncode == 0, built.stdout + built.stderr
+            deployment.seen[f"image {tag}"] = built.stdout.strip()
+            print(built.stdout.strip())
         up = deployment.compose("up", "-d")
         assert up.returncode == 0, up.stderr
         deployment.seen["healthy"] = deployment.wait_healthy()
@@ -237,7 +242,9 @@ def _processes_naming(text: str) -> list[str]:
 
 def test_every_service_is_healthy_and_the_dashboard_answers_on_loopback(deployment: Deployment) -> None:
     seen = deployment.seen
-    assert set(seen["images"]) == {"swarmpath:latest", "swarmpath-ros2:latest"}, seen["images"]
+    for image in ("swarmpath:latest", "swarmpath-ros2:latest"):
+        said = seen[f"image {image}"]
+        assert "made from Debian's packages" in said or "base python" in said, said
     assert set(seen["healthy"].values()) == {"healthy"}, seen["healthy"]
     status, body = seen["api_health"]
     assert status == 200 and body, body
