@@ -7,6 +7,7 @@ import threading
 import time
 
 import msgpack
+import pytest
 
 from shared import messages as m
 from swarmpath.live.processes import ProcessGroup
@@ -188,11 +189,9 @@ def test_a_child_that_exits_before_its_ready_line_is_reported_with_what_it_last_
                                                         " print('two: why', file=sys.stderr);"
                                                         " sys.exit(1)"], ready_prefix="never")
     try:
-        procs.wait_ready_line(child, 20)
-    except RuntimeError as exc:
-        assert str(exc) == "early exited with code 1 before it was ready; its last lines: one | two: why"
-    else:
-        raise AssertionError("a child that exited was waited for as if ready")
+        with pytest.raises(RuntimeError) as caught:
+            procs.wait_ready_line(child, 20)
     finally:
         procs.stop()
+    assert str(caught.value) == "early exited with code 1 before it was ready; its last lines: one | two: why"
     assert lines == ["one\n", "two: why\n"]

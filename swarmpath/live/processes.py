@@ -46,6 +46,10 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
+LAST_LINES = 5
+"""How many of a child's last lines a failure quotes."""
+
+
 @dataclass
 class Child:
     """A started process and the name we report it by."""
@@ -58,9 +62,6 @@ class Child:
     """Forwards the child's lines; ends when the child (and anything holding its pipe) has exited."""
     last_lines: deque[str] = field(default_factory=lambda: deque(maxlen=LAST_LINES))
     """Its last lines, for a failure to quote (its lines may go where the reader of that failure is not)."""
-
-
-LAST_LINES = 5
 
 
 READER_DRAIN_S = 1.0
